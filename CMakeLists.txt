@@ -1,0 +1,36 @@
+cmake_minimum_required(VERSION 3.25)
+project(erpo VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+# Warnings on and clean in our own code; third-party headers come in as SYSTEM through their
+# imported targets, so their warnings stay out of ours.
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wold-style-cast
+                    -Wcast-align -Woverloaded-virtual -Wconversion -Wno-sign-conversion
+                    -Werror=return-type)
+# RelWithDebInfo defaults to -O2; the rollout and oracle loops profit from -O3.
+string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")
+
+find_package(absl REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(nlohmann_json REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+
+enable_testing()
+
+add_subdirectory(envs)
+add_subdirectory(proto)
+add_subdirectory(worker)
+add_subdirectory(server)
+add_subdirectory(client)
+add_subdirectory(tests)

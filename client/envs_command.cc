@@ -1,0 +1,212 @@
+#include "client/envs_command.h"
+
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/command_line.h"
+#include "client/exit_codes.h"
+#include "envs/catalogue.h"
+#include "envs/environment.h"
+#include "nlohmann/json.hpp"
+
+namespace erpo::client {
+namespace {
+
+const std::vector<FlagSpec>& EnvsFlags() {
+  static const auto* flags = new std::vector<FlagSpec>{
+      {"output", "text|json", "output format (default text)"},
+      {"show", "NAME", "print one catalogue environment's spec and map text"},
+      {"file", "FILE", "summarise your own environment spec file instead of the catalogue"},
+      {"base", "NAME|FILE", "with --file: the base (catalogue name or spec file) to compare with"},
+      {"oracle-limit", "N",
+       "skip the exact oracle when states x actions x steps x branching exceeds N (default 2e9)"},
+      {"help", "", "show this help"},
+  };
+  return *flags;
+}
+
+constexpr char kUsage[] = "erpo envs [--output text|json] [--show NAME] [--file FILE [--base NAME|FILE]]";
+constexpr char kSummary[] =
+    "Lists the built-in environment catalogue: for each level its states, actions, step cap,\n"
+    "total variation distance to its base (mean and max over (s,a)), the exact optimal expected\n"
+    "return (oracle), and the exact return of the base's optimal policy on it. Offline.";
+
+absl::StatusOr<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+// A catalogue name or, failing that, a spec file.
+absl::StatusOr<envs::CatalogueEntry> LoadEntry(const std::string& name_or_file) {
+  if (auto entry = envs::FindCatalogueEntry(name_or_file); entry.ok()) return **entry;
+  auto text = ReadFile(name_or_file);
+  if (!text.ok()) {
+    return absl::NotFoundError(absl::StrCat("'", name_or_file,
+                                            "' is neither a catalogue name nor a readable file"));
+  }
+  auto spec = envs::ParseEnvironmentSpec(*text);
+  if (!spec.ok()) return absl::InvalidArgumentError(absl::StrCat(name_or_file, ": ", spec.status().message()));
+  return envs::CatalogueEntry{name_or_file, *std::move(spec)};
+}
+
+std::optional<double> BaseOptimality(const envs::LevelSummary& s) {
+  if (!s.optimal_return || !s.base_policy_return || *s.optimal_return == 0.0) return std::nullopt;
+  return envs::Optimality(*s.base_policy_return, *s.optimal_return);
+}
+
+nlohmann::json ToJson(const envs::LevelSummary& s) {
+  nlohmann::json j;
+  j["name"] = s.name;
+  j["family"] = s.family;
+  j["description"] = s.description;
+  j["base"] = s.base.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.base);
+  j["states"] = s.states;
+  j["actions"] = s.actions;
+  j["max_steps"] = s.max_steps;
+  auto optional = [](const std::optional<double>& v) {
+    return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+  };
+  j["tv_mean"] = s.shift ? nlohmann::json(s.shift->mean_tv) : nlohmann::json(nullptr);
+  j["tv_max"] = s.shift ? nlohmann::json(s.shift->max_tv) : nlohmann::json(nullptr);
+  j["pairs_changed"] = s.shift ? nlohmann::json(s.shift->pairs_changed) : nlohmann::json(nullptr);
+  j["optimal_return"] = optional(s.optimal_return);
+  j["base_policy_return"] = optional(s.base_policy_return);
+  j["base_policy_optimality"] = optional(BaseOptimality(s));
+  j["oracle_note"] = s.oracle_note.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.oracle_note);
+  return j;
+}
+
+void PrintTable(const std::vector<envs::LevelSummary>& summaries, std::ostream& out) {
+  auto cell = [](const std::optional<double>& v, const char* format) {
+    return v ? absl::StrFormat(format, *v) : std::string("-");
+  };
+  out << absl::StrFormat("%-26s %8s %3s %6s %8s %7s %11s %11s %9s\n", "name", "states", "A",
+                         "cap", "tv_mean", "tv_max", "optimal", "base_pol", "base_opt");
+  bool skipped = false;
+  for (const envs::LevelSummary& s : summaries) {
+    std::optional<double> tv_mean, tv_max;
+    if (s.shift) {
+      tv_mean = s.shift->mean_tv;
+      tv_max = s.shift->max_tv;
+    }
+    out << absl::StrFormat("%-26s %8d %3d %6d %8s %7s %11s %11s %9s\n", s.name, s.states,
+                           s.actions, s.max_steps, cell(tv_mean, "%.4f"), cell(tv_max, "%.3f"),
+                           cell(s.optimal_return, "%.2f"), cell(s.base_policy_return, "%.2f"),
+                           cell(BaseOptimality(s), "%.4f"));
+    skipped |= !s.oracle_note.empty();
+  }
+  out << "\noptimal: exact optimal expected return (oracle); base_pol: exact return of the base "
+         "map's greedy optimum on the level;\nbase_opt: base_pol / optimal; tv: total variation "
+         "distance of the dynamics to the base over live (s,a).\n";
+  if (skipped) {
+    for (const envs::LevelSummary& s : summaries) {
+      if (!s.oracle_note.empty()) out << s.name << ": " << s.oracle_note << "\n";
+    }
+  }
+}
+
+}  // namespace
+
+int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  auto line = CommandLine::Parse("envs", args, EnvsFlags());
+  if (!line.ok()) {
+    err << "erpo envs: " << line.status().message() << "\n";
+    return kExitUsage;
+  }
+  if (line->Has("help")) {
+    out << FormatHelp(kUsage, kSummary, EnvsFlags());
+    return kExitOk;
+  }
+  if (!line->positional().empty()) {
+    err << "erpo envs: unexpected argument '" << line->positional().front()
+        << "'; use --show NAME to print one environment\n";
+    return kExitUsage;
+  }
+  const std::string output = line->Get("output").value_or("text");
+  if (output != "text" && output != "json") {
+    err << "erpo envs: --output must be text or json; got '" << output << "'\n";
+    return kExitUsage;
+  }
+  envs::OracleOptions oracle;
+  if (auto limit = line->Get("oracle-limit")) {
+    double value = 0;
+    if (!absl::SimpleAtod(*limit, &value) || !(value >= 0) || value > 9e18) {
+      err << "erpo envs: --oracle-limit must be a non-negative number; got '" << *limit << "'\n";
+      return kExitUsage;
+    }
+    oracle.max_work = static_cast<int64_t>(value);
+  }
+
+  if (auto name = line->Get("show")) {
+    auto entry = LoadEntry(*name);
+    if (!entry.ok()) {
+      err << "erpo envs: " << entry.status().message() << "\n";
+      return kExitFailure;
+    }
+    auto env = envs::BuildEnvironment(entry->spec);
+    if (!env.ok()) {
+      err << "erpo envs: " << entry->name << ": " << env.status().message() << "\n";
+      return kExitFailure;
+    }
+    if (output == "json") {
+      nlohmann::json j;
+      j["name"] = entry->name;
+      j["spec"] = envs::FormatEnvironmentSpec(entry->spec);
+      j["map"] = env->MapText();
+      out << j.dump(2) << "\n";
+    } else {
+      out << envs::FormatEnvironmentSpec(entry->spec);
+      if (entry->spec.generator) out << "# generated map:\n" << env->MapText();
+    }
+    return kExitOk;
+  }
+
+  std::vector<envs::CatalogueEntry> entries;
+  if (auto file = line->Get("file")) {
+    auto level = LoadEntry(*file);
+    if (!level.ok()) {
+      err << "erpo envs: " << level.status().message() << "\n";
+      return kExitFailure;
+    }
+    if (auto base = line->Get("base")) {
+      auto base_entry = LoadEntry(*base);
+      if (!base_entry.ok()) {
+        err << "erpo envs: " << base_entry.status().message() << "\n";
+        return kExitFailure;
+      }
+      level->spec.base = base_entry->name;
+      entries.push_back(*std::move(base_entry));
+    } else if (!level->spec.base.empty()) {
+      auto base_entry = envs::FindCatalogueEntry(level->spec.base);
+      if (base_entry.ok()) entries.push_back(**base_entry);
+    }
+    entries.push_back(*std::move(level));
+  } else if (line->Has("base")) {
+    err << "erpo envs: --base needs --file\n";
+    return kExitUsage;
+  } else {
+    entries = envs::BuiltinCatalogue();
+  }
+
+  auto summaries = envs::SummarizeLevels(entries, oracle);
+  if (!summaries.ok()) {
+    err << "erpo envs: " << summaries.status().message() << "\n";
+    return kExitFailure;
+  }
+  if (output == "json") {
+    nlohmann::json list = nlohmann::json::array();
+    for (const auto& s : *summaries) list.push_back(ToJson(s));
+    out << list.dump(2) << "\n";
+  } else {
+    PrintTable(*summaries, out);
+  }
+  return kExitOk;
+}
+
+}  // namespace erpo::client

@@ -1,0 +1,15 @@
+#ifndef ERPO_CLIENT_EXIT_CODES_H_
+#define ERPO_CLIENT_EXIT_CODES_H_
+
+namespace erpo::client {
+
+// Process exit codes of the erpo CLI; scripts depend on them (docs/CLI.md).
+enum ExitCode : int {
+  kExitOk = 0,
+  kExitFailure = 1,  // the command ran and failed: bad input file, environment error, ...
+  kExitUsage = 2,    // the command line itself is wrong: unknown command or flag, bad value
+};
+
+}  // namespace erpo::client
+
+#endif  // ERPO_CLIENT_EXIT_CODES_H_

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Installs what erpo needs to build and test on Debian 12, and nothing else.
+# Idempotent: when every package is present it prints nothing and takes well under a second.
+set -euo pipefail
+
+# Why each package is here: the compiler and build tools; gRPC/Protobuf for the wire protocol;
+# Abseil for Status and containers; Eigen for dense math in the replicator; spdlog for logs;
+# GoogleTest/GoogleMock for tests; Google Benchmark for the benchmarks; nlohmann-json for the
+# JSON the CLI prints and reads (job files, policy files); SQLite for the coordinator's job store.
+PACKAGES=(
+  g++ cmake ninja-build pkg-config
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
+  libabsl-dev libeigen3-dev libspdlog-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev libsqlite3-dev
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  # dpkg-query is fast and needs no package lists.
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+[ ${#missing[@]} -eq 0 ] && exit 0
+
+echo "setup: installing ${missing[*]}" >&2
+if [ "$(id -u)" -ne 0 ]; then
+  echo "setup: these packages are missing and installing them needs root: ${missing[*]}" >&2
+  exit 1
+fi
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -qq
+apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "setup: done" >&2

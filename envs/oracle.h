@@ -1,0 +1,58 @@
+#ifndef ERPO_ENVS_ORACLE_H_
+#define ERPO_ENVS_ORACLE_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "envs/policy_table.h"
+#include "envs/tabular_mdp.h"
+
+namespace erpo::envs {
+
+// The oracle: exact finite-horizon answers for a known MDP, by backward induction over
+// t = max_steps .. 0 with the true (time-dependent) rewards. Learners never call it; it is for
+// evaluation. Cost: max_steps x (outcomes of live states), i.e. S x A x T x branching.
+
+struct OracleOptions {
+  // Refuse (ResourceExhausted) when max_steps x outcomes exceeds this. The default, about
+  // 2 s on this project's 2-core machines, keeps catalogue listings and per-iteration
+  // evaluation interactive; raise it for one-off exact answers on big maps.
+  int64_t max_work = 2'000'000'000;
+};
+
+// The work (outcome evaluations) one backward induction over `mdp` costs.
+int64_t OracleWork(const TabularMdp& mdp);
+
+struct OptimalSolution {
+  // eta*: the optimal expected return from the start distribution with the step cap.
+  double optimal_return = 0.0;
+  // V*_0: optimal value of each state with the whole step budget ahead.
+  std::vector<double> values;
+  // The stationary greedy policy: in each state the action maximising Q*_0 (lowest id on ties).
+  // Finite-horizon optima are in general time-dependent; this is the one that is optimal with
+  // the most time left, which is what a stationary tabular policy can represent.
+  std::vector<int> greedy_actions;
+};
+
+// The exact optimum by backward induction.
+absl::StatusOr<OptimalSolution> SolveOptimal(const TabularMdp& mdp,
+                                             const OracleOptions& options = {});
+
+// The exact expected return (from the start distribution, with the step cap) of a stationary
+// policy. Fails if the policy's shape differs from the MDP's.
+absl::StatusOr<double> ExpectedReturn(const TabularMdp& mdp, const PolicyTable& policy,
+                                      const OracleOptions& options = {});
+
+// The same for a deterministic policy given as one action per state.
+absl::StatusOr<double> ExpectedReturn(const TabularMdp& mdp, const std::vector<int>& actions,
+                                      const OracleOptions& options = {});
+
+// eta(policy) / eta*, the measure every result reports. Defined for eta* > 0.
+inline double Optimality(double expected_return, double optimal_return) {
+  return expected_return / optimal_return;
+}
+
+}  // namespace erpo::envs
+
+#endif  // ERPO_ENVS_ORACLE_H_

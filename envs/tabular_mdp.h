@@ -1,0 +1,121 @@
+#ifndef ERPO_ENVS_TABULAR_MDP_H_
+#define ERPO_ENVS_TABULAR_MDP_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+
+namespace erpo::envs {
+
+// Reward of a transition taken as the agent's t-th step of an episode (t = 1 for the first
+// step): `constant + per_step * t`. FrozenLake's goal reward `500 - t` is {500, -1}; a plain
+// step cost is {-1, 0}.
+struct RewardTerm {
+  double constant = 0.0;
+  double per_step = 0.0;
+
+  double At(int step) const { return constant + per_step * step; }
+  friend bool operator==(const RewardTerm&, const RewardTerm&) = default;
+};
+
+// One possible result of taking an action in a state.
+struct Outcome {
+  double probability = 0.0;
+  int32_t next_state = 0;
+  uint16_t reward_id = 0;  // index into TabularMdp::reward_terms()
+  bool terminal = false;   // the episode ends after this transition
+};
+
+// A compiled finite MDP with a step cap: for every (state, action) its outcomes, the start
+// distribution, and a small palette of (possibly time-dependent) rewards. Outcomes are stored
+// flat (CSR by pair s * A + a) so samplers and the oracle walk contiguous memory.
+//
+// States where the agent can never stand when it must act (holes, goals, lava, walls, cliffs)
+// are "dead": they keep a single terminal self-loop with reward 0 so that every row is a
+// distribution, and they are excluded from shift metrics.
+//
+// Immutable after construction; safe for concurrent access.
+class TabularMdp {
+ public:
+  TabularMdp() = default;  // an empty MDP; real ones come from MdpBuilder::Build
+  int num_states() const { return num_states_; }
+  int num_actions() const { return num_actions_; }
+  int num_pairs() const { return num_states_ * num_actions_; }
+  // Episodes are truncated after this many steps.
+  int max_steps() const { return max_steps_; }
+
+  absl::Span<const Outcome> outcomes(int state, int action) const {
+    const int pair = state * num_actions_ + action;
+    return absl::MakeConstSpan(outcomes_.data() + outcome_offsets_[pair],
+                               outcome_offsets_[pair + 1] - outcome_offsets_[pair]);
+  }
+  // Offsets into all_outcomes() by pair, size num_pairs() + 1.
+  absl::Span<const uint32_t> outcome_offsets() const { return outcome_offsets_; }
+  absl::Span<const Outcome> all_outcomes() const { return outcomes_; }
+  absl::Span<const RewardTerm> reward_terms() const { return reward_terms_; }
+  double Reward(const Outcome& outcome, int step) const {
+    return reward_terms_[outcome.reward_id].At(step);
+  }
+
+  // The start distribution as parallel arrays; probabilities sum to 1.
+  absl::Span<const int32_t> start_states() const { return start_states_; }
+  absl::Span<const double> start_probabilities() const { return start_probabilities_; }
+
+  bool is_live(int state) const { return live_[state] != 0; }
+  int num_live_states() const;
+
+  // Largest magnitude of a reward's constant part: the scale of returns used by ERPO's
+  // stopping rule (500 for FrozenLake's `500 - t`, 2500 for the paper's Taxi).
+  double return_scale() const;
+  // Bounds no episode's return can leave: step cap times the worst (best) reward of any
+  // outcome at any step, clamped through 0. Used by the fixed-shift fitness transform.
+  double return_lower_bound() const;
+  double return_upper_bound() const;
+  // Largest number of outcomes of any (state, action).
+  int max_branching() const;
+
+ private:
+  friend class MdpBuilder;
+
+  int num_states_ = 0;
+  int num_actions_ = 0;
+  int max_steps_ = 0;
+  std::vector<uint32_t> outcome_offsets_;
+  std::vector<Outcome> outcomes_;
+  std::vector<RewardTerm> reward_terms_;
+  std::vector<int32_t> start_states_;
+  std::vector<double> start_probabilities_;
+  std::vector<uint8_t> live_;
+};
+
+// Builds a TabularMdp. Outcomes must be added pair by pair in increasing order of
+// (state, action); outcomes of one pair with the same (next state, reward, terminal) are merged
+// by adding their probabilities. Thread-compatible.
+class MdpBuilder {
+ public:
+  MdpBuilder(int num_states, int num_actions, int max_steps);
+
+  void AddOutcome(int state, int action, double probability, int next_state, RewardTerm reward,
+                  bool terminal);
+  // Marks `state` dead and gives all its actions the terminal self-loop.
+  void AddDeadState(int state);
+  void AddStart(int state, double probability);
+
+  // Checks that every pair has outcomes whose probabilities sum to 1, every next state is in
+  // range, the start distribution is a distribution over live states, and the sizes fit.
+  absl::StatusOr<TabularMdp> Build() &&;
+
+ private:
+  uint16_t RewardId(RewardTerm reward);
+  void AdvanceTo(int pair);
+
+  TabularMdp mdp_;
+  int current_pair_ = -1;
+  bool order_error_ = false;
+};
+
+}  // namespace erpo::envs
+
+#endif  // ERPO_ENVS_TABULAR_MDP_H_

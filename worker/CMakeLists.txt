@@ -1,0 +1,1 @@
+# worker: the rollout engine and erpo-worker. They arrive with the engine and service issues.
