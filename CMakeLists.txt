@@ -14,9 +14,12 @@ endif()
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wold-style-cast
                     -Wcast-align -Woverloaded-virtual -Wconversion -Wno-sign-conversion
                     -Werror=return-type)
+# Determinism: a job's result must not depend on whether the compiler fused a multiply-add.
+add_compile_options(-ffp-contract=off)
 # RelWithDebInfo defaults to -O2; the rollout and oracle loops profit from -O3.
 string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")
 
+find_package(Threads REQUIRED)
 find_package(absl REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(nlohmann_json REQUIRED)
@@ -33,4 +36,7 @@ add_subdirectory(proto)
 add_subdirectory(worker)
 add_subdirectory(server)
 add_subdirectory(client)
-add_subdirectory(tests)
+option(ERPO_BUILD_TESTS "Build the tests and benchmarks" ON)
+if(ERPO_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,7 +1,8 @@
 # client: the erpo CLI. Its commands live in erpo::client so tests can drive them in-process.
-add_library(erpo_client command_line.cc envs_command.cc)
+add_library(erpo_client command_line.cc compare_command.cc environment_loader.cc envs_command.cc local_batch_source.cc
+            policy_files.cc run_command.cc)
 add_library(erpo::client ALIAS erpo_client)
-target_link_libraries(erpo_client PUBLIC erpo::envs absl::status absl::statusor absl::strings
+target_link_libraries(erpo_client PUBLIC erpo::envs erpo::erpo erpo::baselines erpo::rollout absl::status absl::statusor absl::strings
                       absl::str_format nlohmann_json::nlohmann_json)
 
 add_executable(erpo main.cc)

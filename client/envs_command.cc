@@ -1,12 +1,10 @@
 #include "client/envs_command.h"
 
-#include <fstream>
-#include <sstream>
-
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/command_line.h"
+#include "client/environment_loader.h"
 #include "client/exit_codes.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
@@ -34,27 +32,6 @@ constexpr char kSummary[] =
     "total variation distance to its base (mean and max over (s,a)), the exact optimal expected\n"
     "return (oracle), and the exact return of the base's optimal policy on it. Offline.";
 
-absl::StatusOr<std::string> ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
-}
-
-// A catalogue name or, failing that, a spec file.
-absl::StatusOr<envs::CatalogueEntry> LoadEntry(const std::string& name_or_file) {
-  if (auto entry = envs::FindCatalogueEntry(name_or_file); entry.ok()) return **entry;
-  auto text = ReadFile(name_or_file);
-  if (!text.ok()) {
-    return absl::NotFoundError(absl::StrCat("'", name_or_file,
-                                            "' is neither a catalogue name nor a readable file"));
-  }
-  auto spec = envs::ParseEnvironmentSpec(*text);
-  if (!spec.ok()) return absl::InvalidArgumentError(absl::StrCat(name_or_file, ": ", spec.status().message()));
-  return envs::CatalogueEntry{name_or_file, *std::move(spec)};
-}
-
 std::optional<double> BaseOptimality(const envs::LevelSummary& s) {
   if (!s.optimal_return || !s.base_policy_return || *s.optimal_return == 0.0) return std::nullopt;
   return envs::Optimality(*s.base_policy_return, *s.optimal_return);
@@ -78,6 +55,7 @@ nlohmann::json ToJson(const envs::LevelSummary& s) {
   j["optimal_return"] = optional(s.optimal_return);
   j["base_policy_return"] = optional(s.base_policy_return);
   j["base_policy_optimality"] = optional(BaseOptimality(s));
+  j["uniform_policy_return"] = optional(s.uniform_policy_return);
   j["oracle_note"] = s.oracle_note.empty() ? nlohmann::json(nullptr) : nlohmann::json(s.oracle_note);
   return j;
 }
@@ -86,8 +64,8 @@ void PrintTable(const std::vector<envs::LevelSummary>& summaries, std::ostream& 
   auto cell = [](const std::optional<double>& v, const char* format) {
     return v ? absl::StrFormat(format, *v) : std::string("-");
   };
-  out << absl::StrFormat("%-26s %8s %3s %6s %8s %7s %11s %11s %9s\n", "name", "states", "A",
-                         "cap", "tv_mean", "tv_max", "optimal", "base_pol", "base_opt");
+  out << absl::StrFormat("%-26s %8s %3s %6s %8s %7s %11s %11s %9s %11s\n", "name", "states", "A",
+                         "cap", "tv_mean", "tv_max", "optimal", "base_pol", "base_opt", "uniform");
   bool skipped = false;
   for (const envs::LevelSummary& s : summaries) {
     std::optional<double> tv_mean, tv_max;
@@ -95,14 +73,14 @@ void PrintTable(const std::vector<envs::LevelSummary>& summaries, std::ostream& 
       tv_mean = s.shift->mean_tv;
       tv_max = s.shift->max_tv;
     }
-    out << absl::StrFormat("%-26s %8d %3d %6d %8s %7s %11s %11s %9s\n", s.name, s.states,
+    out << absl::StrFormat("%-26s %8d %3d %6d %8s %7s %11s %11s %9s %11s\n", s.name, s.states,
                            s.actions, s.max_steps, cell(tv_mean, "%.4f"), cell(tv_max, "%.3f"),
                            cell(s.optimal_return, "%.2f"), cell(s.base_policy_return, "%.2f"),
-                           cell(BaseOptimality(s), "%.4f"));
+                           cell(BaseOptimality(s), "%.4f"), cell(s.uniform_policy_return, "%.2f"));
     skipped |= !s.oracle_note.empty();
   }
   out << "\noptimal: exact optimal expected return (oracle); base_pol: exact return of the base "
-         "map's greedy optimum on the level;\nbase_opt: base_pol / optimal; tv: total variation "
+         "map's greedy optimum on the level;\nbase_opt: base_pol / optimal; uniform: exact return of the uniform random policy; tv: total variation "
          "distance of the dynamics to the base over live (s,a).\n";
   if (skipped) {
     for (const envs::LevelSummary& s : summaries) {
@@ -144,7 +122,7 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
   }
 
   if (auto name = line->Get("show")) {
-    auto entry = LoadEntry(*name);
+    auto entry = LoadEnvironmentEntry(*name);
     if (!entry.ok()) {
       err << "erpo envs: " << entry.status().message() << "\n";
       return kExitFailure;
@@ -169,13 +147,13 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
 
   std::vector<envs::CatalogueEntry> entries;
   if (auto file = line->Get("file")) {
-    auto level = LoadEntry(*file);
+    auto level = LoadEnvironmentEntry(*file);
     if (!level.ok()) {
       err << "erpo envs: " << level.status().message() << "\n";
       return kExitFailure;
     }
     if (auto base = line->Get("base")) {
-      auto base_entry = LoadEntry(*base);
+      auto base_entry = LoadEnvironmentEntry(*base);
       if (!base_entry.ok()) {
         err << "erpo envs: " << base_entry.status().message() << "\n";
         return kExitFailure;

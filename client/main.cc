@@ -3,8 +3,10 @@
 #include <string>
 #include <vector>
 
+#include "client/compare_command.h"
 #include "client/envs_command.h"
 #include "client/exit_codes.h"
+#include "client/run_command.h"
 
 namespace {
 
@@ -15,6 +17,8 @@ constexpr char kHelp[] =
     "\n"
     "Commands:\n"
     "  envs     list the built-in environment catalogue with exact optima (offline)\n"
+    "  run      adapt a policy to a shifted environment with ERPO, in this process\n"
+    "  compare  ERPO against baselines on catalogue levels over seeds (env steps to 95%/99%)\n"
     "\n"
     "Run 'erpo <command> --help' for a command's flags.\n";
 
@@ -29,6 +33,8 @@ int main(int argc, char** argv) {
   const std::string command = args[0];
   args.erase(args.begin());
   if (command == "envs") return erpo::client::RunEnvsCommand(args, std::cout, std::cerr);
-  std::cerr << "erpo: unknown command '" << command << "'; commands: envs (see erpo --help)\n";
+  if (command == "run") return erpo::client::RunRunCommand(args, std::cout, std::cerr);
+  if (command == "compare") return erpo::client::RunCompareCommand(args, std::cout, std::cerr);
+  std::cerr << "erpo: unknown command '" << command << "'; commands: envs, run, compare (see erpo --help)\n";
   return erpo::client::kExitUsage;
 }

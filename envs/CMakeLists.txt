@@ -18,6 +18,7 @@ add_custom_command(
   VERBATIM)
 
 add_library(erpo_envs
+  batch.cc
   catalogue.cc
   environment.cc
   environment_spec.cc

@@ -111,6 +111,9 @@ absl::StatusOr<std::vector<LevelSummary>> SummarizeLevels(const std::vector<Cata
     summary.max_steps = mdp.max_steps();
     if (level.solution.ok()) {
       summary.optimal_return = level.solution->optimal_return;
+      ERPO_ASSIGN_OR_RETURN(
+          summary.uniform_policy_return,
+          ExpectedReturn(mdp, PolicyTable::Uniform(mdp.num_states(), mdp.num_actions()), options));
     } else {
       summary.oracle_note = std::string(level.solution.status().message());
     }

@@ -39,6 +39,7 @@ struct LevelSummary {
   std::optional<ShiftDistance> shift;            // against `base`
   std::optional<double> optimal_return;          // eta* from the oracle
   std::optional<double> base_policy_return;      // exact return here of the base's greedy optimum
+  std::optional<double> uniform_policy_return;   // exact return of the uniform random policy
   std::string oracle_note;                       // why the oracle was skipped, if it was
 };
 

@@ -181,7 +181,12 @@ absl::StatusOr<EnvironmentSpec> ParseEnvironmentSpec(absl::string_view text) {
   if (have_map) {
     spec.map_first_line = static_cast<int>(i) + 1;
     std::string map;
-    for (; i < lines.size(); ++i) absl::StrAppend(&map, lines[i], "\n");
+    for (; i < lines.size(); ++i) {
+      // The piece after the text's final '\n' is not a line; keeping it would add a blank line
+      // to the map each time the spec is formatted and parsed again.
+      if (i + 1 == lines.size() && lines[i].empty()) break;
+      absl::StrAppend(&map, lines[i], "\n");
+    }
     spec.map_text = std::move(map);
   }
   if (spec.generator && spec.family != Family::kGridWorld) {

@@ -82,11 +82,13 @@ absl::StatusOr<OptimalSolution> SolveOptimal(const TabularMdp& mdp, const Oracle
   OptimalSolution solution;
   solution.greedy_actions.assign(mdp.num_states(), 0);
   const int A = mdp.num_actions();
+  solution.q_values.assign(static_cast<size_t>(mdp.num_states()) * A, 0.0);
   solution.values = BackwardInduction(mdp, [&](int s, int t, auto& q) {
     double best = -std::numeric_limits<double>::infinity();
     int best_action = 0;
     for (int a = 0; a < A; ++a) {
       const double value = q(a);
+      if (t == 0) solution.q_values[static_cast<size_t>(s) * A + a] = value;
       if (value > best) {
         best = value;
         best_action = a;

@@ -33,6 +33,8 @@ struct OptimalSolution {
   // Finite-horizon optima are in general time-dependent; this is the one that is optimal with
   // the most time left, which is what a stationary tabular policy can represent.
   std::vector<int> greedy_actions;
+  // Q*_0(s, a), row-major [states x actions] (0 for dead states): warm starts for learners.
+  std::vector<double> q_values;
 };
 
 // The exact optimum by backward induction.

@@ -45,7 +45,8 @@ double TotalVariation(const std::vector<std::pair<Key, double>>& p,
       sum += std::abs(p[i++].second - q[j++].second);
     }
   }
-  return 0.5 * sum;
+  // Rounding can push a sum of disjoint probabilities a hair past 2; TV is at most 1.
+  return std::min(1.0, 0.5 * sum);
 }
 
 }  // namespace

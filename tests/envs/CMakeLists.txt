@@ -1,1 +1,16 @@
-
+# Unit tests of the envs library: one executable, one file per unit of envs/.
+add_executable(envs_tests
+  catalogue_test.cc
+  environment_spec_test.cc
+  environment_test.cc
+  grid_map_test.cc
+  gridworld_generator_test.cc
+  oracle_test.cc
+  policy_table_test.cc
+  random_test.cc
+  reference_sampler_test.cc
+  shift_metrics_test.cc
+  tabular_mdp_test.cc
+  taxi_map_test.cc)
+target_link_libraries(envs_tests PRIVATE erpo::envs GTest::gtest_main GTest::gmock)
+gtest_discover_tests(envs_tests DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,42 @@
+#include "client/local_batch_source.h"
+
+namespace erpo::client {
+
+absl::StatusOr<std::unique_ptr<LocalBatchSource>> LocalBatchSource::Create(
+    std::shared_ptr<const envs::TabularMdp> mdp, const worker::RolloutOptions& options,
+    int num_threads) {
+  auto compiled = worker::CompiledMdp::Create(std::move(mdp));
+  if (!compiled.ok()) return compiled.status();
+  auto sampler = worker::ParallelSampler::Create(*std::move(compiled), options, num_threads);
+  if (!sampler.ok()) return sampler.status();
+  return std::unique_ptr<LocalBatchSource>(new LocalBatchSource(*std::move(sampler)));
+}
+
+worker::PolicyMixture LocalBatchSource::Refresh(const server::SampleRequest& request) {
+  if (!have_old_) {
+    old_cdf_.Assign(*request.pi_old);
+    have_old_ = true;
+  }
+  if (request.all_states_changed || new_cdf_.num_states() != request.pi_new->num_states()) {
+    new_cdf_.Assign(*request.pi_new);
+  } else {
+    new_cdf_.UpdateRows(*request.pi_new, request.changed_states);
+  }
+  return worker::PolicyMixture{&old_cdf_, &new_cdf_, request.w};
+}
+
+absl::StatusOr<envs::BatchStatistics> LocalBatchSource::SampleStatistics(
+    const server::SampleRequest& request) {
+  const worker::PolicyMixture mixture = Refresh(request);
+  return sampler_->SampleStatistics(mixture, request.seed, request.iteration, request.batch_size,
+                                    request.shard_size);
+}
+
+absl::StatusOr<std::vector<envs::EpisodeBatch>> LocalBatchSource::SampleEpisodes(
+    const server::SampleRequest& request) {
+  const worker::PolicyMixture mixture = Refresh(request);
+  return sampler_->SampleEpisodes(mixture, request.seed, request.iteration, request.batch_size,
+                                  request.shard_size);
+}
+
+}  // namespace erpo::client

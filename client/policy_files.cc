@@ -1,0 +1,264 @@
+#include "client/policy_files.h"
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "nlohmann/json.hpp"
+
+namespace erpo::client {
+namespace {
+
+constexpr char kNpyMagic[] = "\x93NUMPY";
+// Policies bigger than this are refused on read: 2^28 entries is 1 GiB of float32.
+constexpr int64_t kMaxEntries = int64_t{1} << 28;
+
+std::string EncodeNpy(const envs::PolicyTable& policy) {
+  std::string header = absl::StrFormat("{'descr': '<f4', 'fortran_order': False, 'shape': (%d, %d), }",
+                                       policy.num_states(), policy.num_actions());
+  // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64 (NPY 1.0).
+  const size_t unpadded = 10 + header.size() + 1;
+  header.append((64 - unpadded % 64) % 64, ' ');
+  header.push_back('\n');
+  std::string out(kNpyMagic, 6);
+  out.push_back('\x01');
+  out.push_back('\x00');
+  out.push_back(static_cast<char>(header.size() & 0xFF));
+  out.push_back(static_cast<char>((header.size() >> 8) & 0xFF));
+  out += header;
+  const size_t offset = out.size();
+  out.resize(offset + policy.data().size() * 4);
+  for (size_t i = 0; i < policy.data().size(); ++i) {
+    const float f = static_cast<float>(policy.data()[i]);
+    uint32_t bits;
+    std::memcpy(&bits, &f, 4);
+    for (int b = 0; b < 4; ++b) out[offset + i * 4 + b] = static_cast<char>((bits >> (8 * b)) & 0xFF);
+  }
+  return out;
+}
+
+absl::StatusOr<envs::PolicyTable> DecodeNpy(const std::string& bytes) {
+  if (bytes.size() < 10 || bytes.compare(0, 6, kNpyMagic, 6) != 0) {
+    return absl::InvalidArgumentError("not a NumPy .npy file (bad magic)");
+  }
+  const int major = static_cast<unsigned char>(bytes[6]);
+  size_t header_length = 0;
+  size_t header_start = 0;
+  if (major == 1) {
+    header_length = static_cast<unsigned char>(bytes[8]) | (static_cast<size_t>(static_cast<unsigned char>(bytes[9])) << 8);
+    header_start = 10;
+  } else if (major == 2 || major == 3) {
+    if (bytes.size() < 12) return absl::InvalidArgumentError("truncated .npy header");
+    for (int b = 0; b < 4; ++b) header_length |= static_cast<size_t>(static_cast<unsigned char>(bytes[8 + b])) << (8 * b);
+    header_start = 12;
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat(".npy version ", major, " is not supported"));
+  }
+  if (header_start + header_length > bytes.size()) return absl::InvalidArgumentError("truncated .npy header");
+  const std::string header = bytes.substr(header_start, header_length);
+  const bool f4 = absl::StrContains(header, "'descr': '<f4'");
+  const bool f8 = absl::StrContains(header, "'descr': '<f8'");
+  if (!f4 && !f8) {
+    return absl::InvalidArgumentError(".npy policy must be little-endian float32 or float64 ('<f4' or '<f8')");
+  }
+  if (absl::StrContains(header, "'fortran_order': True")) {
+    return absl::InvalidArgumentError(".npy policy must be in C order (fortran_order False)");
+  }
+  const size_t shape_at = header.find("'shape': (");
+  if (shape_at == std::string::npos) return absl::InvalidArgumentError(".npy header has no shape");
+  const size_t close = header.find(')', shape_at);
+  std::vector<std::string> dims =
+      absl::StrSplit(header.substr(shape_at + 10, close - shape_at - 10), ',', absl::SkipWhitespace());
+  int64_t states = 0;
+  int64_t actions = 0;
+  if (dims.size() != 2 || !absl::SimpleAtoi(absl::StripAsciiWhitespace(dims[0]), &states) ||
+      !absl::SimpleAtoi(absl::StripAsciiWhitespace(dims[1]), &actions) || states < 1 || actions < 1 ||
+      states * actions > kMaxEntries) {
+    return absl::InvalidArgumentError(".npy policy must have a 2-D shape [states, actions]");
+  }
+  const size_t width = f4 ? 4 : 8;
+  const size_t data_start = header_start + header_length;
+  if (bytes.size() - data_start != static_cast<size_t>(states * actions) * width) {
+    return absl::InvalidArgumentError(absl::StrCat(".npy data has ", bytes.size() - data_start,
+                                                   " bytes; shape [", states, ", ", actions, "] needs ",
+                                                   states * actions * static_cast<int64_t>(width)));
+  }
+  envs::PolicyTable policy(static_cast<int>(states), static_cast<int>(actions));
+  for (int64_t i = 0; i < states * actions; ++i) {
+    uint64_t bits = 0;
+    for (size_t b = 0; b < width; ++b) {
+      bits |= static_cast<uint64_t>(static_cast<unsigned char>(bytes[data_start + i * width + b])) << (8 * b);
+    }
+    double value;
+    if (f4) {
+      const uint32_t bits32 = static_cast<uint32_t>(bits);
+      float f;
+      std::memcpy(&f, &bits32, 4);
+      value = f;
+    } else {
+      std::memcpy(&value, &bits, 8);
+    }
+    policy(static_cast<int>(i / actions), static_cast<int>(i % actions)) = value;
+  }
+  return policy;
+}
+
+std::string EncodeCsv(const envs::PolicyTable& policy) {
+  std::string out = absl::StrCat("# erpo policy: ", policy.num_states(), " states x ",
+                                 policy.num_actions(), " actions; row = state, column = action\n");
+  for (int s = 0; s < policy.num_states(); ++s) {
+    for (int a = 0; a < policy.num_actions(); ++a) {
+      absl::StrAppend(&out, a ? "," : "", absl::StrFormat("%.17g", policy(s, a)));
+    }
+    out.push_back('\n');
+  }
+  return out;
+}
+
+absl::StatusOr<envs::PolicyTable> DecodeCsv(const std::string& text) {
+  std::vector<std::vector<double>> rows;
+  int line_number = 0;
+  for (absl::string_view line : absl::StrSplit(text, '\n')) {
+    ++line_number;
+    line = absl::StripAsciiWhitespace(line);
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<double> row;
+    for (absl::string_view field : absl::StrSplit(line, ',')) {
+      double x = 0;
+      if (!absl::SimpleAtod(absl::StripAsciiWhitespace(field), &x)) {
+        return absl::InvalidArgumentError(absl::StrCat("CSV line ", line_number, ": '", field, "' is not a number"));
+      }
+      row.push_back(x);
+    }
+    if (!rows.empty() && row.size() != rows.front().size()) {
+      return absl::InvalidArgumentError(absl::StrCat("CSV line ", line_number, " has ", row.size(),
+                                                     " columns; the first row has ", rows.front().size()));
+    }
+    rows.push_back(std::move(row));
+    if (static_cast<int64_t>(rows.size() * rows.front().size()) > kMaxEntries) {
+      return absl::InvalidArgumentError("CSV policy is too large");
+    }
+  }
+  if (rows.empty()) return absl::InvalidArgumentError("CSV policy has no rows");
+  envs::PolicyTable policy(static_cast<int>(rows.size()), static_cast<int>(rows.front().size()));
+  for (size_t s = 0; s < rows.size(); ++s) {
+    for (size_t a = 0; a < rows[s].size(); ++a) policy(static_cast<int>(s), static_cast<int>(a)) = rows[s][a];
+  }
+  return policy;
+}
+
+std::string EncodeJson(const envs::PolicyTable& policy) {
+  nlohmann::json j;
+  j["format"] = "erpo-policy-v1";
+  j["states"] = policy.num_states();
+  j["actions"] = policy.num_actions();
+  nlohmann::json rows = nlohmann::json::array();
+  for (int s = 0; s < policy.num_states(); ++s) {
+    const auto row = policy.row(s);
+    rows.push_back(std::vector<double>(row.begin(), row.end()));
+  }
+  j["probabilities"] = std::move(rows);
+  return j.dump() + "\n";
+}
+
+absl::StatusOr<envs::PolicyTable> DecodeJson(const std::string& text) {
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) return absl::InvalidArgumentError("policy file is not valid JSON");
+  const nlohmann::json* rows = &j;
+  if (j.is_object()) {
+    if (!j.contains("probabilities")) {
+      return absl::InvalidArgumentError("JSON policy needs a \"probabilities\" array of rows");
+    }
+    rows = &j["probabilities"];
+  }
+  if (!rows->is_array() || rows->empty() || !(*rows)[0].is_array() || (*rows)[0].empty()) {
+    return absl::InvalidArgumentError("JSON policy must be a non-empty array of rows of numbers");
+  }
+  const size_t num_actions = (*rows)[0].size();
+  if (static_cast<int64_t>(rows->size() * num_actions) > kMaxEntries) {
+    return absl::InvalidArgumentError("JSON policy is too large");
+  }
+  envs::PolicyTable policy(static_cast<int>(rows->size()), static_cast<int>(num_actions));
+  for (size_t s = 0; s < rows->size(); ++s) {
+    const nlohmann::json& row = (*rows)[s];
+    if (!row.is_array() || row.size() != num_actions) {
+      return absl::InvalidArgumentError(absl::StrCat("JSON policy row ", s, " has ",
+                                                     row.is_array() ? row.size() : 0,
+                                                     " entries; the first row has ", num_actions));
+    }
+    for (size_t a = 0; a < num_actions; ++a) {
+      if (!row[a].is_number()) {
+        return absl::InvalidArgumentError(absl::StrCat("JSON policy row ", s, " entry ", a, " is not a number"));
+      }
+      policy(static_cast<int>(s), static_cast<int>(a)) = row[a].get<double>();
+    }
+  }
+  if (j.is_object() && j.contains("states") && j["states"] != rows->size()) {
+    return absl::InvalidArgumentError("JSON policy's \"states\" disagrees with its rows");
+  }
+  return policy;
+}
+
+}  // namespace
+
+absl::StatusOr<std::string> PolicyFormatOf(const std::string& path) {
+  for (const char* ext : {"json", "csv", "npy"}) {
+    if (absl::EndsWith(path, absl::StrCat(".", ext))) return std::string(ext);
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("cannot tell the policy format of '", path, "'; use a .json, .csv or .npy file name"));
+}
+
+absl::StatusOr<std::string> EncodePolicy(const envs::PolicyTable& policy, const std::string& format) {
+  if (format == "json") return EncodeJson(policy);
+  if (format == "csv") return EncodeCsv(policy);
+  if (format == "npy") return EncodeNpy(policy);
+  return absl::InvalidArgumentError(absl::StrCat("unknown policy format '", format, "'; formats: json, csv, npy"));
+}
+
+absl::StatusOr<envs::PolicyTable> DecodePolicy(const std::string& bytes, const std::string& format) {
+  if (format == "json") return DecodeJson(bytes);
+  if (format == "csv") return DecodeCsv(bytes);
+  if (format == "npy") return DecodeNpy(bytes);
+  return absl::InvalidArgumentError(absl::StrCat("unknown policy format '", format, "'; formats: json, csv, npy"));
+}
+
+absl::Status WritePolicyFile(const std::string& path, const envs::PolicyTable& policy) {
+  auto format = PolicyFormatOf(path);
+  if (!format.ok()) return format.status();
+  auto bytes = EncodePolicy(policy, *format);
+  if (!bytes.ok()) return bytes.status();
+  const std::string temp = path + ".tmp";
+  {
+    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
+    out.write(bytes->data(), static_cast<std::streamsize>(bytes->size()));
+    if (!out) return absl::UnavailableError(absl::StrCat("cannot write ", temp));
+  }
+  if (std::rename(temp.c_str(), path.c_str()) != 0) {
+    return absl::UnavailableError(absl::StrCat("cannot rename ", temp, " to ", path, ": ", std::strerror(errno)));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<envs::PolicyTable> ReadPolicyFile(const std::string& path) {
+  auto format = PolicyFormatOf(path);
+  if (!format.ok()) return format.status();
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read policy file ", path));
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  auto policy = DecodePolicy(buffer.str(), *format);
+  if (!policy.ok()) {
+    return absl::Status(policy.status().code(), absl::StrCat(path, ": ", policy.status().message()));
+  }
+  return policy;
+}
+
+}  // namespace erpo::client

@@ -1,0 +1,273 @@
+#include "client/run_command.h"
+
+#include <chrono>
+#include <thread>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/command_line.h"
+#include "client/environment_loader.h"
+#include "client/exit_codes.h"
+#include "client/local_batch_source.h"
+#include "client/policy_files.h"
+#include "envs/status_macros.h"
+#include "nlohmann/json.hpp"
+#include "server/adaptation_job.h"
+
+namespace erpo::client {
+namespace {
+
+const std::vector<FlagSpec>& RunFlags() {
+  static const auto* flags = new std::vector<FlagSpec>{
+      {"env", "LEVEL|FILE", "target environment: a catalogue name or an environment spec file"},
+      {"base", "LEVEL|FILE", "take pi_old as this environment's exact optimum (oracle)"},
+      {"base-policy", "FILE", "take pi_old from a policy file (.json, .csv or .npy)"},
+      {"preset", "NAME",
+       "parameter preset: default, paper (the paper's for the env's family), paper-frozenlake, "
+       "paper-cliffwalking, paper-taxi, paper-distshift, paper-wallslava"},
+      {"seed", "N", "job seed (default 1): same spec and seed, same policy bit for bit"},
+      {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2 --set batch_size=50", true},
+      {"threads", "N", "sampling threads (default: the machine's cores)"},
+      {"policy-out", "FILE", "write the policy to FILE (.json, .csv or .npy); repeatable", true},
+      {"policy-which", "train|new|greedy", "which policy --policy-out writes (default train)"},
+      {"no-eval", "", "skip the per-iteration exact evaluation (oracle)"},
+      {"oracle-limit", "N", "skip the oracle above N outcome evaluations (default 2e9)"},
+      {"output", "text|json", "text lines, or JSON lines (the last one the summary)"},
+      {"help", "", "show this help"},
+  };
+  return *flags;
+}
+
+constexpr char kUsage[] =
+    "erpo run --env LEVEL --base LEVEL|--base-policy FILE [--preset NAME] [--seed N] "
+    "[--set key=value ...] [--policy-out FILE]";
+constexpr char kSummary[] =
+    "Adapts an old policy to a shifted environment with ERPO, in this process. Prints one line\n"
+    "per iteration (iteration, w, mean batch return, exact return of pi_train, its optimality,\n"
+    "env steps so far, wall time) and a summary. Parameters: docs/ALGORITHM.md.";
+
+nlohmann::json OptionalJson(const std::optional<double>& v) {
+  return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+}
+
+std::string OptionalText(const std::optional<double>& v, const char* format) {
+  return v ? absl::StrFormat(format, *v) : std::string("-");
+}
+
+}  // namespace
+
+absl::StatusOr<envs::PolicyTable> BaseOptimumPolicy(const std::string& base_name,
+                                                    const envs::TabularMdp& target,
+                                                    const envs::OracleOptions& oracle) {
+  ERPO_ASSIGN_OR_RETURN(auto base, LoadEnvironment(base_name));
+  if (base->mdp.num_states() != target.num_states() || base->mdp.num_actions() != target.num_actions()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "base '", base_name, "' has ", base->mdp.num_states(), " states x ", base->mdp.num_actions(),
+        " actions; the target has ", target.num_states(), " x ", target.num_actions(),
+        " (the maps must have the same size and family)"));
+  }
+  auto solution = envs::SolveOptimal(base->mdp, oracle);
+  if (!solution.ok()) {
+    return absl::Status(solution.status().code(),
+                        absl::StrCat("base optimum of '", base_name, "': ", solution.status().message(),
+                                     "; pass --base-policy FILE instead"));
+  }
+  return envs::PolicyTable::Deterministic(target.num_actions(), solution->greedy_actions);
+}
+
+absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
+                                                  const std::optional<std::string>& base,
+                                                  const std::optional<std::string>& base_policy_file,
+                                                  const std::string& preset,
+                                                  const std::optional<std::string>& seed,
+                                                  const std::vector<std::string>& settings,
+                                                  const envs::OracleOptions& oracle) {
+  AdaptationSetup setup;
+  setup.env_name = env_name;
+  ERPO_ASSIGN_OR_RETURN(setup.env, LoadEnvironment(env_name));
+  setup.mdp = std::shared_ptr<const envs::TabularMdp>(setup.env, &setup.env->mdp);
+  if (base.has_value() == base_policy_file.has_value()) {
+    return absl::InvalidArgumentError("give exactly one of --base LEVEL and --base-policy FILE");
+  }
+  if (base) {
+    ERPO_ASSIGN_OR_RETURN(setup.pi_old, BaseOptimumPolicy(*base, *setup.mdp, oracle));
+    setup.base_label = absl::StrCat("optimum of ", *base);
+  } else {
+    ERPO_ASSIGN_OR_RETURN(setup.pi_old, ReadPolicyFile(*base_policy_file));
+    ERPO_RETURN_IF_ERROR(setup.pi_old.Validate(setup.mdp->num_states(), setup.mdp->num_actions()));
+    setup.base_label = *base_policy_file;
+  }
+  std::string preset_name = preset;
+  if (preset == "paper") {
+    ERPO_ASSIGN_OR_RETURN(preset_name, server::PaperPresetFor(env_name));
+  }
+  ERPO_ASSIGN_OR_RETURN(setup.params, server::ErpoPreset(preset_name));
+  if (seed) ERPO_RETURN_IF_ERROR(server::SetErpoParam(setup.params, "seed", *seed));
+  for (const std::string& setting : settings) {
+    const size_t eq = setting.find('=');
+    if (eq == std::string::npos) {
+      return absl::InvalidArgumentError(absl::StrCat("--set needs KEY=VALUE; got '", setting, "'"));
+    }
+    ERPO_RETURN_IF_ERROR(server::SetErpoParam(setup.params, setting.substr(0, eq), setting.substr(eq + 1)));
+  }
+  ERPO_RETURN_IF_ERROR(server::ValidateErpoParams(setup.params, setup.mdp->num_actions()));
+  auto solution = envs::SolveOptimal(*setup.mdp, oracle);
+  if (solution.ok()) {
+    setup.optimal_return = solution->optimal_return;
+  } else {
+    setup.oracle_note = std::string(solution.status().message());
+  }
+  return setup;
+}
+
+int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  auto line = CommandLine::Parse("run", args, RunFlags());
+  if (!line.ok()) {
+    err << "erpo run: " << line.status().message() << "\n";
+    return kExitUsage;
+  }
+  if (line->Has("help")) {
+    out << FormatHelp(kUsage, kSummary, RunFlags());
+    return kExitOk;
+  }
+  auto usage_error = [&](const std::string& message) {
+    err << "erpo run: " << message << "\n";
+    return kExitUsage;
+  };
+  if (!line->positional().empty()) return usage_error("unexpected argument '" + line->positional()[0] + "'");
+  if (!line->Has("env")) return usage_error("--env LEVEL is required (see erpo envs for the catalogue)");
+  const std::string output = line->Get("output").value_or("text");
+  if (output != "text" && output != "json") return usage_error("--output must be text or json");
+  const std::string which = line->Get("policy-which").value_or("train");
+  if (which != "train" && which != "new" && which != "greedy") {
+    return usage_error("--policy-which must be train, new or greedy");
+  }
+  for (const std::string& file : line->GetAll("policy-out")) {
+    if (auto format = PolicyFormatOf(file); !format.ok()) return usage_error(std::string(format.status().message()));
+  }
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (auto t = line->Get("threads")) {
+    if (!absl::SimpleAtoi(*t, &threads) || threads < 1 || threads > 256) {
+      return usage_error("--threads must be an integer in [1, 256]; got '" + *t + "'");
+    }
+  }
+  envs::OracleOptions oracle;
+  if (auto limit = line->Get("oracle-limit")) {
+    double value = 0;
+    if (!absl::SimpleAtod(*limit, &value) || !(value >= 0) || value > 9e18) {
+      return usage_error("--oracle-limit must be a non-negative number");
+    }
+    oracle.max_work = static_cast<int64_t>(value);
+  }
+
+  auto setup = PrepareAdaptation(*line->Get("env"), line->Get("base"), line->Get("base-policy"),
+                                 line->Get("preset").value_or("default"), line->Get("seed"),
+                                 line->GetAll("set"), oracle);
+  if (!setup.ok()) {
+    err << "erpo run: " << setup.status().message() << "\n";
+    return setup.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+  }
+  server::AdaptationJob::Options options;
+  options.params = setup->params;
+  options.mdp = setup->mdp;
+  options.pi_old = setup->pi_old;
+  if (!line->Has("no-eval")) options.optimal_return = setup->optimal_return;
+  options.oracle = oracle;
+  auto job = server::AdaptationJob::Create(std::move(options));
+  if (!job.ok()) {
+    err << "erpo run: " << job.status().message() << "\n";
+    return kExitUsage;
+  }
+  worker::RolloutOptions rollout{setup->params.fitness_mode, setup->params.gamma};
+  auto source = LocalBatchSource::Create(setup->mdp, rollout, threads);
+  if (!source.ok()) {
+    err << "erpo run: " << source.status().message() << "\n";
+    return kExitFailure;
+  }
+
+  const bool json = output == "json";
+  if (!json) {
+    out << "erpo run: " << setup->env_name << " from " << setup->base_label << "; "
+        << server::FormatErpoParams(setup->params) << "; threads=" << threads << "\n";
+    if (!setup->oracle_note.empty()) out << "note: " << setup->oracle_note << "\n";
+    out << absl::StrFormat("%5s %6s %12s %12s %10s %12s %9s\n", "iter", "w", "batch_return",
+                           "exact_return", "optimality", "env_steps", "wall_s");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  auto seconds = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  std::optional<server::IterationRecord> last;
+  while (!(*job)->done()) {
+    auto record = (*job)->RunIteration(**source);
+    if (!record.ok()) {
+      err << "erpo run: iteration " << (*job)->iteration() << ": " << record.status().message() << "\n";
+      return kExitFailure;
+    }
+    const double wall = seconds();
+    if (json) {
+      nlohmann::json j = {{"type", "iteration"},
+                          {"iteration", record->iteration},
+                          {"w", record->w},
+                          {"batch_return", record->mean_return},
+                          {"exact_return", OptionalJson(record->train_return)},
+                          {"optimality", OptionalJson(record->train_optimality)},
+                          {"greedy_optimality", OptionalJson(record->greedy_optimality)},
+                          {"env_steps", record->total_env_steps},
+                          {"wall_seconds", wall}};
+      out << j.dump() << "\n";
+    } else {
+      out << absl::StrFormat("%5d %6.3f %12.2f %12s %10s %12d %9.3f\n", record->iteration,
+                             record->w, record->mean_return,
+                             OptionalText(record->train_return, "%.2f"),
+                             OptionalText(record->train_optimality, "%.4f"),
+                             record->total_env_steps, wall);
+    }
+    last = *record;
+  }
+  const double wall = seconds();
+
+  const server::AdaptationJob& done = **job;
+  envs::PolicyTable chosen = which == "new"      ? done.pi_new()
+                             : which == "greedy" ? done.GreedyPolicy()
+                                                 : done.TrainingPolicy();
+  for (const std::string& file : line->GetAll("policy-out")) {
+    if (absl::Status st = WritePolicyFile(file, chosen); !st.ok()) {
+      err << "erpo run: " << st.message() << "\n";
+      return kExitFailure;
+    }
+  }
+  const double steps_per_second = wall > 0 ? static_cast<double>(done.total_env_steps()) / wall : 0.0;
+  if (json) {
+    nlohmann::json j = {{"type", "summary"},
+                        {"env", setup->env_name},
+                        {"base", setup->base_label},
+                        {"stop_reason", done.stop_reason()},
+                        {"iterations", done.iteration()},
+                        {"env_steps", done.total_env_steps()},
+                        {"wall_seconds", wall},
+                        {"steps_per_second", steps_per_second},
+                        {"optimal_return", OptionalJson(setup->optimal_return)},
+                        {"return", OptionalJson(last ? last->train_return : std::nullopt)},
+                        {"optimality", OptionalJson(last ? last->train_optimality : std::nullopt)},
+                        {"greedy_return", OptionalJson(last ? last->greedy_return : std::nullopt)},
+                        {"greedy_optimality", OptionalJson(last ? last->greedy_optimality : std::nullopt)},
+                        {"seed", setup->params.seed},
+                        {"policy_files", line->GetAll("policy-out")}};
+    out << j.dump() << "\n";
+  } else {
+    out << absl::StrFormat("done: %s after %d iterations, %d env steps in %.3f s (%.0f steps/s)\n",
+                           done.stop_reason(), done.iteration(), done.total_env_steps(), wall,
+                           steps_per_second);
+    if (last && last->train_optimality) {
+      out << absl::StrFormat("pi_train: return %.2f of optimal %.2f, optimality %.4f; greedy: %.4f\n",
+                             *last->train_return, *setup->optimal_return, *last->train_optimality,
+                             last->greedy_optimality.value_or(0.0));
+    }
+    for (const std::string& file : line->GetAll("policy-out")) out << "wrote " << which << " policy to " << file << "\n";
+  }
+  return kExitOk;
+}
+
+}  // namespace erpo::client

@@ -1,0 +1,151 @@
+#ifndef ERPO_ENVS_BATCH_H_
+#define ERPO_ENVS_BATCH_H_
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/types/span.h"
+#include "envs/random.h"
+
+namespace erpo::envs {
+
+// What workers and the coordinator exchange about a batch of sampled episodes, in two forms:
+// whole episodes (EpisodeBatch) and per-(state, action) first-visit sufficient statistics
+// (BatchStatistics). Both live here, below the rollout engine and the replicator update,
+// because both sides speak them.
+
+// An exact, order-independent sum of doubles: each value is rounded once to a multiple of
+// 2^-32 and added as a 128-bit integer. Integer addition is associative, so a batch's sums do
+// not depend on how it was cut into shards or in which order shards arrive: the contract that
+// makes a job's policy bit-identical for any number of workers.
+class FixedSum {
+ public:
+  // Values must satisfy |x| < kMaxMagnitude (2^30, about 1.07e9); returns are far smaller.
+  static constexpr double kMaxMagnitude = 1073741824.0;
+  static constexpr double kScale = 4294967296.0;  // 2^32
+
+  void Add(double x) { raw_ += static_cast<Int128>(std::llround(x * kScale)); }
+  void Add(const FixedSum& other) { raw_ += other.raw_; }
+  double value() const { return static_cast<double>(raw_) / kScale; }
+  // value() / n, rounded once.
+  double Mean(int64_t n) const { return static_cast<double>(raw_) / kScale / static_cast<double>(n); }
+
+  // The raw integer as two 64-bit halves, for the wire.
+  uint64_t low() const { return static_cast<uint64_t>(static_cast<Uint128>(raw_)); }
+  int64_t high() const { return static_cast<int64_t>(raw_ >> 64); }
+  static FixedSum FromHalves(int64_t high, uint64_t low) {
+    FixedSum s;
+    s.raw_ = static_cast<Int128>((static_cast<Uint128>(static_cast<uint64_t>(high)) << 64) | low);
+    return s;
+  }
+  friend bool operator==(const FixedSum&, const FixedSum&) = default;
+
+ private:
+  __extension__ using Int128 = __int128;
+  Int128 raw_ = 0;
+};
+
+// Whole episodes in flat form. Episode e's steps are [episode_offsets[e], episode_offsets[e+1]).
+// Step j is (states[j], actions[j]) followed by rewards[j]. Thread-compatible.
+struct EpisodeBatch {
+  int64_t first_episode = 0;  // global index k of the first episode in this batch
+  std::vector<int32_t> states;
+  std::vector<int32_t> actions;
+  std::vector<double> rewards;
+  std::vector<int64_t> episode_offsets = {0};
+  std::vector<double> returns;  // per episode, discounted with the job's gamma
+
+  int64_t num_episodes() const { return static_cast<int64_t>(returns.size()); }
+  int64_t num_steps() const { return static_cast<int64_t>(states.size()); }
+  void Clear(int64_t first) {
+    first_episode = first;
+    states.clear();
+    actions.clear();
+    rewards.clear();
+    episode_offsets.assign(1, 0);
+    returns.clear();
+  }
+};
+
+// First-visit statistics of one key (a (state, action) pair, or a state): the sum of the
+// fitness inputs x (episode return or return-to-go) over the episodes that visit it, and
+// their number.
+struct VisitStat {
+  int32_t key = 0;  // pair index s * num_actions + a, or a state
+  int32_t count = 0;
+  FixedSum sum;
+  friend bool operator==(const VisitStat&, const VisitStat&) = default;
+};
+
+// Sufficient statistics of a batch or a shard of it: enough for the replicator update when the
+// fitness transform is affine in x (ALGORITHM.md). Lists are sorted by key, keys unique.
+struct BatchStatistics {
+  std::vector<VisitStat> pairs;
+  std::vector<VisitStat> states;
+  int64_t episodes = 0;
+  int64_t steps = 0;
+  FixedSum return_sum;  // sum of episode returns (for the batch mean eta_i)
+  double min_value = std::numeric_limits<double>::infinity();   // over all fitness inputs x
+  double max_value = -std::numeric_limits<double>::infinity();
+
+  // Adds `other` (any order of merging gives the same result).
+  void Merge(const BatchStatistics& other);
+  friend bool operator==(const BatchStatistics&, const BatchStatistics&) = default;
+};
+
+// How an episode's steps become fitness inputs.
+enum class FitnessMode {
+  kEpisodeReturn,  // x = the episode's (discounted) return, for every pair it visits
+  kReturnToGo,     // x = the (discounted) return from the pair's first visit on
+};
+
+// Accumulates first-visit statistics of whole episodes, the same way the rollout engine does
+// when it streams statistics, so both forms of a batch give identical BatchStatistics.
+// Scratch memory is sized once for the MDP; no allocation per step. Thread-compatible.
+class FirstVisitAccumulator {
+ public:
+  FirstVisitAccumulator(int num_states, int num_actions, FitnessMode mode, double gamma);
+
+  // Adds one episode given as parallel arrays of its steps.
+  void AddEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
+                  absl::Span<const double> rewards, double episode_return);
+  void AddBatch(const EpisodeBatch& batch);
+  // From now on record exp(beta * (x - mean) / std) instead of x (the exponential fitness
+  // transform, which is not affine and so is applied per visit). std <= 0 records 1.
+  void SetExponentialTransform(double mean, double std, double beta);
+  // Moves out what was accumulated (sorted) and resets for the next shard.
+  BatchStatistics Take();
+
+ private:
+  struct Slot {
+    int32_t count = 0;
+    FixedSum sum;
+  };
+  void Record(int32_t key, double x, std::vector<int32_t>& slot_of, std::vector<Slot>& slots,
+              std::vector<int32_t>& keys);
+
+  int num_actions_;
+  FitnessMode mode_;
+  double gamma_;
+  int64_t episode_ = 0;
+  std::vector<int64_t> pair_stamp_;   // last episode that visited the pair
+  std::vector<int64_t> state_stamp_;
+  std::vector<int32_t> pair_slot_;    // index into pair_slots_, or -1
+  std::vector<int32_t> state_slot_;
+  std::vector<Slot> pair_slots_;
+  std::vector<Slot> state_slots_;
+  std::vector<int32_t> pair_keys_;    // keys touched, in first-touch order
+  std::vector<int32_t> state_keys_;
+  std::vector<double> to_go_;         // return-to-go per step of the current episode
+  BatchStatistics totals_;
+  bool exponential_ = false;
+  double exp_mean_ = 0.0;
+  double exp_scale_ = 0.0;  // beta / std
+};
+
+}  // namespace erpo::envs
+
+#endif  // ERPO_ENVS_BATCH_H_

@@ -1,0 +1,157 @@
+#include "server/adaptation_job.h"
+
+#include <cmath>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "envs/status_macros.h"
+#include "server/replicator.h"
+
+namespace erpo::server {
+
+envs::PolicyTable SoftenOneHotRows(const envs::PolicyTable& policy, double eps_soft) {
+  envs::PolicyTable soft = policy;
+  const int num_actions = policy.num_actions();
+  for (int s = 0; s < policy.num_states(); ++s) {
+    absl::Span<double> row = soft.row(s);
+    int ones = 0;
+    int zeros = 0;
+    for (const double p : row) {
+      ones += p == 1.0;
+      zeros += p == 0.0;
+    }
+    if (ones != 1 || zeros != num_actions - 1) continue;
+    for (double& p : row) p = (1.0 - eps_soft) * p + eps_soft / num_actions;
+  }
+  return soft;
+}
+
+AdaptationJob::AdaptationJob(Options options) : options_(std::move(options)) {
+  pi_new_ = envs::PolicyTable::Uniform(options_.mdp->num_states(), options_.mdp->num_actions());
+}
+
+absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options options) {
+  if (options.mdp == nullptr) return absl::InvalidArgumentError("an adaptation job needs an MDP");
+  ERPO_RETURN_IF_ERROR(ValidateErpoParams(options.params, options.mdp->num_actions()));
+  ERPO_RETURN_IF_ERROR(options.pi_old.Validate(options.mdp->num_states(), options.mdp->num_actions()));
+  if (options.optimal_return && !(*options.optimal_return > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "optimality needs a positive optimal return; got ", *options.optimal_return));
+  }
+  options.pi_old = SoftenOneHotRows(options.pi_old, options.params.eps_soft);
+  return std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
+}
+
+envs::PolicyTable AdaptationJob::TrainingPolicy() const {
+  const double w = CurrentWeight();
+  envs::PolicyTable train = pi_new_;
+  for (int s = 0; s < train.num_states(); ++s) {
+    absl::Span<double> row = train.row(s);
+    const absl::Span<const double> old_row = options_.pi_old.row(s);
+    for (int a = 0; a < train.num_actions(); ++a) row[a] = w * old_row[a] + (1.0 - w) * row[a];
+  }
+  return train;
+}
+
+envs::PolicyTable AdaptationJob::GreedyPolicy() const {
+  return envs::PolicyTable::Deterministic(options_.mdp->num_actions(),
+                                          TrainingPolicy().GreedyActions());
+}
+
+absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(BatchSource& source) {
+  if (done_) return absl::FailedPreconditionError("the job is done: " + stop_reason_);
+  const ErpoParams& params = options_.params;
+  IterationRecord record;
+  record.iteration = iteration_;
+  record.w = params.WeightAt(iteration_);
+  SampleRequest request;
+  request.iteration = iteration_;
+  request.w = record.w;
+  request.seed = params.seed;
+  request.batch_size = params.batch_size;
+  request.shard_size = params.shard_size;
+  request.pi_old = &options_.pi_old;
+  request.pi_new = &pi_new_;
+  request.changed_states = changed_states_;
+  request.all_states_changed = all_changed_;
+
+  envs::BatchStatistics stats;
+  if (params.AllowsSufficientStatistics()) {
+    ERPO_ASSIGN_OR_RETURN(stats, source.SampleStatistics(request));
+  } else {
+    ERPO_ASSIGN_OR_RETURN(std::vector<envs::EpisodeBatch> shards, source.SampleEpisodes(request));
+    // Exponential fitness: standardise by the batch's episode returns, then accumulate phi.
+    envs::FixedSum sum;
+    int64_t n = 0;
+    for (const auto& shard : shards) {
+      for (const double g : shard.returns) {
+        sum.Add(g);
+        ++n;
+      }
+    }
+    const double mean = n > 0 ? sum.Mean(n) : 0.0;
+    envs::FixedSum squares;
+    for (const auto& shard : shards) {
+      for (const double g : shard.returns) squares.Add((g - mean) * (g - mean));
+    }
+    const double stddev = n > 1 ? std::sqrt(squares.Mean(n)) : 0.0;
+    envs::FirstVisitAccumulator accumulator(options_.mdp->num_states(), options_.mdp->num_actions(),
+                                            params.fitness_mode, params.gamma);
+    accumulator.SetExponentialTransform(mean, stddev, params.beta);
+    for (const auto& shard : shards) accumulator.AddBatch(shard);
+    stats = accumulator.Take();
+    stats.return_sum = sum;  // the batch mean return, not the mean of phi
+  }
+  if (stats.episodes != params.batch_size) {
+    return absl::InternalError(absl::StrCat("batch source returned ", stats.episodes,
+                                            " episodes; the batch has ", params.batch_size));
+  }
+
+  const AffineFitness phi = FitnessFor(params, stats, options_.mdp->return_lower_bound());
+  ReplicatorResult update = ReplicatorUpdate(stats, phi, params.alpha, params.p_floor, &pi_new_);
+  changed_states_ = std::move(update.updated_states);
+  all_changed_ = false;
+
+  record.mean_return = stats.return_sum.Mean(stats.episodes);
+  record.episodes = stats.episodes;
+  record.env_steps = stats.steps;
+  total_env_steps_ += stats.steps;
+  record.total_env_steps = total_env_steps_;
+  record.states_updated = static_cast<int64_t>(changed_states_.size());
+
+  // Stopping rule: quiet iterations counted once w is at its floor.
+  const double scale = options_.mdp->return_scale();
+  const bool at_floor = record.w <= params.w_floor;
+  if (at_floor && previous_return_ &&
+      std::abs(record.mean_return - *previous_return_) <= params.delta * scale) {
+    ++quiet_iterations_;
+  } else {
+    quiet_iterations_ = 0;
+  }
+  previous_return_ = record.mean_return;
+  ++iteration_;
+  if (quiet_iterations_ >= params.patience) {
+    done_ = true;
+    stop_reason_ = "converged";
+  } else if (iteration_ >= params.max_iterations) {
+    done_ = true;
+    stop_reason_ = "max_iterations";
+  }
+
+  if (options_.optimal_return) {
+    const envs::PolicyTable train = TrainingPolicy();
+    auto train_return = envs::ExpectedReturn(*options_.mdp, train, options_.oracle);
+    auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
+    if (train_return.ok()) {
+      record.train_return = *train_return;
+      record.train_optimality = envs::Optimality(*train_return, *options_.optimal_return);
+    }
+    if (greedy_return.ok()) {
+      record.greedy_return = *greedy_return;
+      record.greedy_optimality = envs::Optimality(*greedy_return, *options_.optimal_return);
+    }
+  }
+  return record;
+}
+
+}  // namespace erpo::server

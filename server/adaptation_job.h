@@ -1,0 +1,120 @@
+#ifndef ERPO_SERVER_ADAPTATION_JOB_H_
+#define ERPO_SERVER_ADAPTATION_JOB_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "envs/batch.h"
+#include "envs/oracle.h"
+#include "envs/policy_table.h"
+#include "envs/tabular_mdp.h"
+#include "server/erpo_params.h"
+
+namespace erpo::server {
+
+// What a batch source is asked for: the batch of `iteration` under
+// pi_train = w * pi_old + (1 - w) * pi_new. `changed_states` are the rows of pi_new changed
+// since the previous request (every row on the first), so a source can refresh only those.
+struct SampleRequest {
+  int64_t iteration = 0;
+  double w = 0.0;
+  uint64_t seed = 0;
+  int64_t batch_size = 0;
+  int64_t shard_size = 0;
+  const envs::PolicyTable* pi_old = nullptr;
+  const envs::PolicyTable* pi_new = nullptr;
+  absl::Span<const int32_t> changed_states;
+  bool all_states_changed = false;
+};
+
+// Where batches come from: threads in this process, or workers over the network. A job's
+// result depends only on what the source returns, and every source returns the same batch
+// for the same request. Implementations say their own threading rules.
+class BatchSource {
+ public:
+  virtual ~BatchSource() = default;
+  virtual absl::StatusOr<envs::BatchStatistics> SampleStatistics(const SampleRequest& request) = 0;
+  // Whole episodes, one EpisodeBatch per shard in shard order.
+  virtual absl::StatusOr<std::vector<envs::EpisodeBatch>> SampleEpisodes(
+      const SampleRequest& request) = 0;
+};
+
+// What one iteration reports.
+struct IterationRecord {
+  int64_t iteration = 0;
+  double w = 0.0;                 // the weight of pi_old this iteration sampled with
+  double mean_return = 0.0;       // eta_i, the batch's mean return
+  int64_t episodes = 0;
+  int64_t env_steps = 0;          // this iteration's
+  int64_t total_env_steps = 0;    // so far
+  int64_t states_updated = 0;
+  // Exact return (oracle) of the training policy after the update and of its greedy policy,
+  // and their optimality, when evaluation is on.
+  std::optional<double> train_return;
+  std::optional<double> greedy_return;
+  std::optional<double> train_optimality;
+  std::optional<double> greedy_optimality;
+};
+
+// The ERPO algorithm for one job (ALGORITHM.md), without the sampling: it asks a BatchSource
+// for each iteration's batch and applies the replicator update, the w schedule and the
+// stopping rule. Thread-compatible.
+class AdaptationJob {
+ public:
+  struct Options {
+    ErpoParams params;
+    std::shared_ptr<const envs::TabularMdp> mdp;  // the shifted environment (for bounds, oracle)
+    envs::PolicyTable pi_old;                     // softened here if rows are one-hot
+    // Oracle evaluation per iteration; off when optimal_return is unset.
+    std::optional<double> optimal_return;
+    envs::OracleOptions oracle;
+  };
+
+  static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
+
+  // Samples and applies one iteration. Fails when done() or when the source fails (the job's
+  // state is then unchanged, so the iteration can be retried).
+  absl::StatusOr<IterationRecord> RunIteration(BatchSource& source);
+
+  bool done() const { return done_; }
+  // "converged" (the stopping rule) or "max_iterations", once done.
+  const std::string& stop_reason() const { return stop_reason_; }
+  int64_t iteration() const { return iteration_; }
+  int64_t total_env_steps() const { return total_env_steps_; }
+  const ErpoParams& params() const { return options_.params; }
+
+  const envs::PolicyTable& pi_old() const { return options_.pi_old; }
+  const envs::PolicyTable& pi_new() const { return pi_new_; }
+  // The weight the next iteration samples with; the training policy uses it.
+  double CurrentWeight() const { return options_.params.WeightAt(iteration_); }
+  // pi_train = w * pi_old + (1 - w) * pi_new with the current weight: Algorithm 1's output.
+  envs::PolicyTable TrainingPolicy() const;
+  // The greedy policy of pi_train, one-hot.
+  envs::PolicyTable GreedyPolicy() const;
+
+ private:
+  explicit AdaptationJob(Options options);
+
+  Options options_;
+  envs::PolicyTable pi_new_;
+  int64_t iteration_ = 0;
+  int64_t total_env_steps_ = 0;
+  std::optional<double> previous_return_;
+  int quiet_iterations_ = 0;
+  bool done_ = false;
+  std::string stop_reason_;
+  std::vector<int32_t> changed_states_;
+  bool all_changed_ = true;
+};
+
+// (1 - eps) * onehot + eps / A for rows that are one-hot; other rows unchanged.
+envs::PolicyTable SoftenOneHotRows(const envs::PolicyTable& policy, double eps_soft);
+
+}  // namespace erpo::server
+
+#endif  // ERPO_SERVER_ADAPTATION_JOB_H_

@@ -1,0 +1,123 @@
+#ifndef ERPO_WORKER_ROLLOUT_ENGINE_H_
+#define ERPO_WORKER_ROLLOUT_ENGINE_H_
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "envs/batch.h"
+#include "envs/policy_table.h"
+#include "envs/tabular_mdp.h"
+
+namespace erpo::worker {
+
+// Sampling tables of an MDP: per outcome a 32-bit cumulative threshold, so drawing an outcome
+// is one integer compare per candidate. Built once per environment; immutable; safe for
+// concurrent access.
+class CompiledMdp {
+ public:
+  static absl::StatusOr<std::shared_ptr<const CompiledMdp>> Create(
+      std::shared_ptr<const envs::TabularMdp> mdp);
+
+  const envs::TabularMdp& mdp() const { return *mdp_; }
+
+ private:
+  friend class RolloutEngine;
+  struct Entry {
+    uint32_t threshold;  // draw u32 < threshold selects this outcome (the last always matches)
+    int32_t next_state;
+    uint16_t reward_id;
+    uint8_t terminal;
+  };
+  CompiledMdp() = default;
+
+  std::shared_ptr<const envs::TabularMdp> mdp_;
+  std::vector<Entry> entries_;
+  std::vector<uint32_t> start_thresholds_;
+};
+
+// Cumulative action probabilities of a policy, row by row (last entry of a row exactly 1), for
+// sampling. Rows can be refreshed one by one, so an update that touched k states costs O(k A).
+// Thread-compatible.
+class PolicyCdf {
+ public:
+  PolicyCdf() = default;
+  explicit PolicyCdf(const envs::PolicyTable& policy) { Assign(policy); }
+
+  void Assign(const envs::PolicyTable& policy);
+  void UpdateRows(const envs::PolicyTable& policy, absl::Span<const int32_t> states);
+  int num_states() const { return num_states_; }
+  int num_actions() const { return num_actions_; }
+  const double* row(int state) const { return cdf_.data() + static_cast<size_t>(state) * num_actions_; }
+
+ private:
+  void FillRow(const envs::PolicyTable& policy, int state);
+
+  int num_states_ = 0;
+  int num_actions_ = 0;
+  std::vector<double> cdf_;
+};
+
+// The training policy w * pi_old + (1 - w) * pi_new, sampled without materialising it: each
+// step compares one uniform draw with w * cdf_old + (1 - w) * cdf_new.
+struct PolicyMixture {
+  const PolicyCdf* old_policy = nullptr;
+  const PolicyCdf* new_policy = nullptr;
+  double w = 0.0;
+};
+
+// Which episodes to sample: episode k (first <= k < first + count) of `iteration` draws from
+// the counter-based stream StreamKey(seed, iteration, k), so any worker produces the same
+// episode k.
+struct EpisodeRange {
+  uint64_t seed = 0;
+  int64_t iteration = 0;
+  int64_t first = 0;
+  int64_t count = 0;
+};
+
+struct RolloutOptions {
+  envs::FitnessMode fitness_mode = envs::FitnessMode::kEpisodeReturn;
+  double gamma = 1.0;
+};
+
+// Samples episodes of one MDP under a policy mixture. Holds per-thread scratch sized once, so
+// the step loop allocates nothing, takes no lock and makes no virtual call.
+// Thread-compatible: one engine per thread; engines share the CompiledMdp.
+class RolloutEngine {
+ public:
+  static absl::StatusOr<std::unique_ptr<RolloutEngine>> Create(
+      std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options);
+
+  // Whole episodes, appended to `out` after clearing it (out->first_episode = range.first).
+  absl::Status SampleEpisodes(const PolicyMixture& policy, const EpisodeRange& range,
+                              envs::EpisodeBatch* out);
+  // First-visit sufficient statistics of the range.
+  absl::StatusOr<envs::BatchStatistics> SampleStatistics(const PolicyMixture& policy,
+                                                         const EpisodeRange& range);
+
+  const CompiledMdp& compiled() const { return *mdp_; }
+
+ private:
+  RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options);
+  absl::Status CheckPolicy(const PolicyMixture& policy) const;
+  // Samples episode `k` into the scratch arrays; returns its (discounted) return.
+  double SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
+
+  std::shared_ptr<const CompiledMdp> mdp_;
+  RolloutOptions options_;
+  envs::FirstVisitAccumulator accumulator_;
+  std::vector<double> reward_constant_;
+  std::vector<double> reward_per_step_;
+  // Scratch for one episode, max_steps long.
+  std::vector<int32_t> states_;
+  std::vector<int32_t> actions_;
+  std::vector<double> rewards_;
+  int length_ = 0;
+};
+
+}  // namespace erpo::worker
+
+#endif  // ERPO_WORKER_ROLLOUT_ENGINE_H_
