@@ -49,10 +49,8 @@ FirstVisitAccumulator::FirstVisitAccumulator(int num_states, int num_actions, Fi
       pair_slot_(static_cast<size_t>(num_states) * num_actions, -1),
       state_slot_(num_states, -1) {}
 
-void FirstVisitAccumulator::Record(int32_t key, double x, std::vector<int32_t>& slot_of,
-                                   std::vector<Slot>& slots, std::vector<int32_t>& keys) {
-  // The exponent is clamped to +-20 so exp stays within FixedSum's range (e^20 < 2^30).
-  if (exponential_) x = std::exp(std::clamp(exp_scale_ * (x - exp_mean_), -20.0, 20.0));
+inline void FirstVisitAccumulator::Record(int32_t key, double x, std::vector<int32_t>& slot_of,
+                                          std::vector<Slot>& slots, std::vector<int32_t>& keys) {
   int32_t slot = slot_of[key];
   if (slot < 0) {
     slot = static_cast<int32_t>(slots.size());
@@ -62,13 +60,26 @@ void FirstVisitAccumulator::Record(int32_t key, double x, std::vector<int32_t>& 
   }
   ++slots[slot].count;
   slots[slot].sum.Add(x);
-  totals_.min_value = std::min(totals_.min_value, x);
-  totals_.max_value = std::max(totals_.max_value, x);
 }
 
 void FirstVisitAccumulator::AddEpisode(absl::Span<const int32_t> states,
                                        absl::Span<const int32_t> actions,
                                        absl::Span<const double> rewards, double episode_return) {
+  const size_t n = states.size();
+  first_visit_steps_.resize(n);
+  size_t firsts = 0;
+  for (size_t j = 0; j < n; ++j) {
+    first_visit_steps_[firsts] = static_cast<int32_t>(j);
+    firsts += MarkVisit(states[j] * num_actions_ + actions[j]) ? 1 : 0;
+  }
+  EndEpisode(states, actions, rewards, episode_return,
+             absl::MakeConstSpan(first_visit_steps_.data(), firsts));
+}
+
+void FirstVisitAccumulator::EndEpisode(absl::Span<const int32_t> states,
+                                       absl::Span<const int32_t> actions,
+                                       absl::Span<const double> rewards, double episode_return,
+                                       absl::Span<const int32_t> first_visit_steps) {
   const size_t n = states.size();
   if (mode_ == FitnessMode::kReturnToGo) {
     to_go_.resize(n);
@@ -78,19 +89,25 @@ void FirstVisitAccumulator::AddEpisode(absl::Span<const int32_t> states,
       to_go_[j] = g;
     }
   }
-  for (size_t j = 0; j < n; ++j) {
+  double min_value = totals_.min_value;
+  double max_value = totals_.max_value;
+  for (const int32_t j : first_visit_steps) {
     const int32_t s = states[j];
-    const int32_t pair = s * num_actions_ + actions[j];
-    const double x = mode_ == FitnessMode::kReturnToGo ? to_go_[j] : episode_return;
+    double x = mode_ == FitnessMode::kReturnToGo ? to_go_[j] : episode_return;
+    // The exponent is clamped to +-20 so exp stays within FixedSum's range (e^20 < 2^30).
+    if (exponential_) x = std::exp(std::clamp(exp_scale_ * (x - exp_mean_), -20.0, 20.0));
+    Record(s * num_actions_ + actions[j], x, pair_slot_, pair_slots_, pair_keys_);
+    // A state's first visit is the first visit of the pair it starts, so checking states
+    // only at pairs' first visits finds them all.
     if (state_stamp_[s] != episode_) {
       state_stamp_[s] = episode_;
       Record(s, x, state_slot_, state_slots_, state_keys_);
     }
-    if (pair_stamp_[pair] != episode_) {
-      pair_stamp_[pair] = episode_;
-      Record(pair, x, pair_slot_, pair_slots_, pair_keys_);
-    }
+    min_value = std::min(min_value, x);
+    max_value = std::max(max_value, x);
   }
+  totals_.min_value = min_value;
+  totals_.max_value = max_value;
   ++episode_;
   ++totals_.episodes;
   totals_.steps += static_cast<int64_t>(n);

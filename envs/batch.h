@@ -27,7 +27,15 @@ class FixedSum {
   static constexpr double kMaxMagnitude = 1073741824.0;
   static constexpr double kScale = 4294967296.0;  // 2^32
 
-  void Add(double x) { raw_ += static_cast<Int128>(std::llround(x * kScale)); }
+  // Rounds x * 2^32 half away from zero (as llround, which is not inlined: this sits in the
+  // rollout loop). The scaling is exact, and so is v - trunc(v).
+  void Add(double x) {
+    const double v = x * kScale;
+    int64_t rounded = static_cast<int64_t>(v);
+    const double fraction = v - static_cast<double>(rounded);
+    rounded += static_cast<int64_t>(fraction >= 0.5) - static_cast<int64_t>(fraction <= -0.5);
+    raw_ += static_cast<Int128>(rounded);
+  }
   void Add(const FixedSum& other) { raw_ += other.raw_; }
   double value() const { return static_cast<double>(raw_) / kScale; }
   // value() / n, rounded once.
@@ -112,6 +120,18 @@ class FirstVisitAccumulator {
   // Adds one episode given as parallel arrays of its steps.
   void AddEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
                   absl::Span<const double> rewards, double episode_return);
+  // The same, for a caller that found the pairs' first visits while it sampled the episode
+  // (the rollout engine, where that work overlaps the sampling): before EndEpisode it
+  // calls MarkVisit for every step j in order and collects, branch-free, the
+  // steps where MarkVisit returned true.
+  bool MarkVisit(int32_t pair) {
+    const bool first = pair_stamp_[pair] != episode_;
+    pair_stamp_[pair] = episode_;
+    return first;
+  }
+  void EndEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
+                  absl::Span<const double> rewards, double episode_return,
+                  absl::Span<const int32_t> first_visit_steps);
   void AddBatch(const EpisodeBatch& batch);
   // From now on record exp(beta * (x - mean) / std) instead of x (the exponential fitness
   // transform, which is not affine and so is applied per visit). std <= 0 records 1.
@@ -124,8 +144,9 @@ class FirstVisitAccumulator {
     int32_t count = 0;
     FixedSum sum;
   };
-  void Record(int32_t key, double x, std::vector<int32_t>& slot_of, std::vector<Slot>& slots,
-              std::vector<int32_t>& keys);
+  // Adds x to key's slot, opening the slot on the shard's first visit.
+  static void Record(int32_t key, double x, std::vector<int32_t>& slot_of,
+                     std::vector<Slot>& slots, std::vector<int32_t>& keys);
 
   int num_actions_;
   FitnessMode mode_;
@@ -140,6 +161,7 @@ class FirstVisitAccumulator {
   std::vector<int32_t> pair_keys_;    // keys touched, in first-touch order
   std::vector<int32_t> state_keys_;
   std::vector<double> to_go_;         // return-to-go per step of the current episode
+  std::vector<int32_t> first_visit_steps_;
   BatchStatistics totals_;
   bool exponential_ = false;
   double exp_mean_ = 0.0;

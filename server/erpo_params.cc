@@ -148,7 +148,13 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
   if (name == "default") return ErpoParams{};
   for (const Preset& preset : kPaperPresets) {
     if (name == preset.name) {
+      // The paper's fitness: whole-episode undiscounted return, min-max shifted with a small
+      // kappa; the table gives the rest. Stopping and sampling settings stay ours.
       ErpoParams p;
+      p.fitness_mode = envs::FitnessMode::kEpisodeReturn;
+      p.gamma = 1.0;
+      p.transform = FitnessTransformKind::kMinMax;
+      p.kappa = 1e-3;
       p.batch_size = preset.batch_size;
       p.w0 = preset.w0;
       p.w_floor = preset.w_floor;

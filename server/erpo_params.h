@@ -23,22 +23,22 @@ enum class FitnessTransformKind { kMinMax, kFixedShift, kExponential };
 // Every parameter of an ERPO job. Defaults are this project's (docs/RESULTS.md says how they
 // were chosen); the paper's settings are presets. Plain value type.
 struct ErpoParams {
-  int64_t batch_size = 30;           // B: episodes per iteration
+  int64_t batch_size = 200;          // B: episodes per iteration
   int64_t shard_size = 8;            // episodes per shard (the unit of work handed out)
-  double w0 = 0.2;                   // initial weight of pi_old in pi_train
+  double w0 = 1.0;                   // initial weight of pi_old in pi_train
   double nu = 0.05;                  // w decrease per iteration
-  double w_floor = 0.01;             // w never drops below this (the paper's epsilon)
-  double alpha = 3.0;                // replicator exponent
-  envs::FitnessMode fitness_mode = envs::FitnessMode::kEpisodeReturn;
-  double gamma = 1.0;                // discount of returns used as fitness
+  double w_floor = 0.0;              // w never drops below this (the paper's epsilon)
+  double alpha = 2.0;                // replicator exponent
+  envs::FitnessMode fitness_mode = envs::FitnessMode::kReturnToGo;
+  double gamma = 0.99;               // discount of returns used as fitness
   FitnessTransformKind transform = FitnessTransformKind::kMinMax;
-  double kappa = 1e-3;               // added to min-max and fixed-shift fitness (> 0)
+  double kappa = 3.0;                // added to min-max and fixed-shift fitness (> 0)
   double beta = 1.0;                 // exponential transform's inverse temperature
   double p_floor = 1e-6;             // every probability at least this after an update
   double eps_soft = 0.01;            // softening of a greedy one-hot pi_old
-  double delta = 0.01;               // stopping tolerance, in units of the return scale
-  int patience = 5;                  // consecutive quiet iterations (w at its floor) to stop
-  int max_iterations = 500;
+  double delta = 0.001;              // stopping tolerance, in units of the return scale
+  int patience = 20;                 // consecutive quiet iterations (w at its floor) to stop
+  int max_iterations = 3000;
   uint64_t seed = 1;
 
   // w of iteration i: max(w0 - i * nu, w_floor), from the integer i so no drift accumulates.

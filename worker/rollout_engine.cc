@@ -28,14 +28,21 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
   auto compiled = std::shared_ptr<CompiledMdp>(new CompiledMdp());
   const auto outcomes = mdp->all_outcomes();
   const auto offsets = mdp->outcome_offsets();
-  compiled->entries_.resize(outcomes.size());
+  uint32_t stride = 1;
+  for (int p = 0; p < mdp->num_pairs(); ++p) stride = std::max(stride, offsets[p + 1] - offsets[p]);
+  compiled->stride_ = static_cast<int>(stride);
+  compiled->entries_.resize(static_cast<size_t>(mdp->num_pairs()) * stride);
   for (int p = 0; p < mdp->num_pairs(); ++p) {
     double cumulative = 0.0;
-    for (uint32_t i = offsets[p]; i < offsets[p + 1]; ++i) {
+    Entry* row = compiled->entries_.data() + static_cast<size_t>(p) * stride;
+    uint32_t j = 0;
+    for (uint32_t i = offsets[p]; i < offsets[p + 1]; ++i, ++j) {
       cumulative += outcomes[i].probability;
-      compiled->entries_[i] = Entry{Threshold(cumulative), outcomes[i].next_state,
-                                    outcomes[i].reward_id, outcomes[i].terminal ? uint8_t{1} : uint8_t{0}};
+      row[j] = Entry{Threshold(cumulative), outcomes[i].next_state, outcomes[i].reward_id,
+                     outcomes[i].terminal ? uint8_t{1} : uint8_t{0}};
     }
+    // Pad with copies of the last outcome: a draw that counts past it lands on the same one.
+    for (; j < stride; ++j) row[j] = row[j - 1];
   }
   double cumulative = 0.0;
   for (const double p : mdp->start_probabilities()) {
@@ -83,6 +90,7 @@ RolloutEngine::RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const Rollo
   states_.resize(cap);
   actions_.resize(cap);
   rewards_.resize(cap);
+  first_visits_.resize(cap);
 }
 
 absl::StatusOr<std::unique_ptr<RolloutEngine>> RolloutEngine::Create(
@@ -109,12 +117,23 @@ absl::Status RolloutEngine::CheckPolicy(const PolicyMixture& policy) const {
   return absl::OkStatus();
 }
 
+template <bool kMarkVisits>
 double RolloutEngine::SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k) {
+  // w = 0 (the schedule's end with w_floor 0) and w = 1 give the same thresholds as the general
+  // w * old + (1 - w) * new (0 * x + y == y exactly), with half the loads.
+  if (policy.w == 0.0) return SampleOneWith<MixtureKind::kNewOnly, kMarkVisits>(policy, range, k);
+  if (policy.w == 1.0) return SampleOneWith<MixtureKind::kOldOnly, kMarkVisits>(policy, range, k);
+  return SampleOneWith<MixtureKind::kMixed, kMarkVisits>(policy, range, k);
+}
+
+template <RolloutEngine::MixtureKind kKind, bool kMarkVisits>
+double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRange& range,
+                                    int64_t k) {
   const envs::TabularMdp& mdp = mdp_->mdp();
   const int num_actions = mdp.num_actions();
   const int max_steps = mdp.max_steps();
-  const uint32_t* offsets = mdp.outcome_offsets().data();
   const CompiledMdp::Entry* entries = mdp_->entries_.data();
+  const int stride = mdp_->stride_;
   const double* old_cdf = policy.old_policy->row(0);
   const double* new_cdf = policy.new_policy->row(0);
   const double w_old = policy.w;
@@ -125,6 +144,8 @@ double RolloutEngine::SampleOne(const PolicyMixture& policy, const EpisodeRange&
   int32_t* states = states_.data();
   int32_t* actions = actions_.data();
   double* rewards = rewards_.data();
+  int32_t* first_visits = first_visits_.data();
+  int num_first_visits = 0;
 
   envs::CounterRng rng(envs::StreamKey(range.seed, static_cast<uint64_t>(range.iteration),
                                        static_cast<uint64_t>(k)));
@@ -140,21 +161,38 @@ double RolloutEngine::SampleOne(const PolicyMixture& policy, const EpisodeRange&
   double discount = 1.0;
   int t = 0;
   while (t < max_steps) {
-    // One 64-bit draw a step: the high half picks the action, the low half the outcome.
+    // One 64-bit draw a step: the high half picks the action, the low half the outcome. Both
+    // picks count the cumulative thresholds at or below the draw instead of searching: the
+    // same index (the thresholds are non-decreasing) without a data-dependent branch, which a
+    // stochastic policy or slippery floor would mispredict every step.
     const uint64_t r = rng.NextU64();
     const double u = static_cast<double>(r >> 32) * 0x1.0p-32;
-    const double* row_old = old_cdf + static_cast<size_t>(state) * num_actions;
-    const double* row_new = new_cdf + static_cast<size_t>(state) * num_actions;
+    const size_t row = static_cast<size_t>(state) * num_actions;
     int a = 0;
-    while (a + 1 < num_actions && !(u < w_old * row_old[a] + w_new * row_new[a])) ++a;
+    for (int j = 0; j + 1 < num_actions; ++j) {
+      double threshold;
+      if constexpr (kKind == MixtureKind::kNewOnly) {
+        threshold = new_cdf[row + j];
+      } else if constexpr (kKind == MixtureKind::kOldOnly) {
+        threshold = old_cdf[row + j];
+      } else {
+        threshold = w_old * old_cdf[row + j] + w_new * new_cdf[row + j];
+      }
+      a += static_cast<int>(u >= threshold);
+    }
     const int pair = state * num_actions + a;
-    uint32_t i = offsets[pair];
-    const uint32_t last = offsets[pair + 1] - 1;
+    // Fixed stride, so no offsets lookup on the state chain; the last outcome always matches.
+    const CompiledMdp::Entry* outcomes = entries + static_cast<size_t>(pair) * stride;
     const uint32_t u_outcome = static_cast<uint32_t>(r);
-    while (i < last && u_outcome >= entries[i].threshold) ++i;
-    const CompiledMdp::Entry& e = entries[i];
+    int i = 0;
+    for (int j = 0; j + 1 < stride; ++j) i += static_cast<int>(u_outcome >= outcomes[j].threshold);
+    const CompiledMdp::Entry& e = outcomes[i];
     states[t] = state;
     actions[t] = a;
+    if constexpr (kMarkVisits) {  // branch-free; off the state chain, so it overlaps it
+      first_visits[num_first_visits] = t;
+      num_first_visits += accumulator_.MarkVisit(pair) ? 1 : 0;
+    }
     ++t;
     // Same expression as envs::RewardTerm::At, so returns match the oracle's rewards exactly.
     const double reward = reward_constant[e.reward_id] + reward_per_step[e.reward_id] * t;
@@ -165,6 +203,7 @@ double RolloutEngine::SampleOne(const PolicyMixture& policy, const EpisodeRange&
     state = e.next_state;
   }
   length_ = t;
+  num_first_visits_ = num_first_visits;
   return episode_return;
 }
 
@@ -175,7 +214,7 @@ absl::Status RolloutEngine::SampleEpisodes(const PolicyMixture& policy, const Ep
   out->returns.reserve(static_cast<size_t>(range.count));
   out->episode_offsets.reserve(static_cast<size_t>(range.count) + 1);
   for (int64_t k = range.first; k < range.first + range.count; ++k) {
-    const double g = SampleOne(policy, range, k);
+    const double g = SampleOne<false>(policy, range, k);
     out->states.insert(out->states.end(), states_.begin(), states_.begin() + length_);
     out->actions.insert(out->actions.end(), actions_.begin(), actions_.begin() + length_);
     out->rewards.insert(out->rewards.end(), rewards_.begin(), rewards_.begin() + length_);
@@ -189,11 +228,13 @@ absl::StatusOr<envs::BatchStatistics> RolloutEngine::SampleStatistics(const Poli
                                                                       const EpisodeRange& range) {
   if (absl::Status st = CheckPolicy(policy); !st.ok()) return st;
   for (int64_t k = range.first; k < range.first + range.count; ++k) {
-    const double g = SampleOne(policy, range, k);
+    const double g = SampleOne<true>(policy, range, k);
     const size_t n = static_cast<size_t>(length_);
-    accumulator_.AddEpisode(absl::MakeConstSpan(states_.data(), n),
+    accumulator_.EndEpisode(absl::MakeConstSpan(states_.data(), n),
                             absl::MakeConstSpan(actions_.data(), n),
-                            absl::MakeConstSpan(rewards_.data(), n), g);
+                            absl::MakeConstSpan(rewards_.data(), n), g,
+                            absl::MakeConstSpan(first_visits_.data(),
+                                                static_cast<size_t>(num_first_visits_)));
   }
   return accumulator_.Take();
 }

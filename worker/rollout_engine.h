@@ -14,7 +14,8 @@
 namespace erpo::worker {
 
 // Sampling tables of an MDP: per outcome a 32-bit cumulative threshold, so drawing an outcome
-// is one integer compare per candidate. Built once per environment; immutable; safe for
+// is one integer compare per candidate, with every pair's outcomes at a fixed stride (the
+// largest branching; shorter rows padded). Built once per environment; immutable; safe for
 // concurrent access.
 class CompiledMdp {
  public:
@@ -34,7 +35,8 @@ class CompiledMdp {
   CompiledMdp() = default;
 
   std::shared_ptr<const envs::TabularMdp> mdp_;
-  std::vector<Entry> entries_;
+  std::vector<Entry> entries_;  // pair p's outcomes at [p * stride_, (p + 1) * stride_)
+  int stride_ = 1;
   std::vector<uint32_t> start_thresholds_;
 };
 
@@ -104,7 +106,12 @@ class RolloutEngine {
   RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options);
   absl::Status CheckPolicy(const PolicyMixture& policy) const;
   // Samples episode `k` into the scratch arrays; returns its (discounted) return.
+  // With kMarkVisits it also marks first visits in the accumulator (into first_visits_).
+  template <bool kMarkVisits>
   double SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
+  enum class MixtureKind { kNewOnly, kOldOnly, kMixed };
+  template <MixtureKind kKind, bool kMarkVisits>
+  double SampleOneWith(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
 
   std::shared_ptr<const CompiledMdp> mdp_;
   RolloutOptions options_;
@@ -115,7 +122,9 @@ class RolloutEngine {
   std::vector<int32_t> states_;
   std::vector<int32_t> actions_;
   std::vector<double> rewards_;
+  std::vector<int32_t> first_visits_;  // steps that first visit their pair
   int length_ = 0;
+  int num_first_visits_ = 0;
 };
 
 }  // namespace erpo::worker

@@ -4,6 +4,9 @@
 #include <benchmark/benchmark.h>
 
 #include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
 
 #include "envs/catalogue.h"
 #include "envs/environment.h"
@@ -45,10 +48,23 @@ Fixture MakeFixture(const std::string& spec_text, int policy) {
   return f;
 }
 
+// The job defaults' fitness (return-to-go, gamma 0.99); range(1) is w in percent: 50 samples a
+// true mixture, 0 only pi_new (the schedule's end with the default w_floor of 0).
+worker::RolloutOptions DefaultRolloutOptions() {
+  const server::ErpoParams params;
+  return {params.fitness_mode, params.gamma};
+}
+
+std::string Label(const benchmark::State& state) {
+  return absl::StrCat(state.range(0) == 0 ? "uniform policy" : "softened optimum",
+                      ", w=", static_cast<double>(state.range(1)) / 100.0);
+}
+
 void BM_RolloutStatistics(benchmark::State& state) {
   Fixture f = MakeFixture(kGymnasium8x8, static_cast<int>(state.range(0)));
-  auto engine = *worker::RolloutEngine::Create(f.compiled, {});
-  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy, 0.5};
+  auto engine = *worker::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
+  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy,
+                                      static_cast<double>(state.range(1)) / 100.0};
   int64_t iteration = 0;
   int64_t steps = 0;
   for (auto _ : state) {
@@ -57,14 +73,15 @@ void BM_RolloutStatistics(benchmark::State& state) {
     benchmark::DoNotOptimize(stats->pairs.data());
   }
   state.counters["env_steps_per_s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
-  state.SetLabel(state.range(0) == 0 ? "uniform policy" : "softened optimum");
+  state.SetLabel(Label(state));
 }
-BENCHMARK(BM_RolloutStatistics)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RolloutStatistics)->ArgsProduct({{0, 1}, {50, 0}})->Unit(benchmark::kMillisecond);
 
 void BM_RolloutEpisodes(benchmark::State& state) {
   Fixture f = MakeFixture(kGymnasium8x8, static_cast<int>(state.range(0)));
-  auto engine = *worker::RolloutEngine::Create(f.compiled, {});
-  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy, 0.5};
+  auto engine = *worker::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
+  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy,
+                                      static_cast<double>(state.range(1)) / 100.0};
   envs::EpisodeBatch batch;
   int64_t iteration = 0;
   int64_t steps = 0;
@@ -74,9 +91,9 @@ void BM_RolloutEpisodes(benchmark::State& state) {
     benchmark::DoNotOptimize(batch.states.data());
   }
   state.counters["env_steps_per_s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
-  state.SetLabel(state.range(0) == 0 ? "uniform policy" : "softened optimum");
+  state.SetLabel(Label(state));
 }
-BENCHMARK(BM_RolloutEpisodes)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RolloutEpisodes)->ArgsProduct({{0, 1}, {50, 0}})->Unit(benchmark::kMillisecond);
 
 // The replicator update of one batch of 30 FrozenLake-sized episodes' statistics applied to a
 // policy table of S states: its time must not grow with S (O(pairs visited), not O(S x A)).
