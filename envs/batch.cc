@@ -72,13 +72,16 @@ void FirstVisitAccumulator::AddEpisode(absl::Span<const int32_t> states,
     first_visit_steps_[firsts] = static_cast<int32_t>(j);
     firsts += MarkVisit(states[j] * num_actions_ + actions[j]) ? 1 : 0;
   }
-  EndEpisode(states, actions, rewards, episode_return,
+  double undiscounted_return = 0.0;
+  for (const double reward : rewards) undiscounted_return += reward;
+  EndEpisode(states, actions, rewards, episode_return, undiscounted_return,
              absl::MakeConstSpan(first_visit_steps_.data(), firsts));
 }
 
 void FirstVisitAccumulator::EndEpisode(absl::Span<const int32_t> states,
                                        absl::Span<const int32_t> actions,
                                        absl::Span<const double> rewards, double episode_return,
+                                       double undiscounted_return,
                                        absl::Span<const int32_t> first_visit_steps) {
   const size_t n = states.size();
   if (mode_ == FitnessMode::kReturnToGo) {
@@ -111,7 +114,7 @@ void FirstVisitAccumulator::EndEpisode(absl::Span<const int32_t> states,
   ++episode_;
   ++totals_.episodes;
   totals_.steps += static_cast<int64_t>(n);
-  totals_.return_sum.Add(episode_return);
+  totals_.return_sum.Add(undiscounted_return);
 }
 
 void FirstVisitAccumulator::AddBatch(const EpisodeBatch& batch) {

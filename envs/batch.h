@@ -95,7 +95,9 @@ struct BatchStatistics {
   std::vector<VisitStat> states;
   int64_t episodes = 0;
   int64_t steps = 0;
-  FixedSum return_sum;  // sum of episode returns (for the batch mean eta_i)
+  // Sum of the episodes' undiscounted returns: the batch mean eta_i estimates the training
+  // policy's expected return whatever gamma the fitness uses.
+  FixedSum return_sum;
   double min_value = std::numeric_limits<double>::infinity();   // over all fitness inputs x
   double max_value = -std::numeric_limits<double>::infinity();
 
@@ -129,9 +131,11 @@ class FirstVisitAccumulator {
     pair_stamp_[pair] = episode_;
     return first;
   }
+  // `undiscounted_return` must be the rewards summed in step order from 0.0, as AddEpisode
+  // sums them.
   void EndEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
                   absl::Span<const double> rewards, double episode_return,
-                  absl::Span<const int32_t> first_visit_steps);
+                  double undiscounted_return, absl::Span<const int32_t> first_visit_steps);
   void AddBatch(const EpisodeBatch& batch);
   // From now on record exp(beta * (x - mean) / std) instead of x (the exponential fitness
   // transform, which is not affine and so is applied per visit). std <= 0 records 1.

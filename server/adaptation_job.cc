@@ -100,7 +100,6 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(BatchSource& source)
     accumulator.SetExponentialTransform(mean, stddev, params.beta);
     for (const auto& shard : shards) accumulator.AddBatch(shard);
     stats = accumulator.Take();
-    stats.return_sum = sum;  // the batch mean return, not the mean of phi
   }
   if (stats.episodes != params.batch_size) {
     return absl::InternalError(absl::StrCat("batch source returned ", stats.episodes,

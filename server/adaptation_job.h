@@ -48,7 +48,7 @@ class BatchSource {
 struct IterationRecord {
   int64_t iteration = 0;
   double w = 0.0;                 // the weight of pi_old this iteration sampled with
-  double mean_return = 0.0;       // eta_i, the batch's mean return
+  double mean_return = 0.0;       // eta_i, the batch's mean undiscounted return
   int64_t episodes = 0;
   int64_t env_steps = 0;          // this iteration's
   int64_t total_env_steps = 0;    // so far

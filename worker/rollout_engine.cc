@@ -158,6 +158,7 @@ double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRa
     state = starts[i];
   }
   double episode_return = 0.0;
+  double undiscounted_return = 0.0;
   double discount = 1.0;
   int t = 0;
   while (t < max_steps) {
@@ -198,12 +199,14 @@ double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRa
     const double reward = reward_constant[e.reward_id] + reward_per_step[e.reward_id] * t;
     rewards[t - 1] = reward;
     episode_return += discount * reward;
+    undiscounted_return += reward;
     discount *= gamma;
     if (e.terminal) break;
     state = e.next_state;
   }
   length_ = t;
   num_first_visits_ = num_first_visits;
+  undiscounted_return_ = undiscounted_return;
   return episode_return;
 }
 
@@ -232,7 +235,7 @@ absl::StatusOr<envs::BatchStatistics> RolloutEngine::SampleStatistics(const Poli
     const size_t n = static_cast<size_t>(length_);
     accumulator_.EndEpisode(absl::MakeConstSpan(states_.data(), n),
                             absl::MakeConstSpan(actions_.data(), n),
-                            absl::MakeConstSpan(rewards_.data(), n), g,
+                            absl::MakeConstSpan(rewards_.data(), n), g, undiscounted_return_,
                             absl::MakeConstSpan(first_visits_.data(),
                                                 static_cast<size_t>(num_first_visits_)));
   }

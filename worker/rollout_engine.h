@@ -125,6 +125,7 @@ class RolloutEngine {
   std::vector<int32_t> first_visits_;  // steps that first visit their pair
   int length_ = 0;
   int num_first_visits_ = 0;
+  double undiscounted_return_ = 0.0;
 };
 
 }  // namespace erpo::worker
