@@ -13,7 +13,9 @@ absl::StatusOr<std::unique_ptr<LocalBatchSource>> LocalBatchSource::Create(
 }
 
 worker::PolicyMixture LocalBatchSource::Refresh(const server::SampleRequest& request) {
-  if (!have_old_) {
+  // pi_old is fixed within a job; a job's first request (every row changed) may be another
+  // job's, so it is taken again then.
+  if (!have_old_ || request.all_states_changed) {
     old_cdf_.Assign(*request.pi_old);
     have_old_ = true;
   }

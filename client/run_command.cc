@@ -24,8 +24,10 @@ const std::vector<FlagSpec>& RunFlags() {
       {"base", "LEVEL|FILE", "take pi_old as this environment's exact optimum (oracle)"},
       {"base-policy", "FILE", "take pi_old from a policy file (.json, .csv or .npy)"},
       {"preset", "NAME",
-       "parameter preset: default, paper (the paper's for the env's family), paper-frozenlake, "
-       "paper-cliffwalking, paper-taxi, paper-distshift, paper-wallslava"},
+       "parameter preset: default (default-stochastic or default-deterministic by the env's "
+       "dynamics), default-stochastic, default-deterministic, paper (the paper's for the env's "
+       "family), paper-frozenlake, paper-cliffwalking, paper-taxi, paper-distshift, "
+       "paper-wallslava"},
       {"seed", "N", "job seed (default 1): same spec and seed, same policy bit for bit"},
       {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2 --set batch_size=50", true},
       {"threads", "N", "sampling threads (default: the machine's cores)"},
@@ -98,11 +100,8 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
     ERPO_RETURN_IF_ERROR(setup.pi_old.Validate(setup.mdp->num_states(), setup.mdp->num_actions()));
     setup.base_label = *base_policy_file;
   }
-  std::string preset_name = preset;
-  if (preset == "paper") {
-    ERPO_ASSIGN_OR_RETURN(preset_name, server::PaperPresetFor(env_name));
-  }
-  ERPO_ASSIGN_OR_RETURN(setup.params, server::ErpoPreset(preset_name));
+  const server::PresetContext preset_context{env_name, setup.mdp->max_branching() > 1};
+  ERPO_ASSIGN_OR_RETURN(setup.params, server::ErpoPreset(preset, preset_context));
   if (seed) ERPO_RETURN_IF_ERROR(server::SetErpoParam(setup.params, "seed", *seed));
   for (const std::string& setting : settings) {
     const size_t eq = setting.find('=');
@@ -260,6 +259,12 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     out << absl::StrFormat("done: %s after %d iterations, %d env steps in %.3f s (%.0f steps/s)\n",
                            done.stop_reason(), done.iteration(), done.total_env_steps(), wall,
                            steps_per_second);
+    if (done.stop_reason() == "no_signal") {
+      out << "note: every episode of the last " << setup->params.patience
+          << " batches gave the same fitness (often: none reached a reward), so ERPO had nothing "
+             "to learn from; try a larger batch_size, a slower schedule (smaller nu) or another "
+             "seed\n";
+    }
     if (last && last->train_optimality) {
       out << absl::StrFormat("pi_train: return %.2f of optimal %.2f, optimality %.4f; greedy: %.4f\n",
                              *last->train_return, *setup->optimal_return, *last->train_optimality,

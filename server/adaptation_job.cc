@@ -124,14 +124,18 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(BatchSource& source)
   if (at_floor && previous_return_ &&
       std::abs(record.mean_return - *previous_return_) <= params.delta * scale) {
     ++quiet_iterations_;
+    // A batch whose fitness inputs are all equal (say every episode returned 0) carries no
+    // signal: the update was a no-op, so "quiet" means stuck, not converged.
+    if (!(stats.max_value > stats.min_value)) ++flat_quiet_iterations_;
   } else {
     quiet_iterations_ = 0;
+    flat_quiet_iterations_ = 0;
   }
   previous_return_ = record.mean_return;
   ++iteration_;
   if (quiet_iterations_ >= params.patience) {
     done_ = true;
-    stop_reason_ = "converged";
+    stop_reason_ = flat_quiet_iterations_ >= quiet_iterations_ ? "no_signal" : "converged";
   } else if (iteration_ >= params.max_iterations) {
     done_ = true;
     stop_reason_ = "max_iterations";

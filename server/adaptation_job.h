@@ -82,7 +82,9 @@ class AdaptationJob {
   absl::StatusOr<IterationRecord> RunIteration(BatchSource& source);
 
   bool done() const { return done_; }
-  // "converged" (the stopping rule) or "max_iterations", once done.
+  // Once done: "converged" (the stopping rule), "no_signal" (the stopping rule, but every
+  // quiet batch had all fitness inputs equal, so nothing was learnt: typically no episode
+  // reached a reward; a larger batch_size or slower schedule may help) or "max_iterations".
   const std::string& stop_reason() const { return stop_reason_; }
   int64_t iteration() const { return iteration_; }
   int64_t total_env_steps() const { return total_env_steps_; }
@@ -106,6 +108,7 @@ class AdaptationJob {
   int64_t total_env_steps_ = 0;
   std::optional<double> previous_return_;
   int quiet_iterations_ = 0;
+  int flat_quiet_iterations_ = 0;  // of the quiet ones, those whose batch had no signal
   bool done_ = false;
   std::string stop_reason_;
   std::vector<int32_t> changed_states_;

@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "envs/status_macros.h"
 
 namespace erpo::server {
 namespace {
@@ -74,7 +75,10 @@ absl::Status ValidateErpoParams(const ErpoParams& p, int num_actions) {
   return absl::OkStatus();
 }
 
-absl::Status SetErpoParam(ErpoParams& p, absl::string_view key, absl::string_view value) {
+namespace {
+
+// Sets the field in `p`, which may be left half-written on error; SetErpoParam works on a copy.
+absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::string_view value) {
   auto number = [&](double* out) -> absl::Status {
     double x = 0;
     if (!absl::SimpleAtod(value, &x) || !std::isfinite(x)) {
@@ -144,8 +148,42 @@ absl::Status SetErpoParam(ErpoParams& p, absl::string_view key, absl::string_vie
       "transform, kappa, beta, p_floor, eps_soft, delta, patience, max_iterations, seed"));
 }
 
+}  // namespace
+
+absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::string_view value) {
+  ErpoParams copy = params;
+  ERPO_RETURN_IF_ERROR(SetErpoParamOnCopy(copy, key, value));
+  params = copy;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContext& context) {
+  if (name == "default") {
+    return ErpoPreset(context.stochastic_dynamics ? "default-stochastic" : "default-deterministic");
+  }
+  if (name == "paper") {
+    ERPO_ASSIGN_OR_RETURN(const std::string paper, PaperPresetFor(context.environment_name));
+    return ErpoPreset(paper);
+  }
+  return ErpoPreset(name);
+}
+
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
-  if (name == "default") return ErpoParams{};
+  if (name == "default" || name == "paper") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "preset '", name, "' depends on the environment; give it one (PresetContext)"));
+  }
+  if (name == "default-stochastic") return ErpoParams{};
+  if (name == "default-deterministic") {
+    // With deterministic dynamics an episode's return is an exact evaluation of its path, so
+    // small batches and sharp selection are safe; a slow schedule keeps pi_old's guidance.
+    ErpoParams p;
+    p.batch_size = 50;
+    p.w0 = 0.3;
+    p.nu = 0.01;
+    p.kappa = 1e-3;
+    return p;
+  }
   for (const Preset& preset : kPaperPresets) {
     if (name == preset.name) {
       // The paper's fitness: whole-episode undiscounted return, min-max shifted with a small
@@ -168,7 +206,8 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
 }
 
 std::vector<std::string> ErpoPresetNames() {
-  std::vector<std::string> names = {"default"};
+  std::vector<std::string> names = {"default", "default-stochastic", "default-deterministic",
+                                    "paper"};
   for (const Preset& preset : kPaperPresets) names.emplace_back(preset.name);
   return names;
 }

@@ -52,11 +52,24 @@ struct ErpoParams {
 absl::Status ValidateErpoParams(const ErpoParams& params, int num_actions);
 
 // Sets one field from "key=value" text (the CLI's --set and job files). Keys are the field
-// names above; fitness_mode is episode|to-go, transform minmax|fixed|exp.
+// names above; fitness_mode is episode|to-go, transform minmax|fixed|exp. On error `params` is
+// unchanged.
 absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::string_view value);
 
-// The paper's presets (ALGORITHM.md) and ours: "default", "paper-frozenlake",
-// "paper-cliffwalking", "paper-taxi", "paper-distshift", "paper-wallslava".
+// What the environment-dependent presets look at.
+struct PresetContext {
+  std::string environment_name;      // catalogue name or file, for "paper"
+  bool stochastic_dynamics = true;   // whether any (s, a) has more than one outcome
+};
+
+// Presets by name (docs/RESULTS.md has their figures):
+//   default-stochastic     the struct's defaults: large batches, gentle steps (kappa 3);
+//   default-deterministic  small batches, sharp selection (kappa 1e-3), slow schedule;
+//   default                one of the two by the environment's dynamics;
+//   paper                  the paper's preset for the environment's family;
+//   paper-frozenlake, paper-cliffwalking, paper-taxi, paper-distshift, paper-wallslava.
+absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContext& context);
+// The presets that need no environment (all but default and paper).
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name);
 std::vector<std::string> ErpoPresetNames();
 // The paper preset for a catalogue environment name ("frozenlake/level3" -> paper-frozenlake),

@@ -1,4 +1,6 @@
 include(GoogleTest)
 add_subdirectory(envs)
+add_subdirectory(worker)
+add_subdirectory(server)
 add_subdirectory(client)
 add_subdirectory(benchmarks)

@@ -95,22 +95,30 @@ void BM_RolloutEpisodes(benchmark::State& state) {
 }
 BENCHMARK(BM_RolloutEpisodes)->ArgsProduct({{0, 1}, {50, 0}})->Unit(benchmark::kMillisecond);
 
-// The replicator update of one batch of 30 FrozenLake-sized episodes' statistics applied to a
-// policy table of S states: its time must not grow with S (O(pairs visited), not O(S x A)).
+// The replicator update of one batch of 200 FrozenLake-sized episodes' statistics (under the
+// softened optimum, so returns differ and the update does work) applied to a policy table of S
+// states: its time must not grow with S (O(pairs visited), not O(S x A)).
 void BM_ReplicatorUpdate(benchmark::State& state) {
   const int num_states = static_cast<int>(state.range(0));
-  Fixture f = MakeFixture(kGymnasium8x8, 0);
-  auto engine = *worker::RolloutEngine::Create(f.compiled, {});
-  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy, 0.5};
-  const envs::BatchStatistics stats = *engine->SampleStatistics(mixture, {7, 0, 0, 30});
+  Fixture f = MakeFixture(kGymnasium8x8, 1);
+  auto engine = *worker::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
+  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy, 0.0};
+  const envs::BatchStatistics stats = *engine->SampleStatistics(mixture, {7, 0, 0, 200});
+  if (!(stats.max_value > stats.min_value)) {
+    state.SkipWithError("the batch's returns are all equal: the update would be a no-op");
+    return;
+  }
   envs::PolicyTable pi_new = envs::PolicyTable::Uniform(num_states, 4);
-  server::ErpoParams params;
+  const server::ErpoParams params;
   const server::AffineFitness phi = server::FitnessFor(params, stats, 0.0);
+  int64_t updated = 0;
   for (auto _ : state) {
     auto result = server::ReplicatorUpdate(stats, phi, params.alpha, params.p_floor, &pi_new);
+    updated = static_cast<int64_t>(result.updated_states.size());
     benchmark::DoNotOptimize(result.updated_states.data());
   }
   state.counters["pairs_seen"] = static_cast<double>(stats.pairs.size());
+  state.counters["states_updated"] = static_cast<double>(updated);
 }
 BENCHMARK(BM_ReplicatorUpdate)->Arg(64)->Arg(1'000'000)->Unit(benchmark::kMicrosecond);
 

@@ -1,0 +1,399 @@
+#include "worker/rollout_engine.h"
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "envs/batch.h"
+#include "envs/oracle.h"
+#include "envs/policy_table.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/worker/test_mdps.h"
+
+namespace erpo::worker {
+namespace {
+
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using testing_mdps::OneStepMdp;
+using testing_mdps::SmallMdp;
+using testing_mdps::TableOf;
+
+// Builds compiled tables and an engine, failing the test on error.
+std::unique_ptr<RolloutEngine> MakeEngine(std::shared_ptr<const envs::TabularMdp> mdp,
+                                          RolloutOptions options = {}) {
+  auto compiled = CompiledMdp::Create(std::move(mdp));
+  EXPECT_TRUE(compiled.ok()) << compiled.status();
+  if (!compiled.ok()) return nullptr;
+  auto engine = RolloutEngine::Create(*std::move(compiled), options);
+  EXPECT_TRUE(engine.ok()) << engine.status();
+  return engine.ok() ? *std::move(engine) : nullptr;
+}
+
+// The two policies most tests sample: pi_old greedy-ish, pi_new uneven, both with every action
+// possible, so that the mixture weight matters.
+struct TwoPolicies {
+  envs::PolicyTable old_table = TableOf({{0.8, 0.1, 0.1},
+                                         {0.1, 0.1, 0.8},
+                                         {0.2, 0.2, 0.6},
+                                         {1.0 / 3, 1.0 / 3, 1.0 / 3},
+                                         {1.0 / 3, 1.0 / 3, 1.0 / 3}});
+  envs::PolicyTable new_table = TableOf({{0.3, 0.5, 0.2},
+                                         {0.6, 0.3, 0.1},
+                                         {0.4, 0.1, 0.5},
+                                         {1.0 / 3, 1.0 / 3, 1.0 / 3},
+                                         {1.0 / 3, 1.0 / 3, 1.0 / 3}});
+  PolicyCdf old_cdf{old_table};
+  PolicyCdf new_cdf{new_table};
+  PolicyMixture Mixture(double w) const { return PolicyMixture{&old_cdf, &new_cdf, w}; }
+};
+
+// Episodes of a range, appended into one flat batch for comparison.
+void Append(const envs::EpisodeBatch& part, envs::EpisodeBatch* all) {
+  const int64_t base = all->num_steps();
+  all->states.insert(all->states.end(), part.states.begin(), part.states.end());
+  all->actions.insert(all->actions.end(), part.actions.begin(), part.actions.end());
+  all->rewards.insert(all->rewards.end(), part.rewards.begin(), part.rewards.end());
+  for (size_t e = 1; e < part.episode_offsets.size(); ++e) {
+    all->episode_offsets.push_back(base + part.episode_offsets[e]);
+  }
+  all->returns.insert(all->returns.end(), part.returns.begin(), part.returns.end());
+}
+
+void ExpectSameEpisodes(const envs::EpisodeBatch& a, const envs::EpisodeBatch& b) {
+  EXPECT_EQ(a.first_episode, b.first_episode);
+  EXPECT_EQ(a.states, b.states);
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.rewards, b.rewards);  // doubles compared with ==: bit for bit
+  EXPECT_EQ(a.episode_offsets, b.episode_offsets);
+  EXPECT_EQ(a.returns, b.returns);
+}
+
+TEST(CompiledMdpTest, RejectsMissingOrEmptyMdp) {
+  EXPECT_EQ(CompiledMdp::Create(nullptr).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(CompiledMdp::Create(std::make_shared<const envs::TabularMdp>()).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(RolloutEngineTest, CreateRejectsMissingTablesAndBadGamma) {
+  EXPECT_EQ(RolloutEngine::Create(nullptr, {}).status().code(), absl::StatusCode::kInvalidArgument);
+  auto compiled = CompiledMdp::Create(SmallMdp());
+  ASSERT_TRUE(compiled.ok()) << compiled.status();
+  for (const double gamma : {0.0, -0.5, 1.5, std::nan("")}) {
+    RolloutOptions options;
+    options.gamma = gamma;
+    auto engine = RolloutEngine::Create(*compiled, options);
+    EXPECT_EQ(engine.status().code(), absl::StatusCode::kInvalidArgument) << gamma;
+    EXPECT_THAT(engine.status().message(), HasSubstr("gamma")) << gamma;
+  }
+}
+
+TEST(RolloutEngineTest, RejectsMismatchedPoliciesAndBadWeights) {
+  auto engine = MakeEngine(SmallMdp());
+  ASSERT_NE(engine, nullptr);
+  const TwoPolicies policies;
+  const PolicyCdf wrong_shape{envs::PolicyTable::Uniform(5, 4)};
+  envs::EpisodeBatch out;
+  const EpisodeRange range{1, 0, 0, 3};
+  EXPECT_EQ(engine->SampleEpisodes(PolicyMixture{&policies.old_cdf, &wrong_shape, 0.5}, range, &out)
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(engine->SampleStatistics(PolicyMixture{&wrong_shape, &policies.new_cdf, 0.5}, range)
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      engine->SampleEpisodes(PolicyMixture{nullptr, &policies.new_cdf, 0.5}, range, &out).code(),
+      absl::StatusCode::kInvalidArgument);
+  for (const double w : {-0.1, 1.1, std::nan("")}) {
+    EXPECT_EQ(engine->SampleEpisodes(policies.Mixture(w), range, &out).code(),
+              absl::StatusCode::kInvalidArgument)
+        << w;
+  }
+  EXPECT_TRUE(engine->SampleEpisodes(policies.Mixture(0.0), range, &out).ok());
+  EXPECT_TRUE(engine->SampleEpisodes(policies.Mixture(1.0), range, &out).ok());
+}
+
+// Every sampled step is a transition the MDP allows, with the reward of that transition at
+// that step number; episodes end with a terminal transition or at the step cap; returns are
+// the discounted sums of the rewards.
+TEST(RolloutEngineTest, EpisodesAreTrajectoriesOfTheMdp) {
+  const auto mdp = SmallMdp();
+  const double gamma = 0.9;
+  auto engine = MakeEngine(mdp, RolloutOptions{envs::FitnessMode::kEpisodeReturn, gamma});
+  ASSERT_NE(engine, nullptr);
+  const TwoPolicies policies;
+  envs::EpisodeBatch batch;
+  ASSERT_TRUE(
+      engine->SampleEpisodes(policies.Mixture(0.3), EpisodeRange{7, 2, 100, 400}, &batch).ok());
+  EXPECT_EQ(batch.first_episode, 100);
+  ASSERT_EQ(batch.num_episodes(), 400);
+  ASSERT_EQ(batch.episode_offsets.size(), 401u);
+  EXPECT_EQ(batch.episode_offsets.back(), batch.num_steps());
+  int truncated = 0;
+  for (int64_t e = 0; e < batch.num_episodes(); ++e) {
+    const int64_t begin = batch.episode_offsets[e];
+    const int64_t end = batch.episode_offsets[e + 1];
+    ASSERT_GT(end, begin);
+    ASSERT_LE(end - begin, mdp->max_steps());
+    const int first_state = batch.states[begin];
+    EXPECT_TRUE(first_state == 0 || first_state == 1 || first_state == 2) << first_state;
+    double expected_return = 0.0;
+    double discount = 1.0;
+    for (int64_t j = begin; j < end; ++j) {
+      const int s = batch.states[j];
+      const int a = batch.actions[j];
+      ASSERT_TRUE(mdp->is_live(s)) << "episode " << e << " stands in dead state " << s;
+      ASSERT_GE(a, 0);
+      ASSERT_LT(a, mdp->num_actions());
+      const int step = static_cast<int>(j - begin) + 1;
+      const bool last = j + 1 == end;
+      // Some outcome of (s, a) explains the reward and what follows.
+      bool explained = false;
+      for (const envs::Outcome& o : mdp->outcomes(s, a)) {
+        if (mdp->Reward(o, step) != batch.rewards[j]) continue;
+        if (last ? (o.terminal || step == mdp->max_steps())
+                 : (!o.terminal && o.next_state == batch.states[j + 1])) {
+          explained = true;
+        }
+      }
+      EXPECT_TRUE(explained) << "episode " << e << " step " << step << ": (" << s << ", " << a
+                             << ") reward " << batch.rewards[j];
+      expected_return += discount * batch.rewards[j];
+      discount *= gamma;
+    }
+    EXPECT_DOUBLE_EQ(batch.returns[e], expected_return) << "episode " << e;
+    truncated += end - begin == mdp->max_steps();
+  }
+  // Not every episode ends in a goal or hole within 12 steps: both endings are exercised.
+  EXPECT_GT(truncated, 0);
+  EXPECT_LT(truncated, 400);
+}
+
+// Episode k of an iteration draws from its own stream, so the flat arrays of [0, 30) in one
+// call equal the concatenation of shards [0,8), [8,16), [16,24), [24,30) drawn in any order,
+// by any engine.
+TEST(RolloutEngineTest, EpisodeKIsTheSameWhicheverShardDrawsIt) {
+  const auto mdp = SmallMdp();
+  auto whole_engine = MakeEngine(mdp);
+  auto shard_engine = MakeEngine(mdp);
+  ASSERT_NE(whole_engine, nullptr);
+  ASSERT_NE(shard_engine, nullptr);
+  const TwoPolicies policies;
+  const PolicyMixture mixture = policies.Mixture(0.4);
+  envs::EpisodeBatch whole;
+  ASSERT_TRUE(whole_engine->SampleEpisodes(mixture, EpisodeRange{42, 5, 0, 30}, &whole).ok());
+
+  std::vector<envs::EpisodeBatch> shards(4);
+  const int64_t firsts[] = {0, 8, 16, 24};
+  // Reverse order, and a throw-away range in between, so no state carries over.
+  for (int i = 3; i >= 0; --i) {
+    const int64_t count = i == 3 ? 6 : 8;
+    ASSERT_TRUE(
+        shard_engine->SampleEpisodes(mixture, EpisodeRange{42, 5, firsts[i], count}, &shards[i])
+            .ok());
+    EXPECT_EQ(shards[i].first_episode, firsts[i]);
+    envs::EpisodeBatch unrelated;
+    ASSERT_TRUE(shard_engine->SampleEpisodes(mixture, EpisodeRange{43, 9, 3, 5}, &unrelated).ok());
+  }
+  envs::EpisodeBatch joined;
+  joined.Clear(0);
+  for (const auto& shard : shards) Append(shard, &joined);
+  ExpectSameEpisodes(whole, joined);
+
+  // One episode at a time, too.
+  envs::EpisodeBatch single;
+  ASSERT_TRUE(shard_engine->SampleEpisodes(mixture, EpisodeRange{42, 5, 17, 1}, &single).ok());
+  const auto begin = static_cast<size_t>(whole.episode_offsets[17]);
+  const auto end = static_cast<size_t>(whole.episode_offsets[18]);
+  EXPECT_EQ(single.states,
+            std::vector<int32_t>(whole.states.begin() + begin, whole.states.begin() + end));
+  EXPECT_EQ(single.rewards,
+            std::vector<double>(whole.rewards.begin() + begin, whole.rewards.begin() + end));
+  EXPECT_THAT(single.returns, ElementsAre(whole.returns[17]));
+}
+
+TEST(RolloutEngineTest, SeedAndIterationSelectDifferentEpisodes) {
+  auto engine = MakeEngine(SmallMdp());
+  ASSERT_NE(engine, nullptr);
+  const TwoPolicies policies;
+  envs::EpisodeBatch base, other_seed, other_iteration, again;
+  ASSERT_TRUE(engine->SampleEpisodes(policies.Mixture(0.5), EpisodeRange{1, 0, 0, 30}, &base).ok());
+  ASSERT_TRUE(
+      engine->SampleEpisodes(policies.Mixture(0.5), EpisodeRange{2, 0, 0, 30}, &other_seed).ok());
+  ASSERT_TRUE(
+      engine->SampleEpisodes(policies.Mixture(0.5), EpisodeRange{1, 1, 0, 30}, &other_iteration)
+          .ok());
+  ASSERT_TRUE(
+      engine->SampleEpisodes(policies.Mixture(0.5), EpisodeRange{1, 0, 0, 30}, &again).ok());
+  EXPECT_NE(base.actions, other_seed.actions);
+  EXPECT_NE(base.actions, other_iteration.actions);
+  ExpectSameEpisodes(base, again);
+}
+
+// Streamed statistics equal those accumulated from the same episodes sampled whole, for both
+// fitness modes and with discounting; statistics of shards merge to those of the whole range.
+TEST(RolloutEngineTest, StatisticsEqualThoseOfWholeEpisodes) {
+  const auto mdp = SmallMdp();
+  const TwoPolicies policies;
+  for (const auto mode : {envs::FitnessMode::kEpisodeReturn, envs::FitnessMode::kReturnToGo}) {
+    for (const double gamma : {1.0, 0.9}) {
+      SCOPED_TRACE(testing::Message()
+                   << "to-go=" << (mode == envs::FitnessMode::kReturnToGo) << " gamma=" << gamma);
+      auto engine = MakeEngine(mdp, RolloutOptions{mode, gamma});
+      ASSERT_NE(engine, nullptr);
+      const EpisodeRange range{9, 3, 0, 50};
+      auto streamed = engine->SampleStatistics(policies.Mixture(0.25), range);
+      ASSERT_TRUE(streamed.ok()) << streamed.status();
+
+      envs::EpisodeBatch episodes;
+      ASSERT_TRUE(engine->SampleEpisodes(policies.Mixture(0.25), range, &episodes).ok());
+      envs::FirstVisitAccumulator accumulator(mdp->num_states(), mdp->num_actions(), mode, gamma);
+      accumulator.AddBatch(episodes);
+      const envs::BatchStatistics from_episodes = accumulator.Take();
+      EXPECT_TRUE(*streamed == from_episodes);
+      EXPECT_EQ(streamed->episodes, 50);
+      EXPECT_EQ(streamed->steps, episodes.num_steps());
+      EXPECT_FALSE(streamed->pairs.empty());
+
+      envs::BatchStatistics merged;
+      for (const int64_t first : {40, 0, 17}) {  // [40,50), [0,17), [17,40) in that order
+        const int64_t count = first == 40 ? 10 : first == 0 ? 17 : 23;
+        auto part =
+            engine->SampleStatistics(policies.Mixture(0.25), EpisodeRange{9, 3, first, count});
+        ASSERT_TRUE(part.ok()) << part.status();
+        merged.Merge(*part);
+      }
+      EXPECT_TRUE(merged == *streamed);
+    }
+  }
+}
+
+// The engine samples w * pi_old + (1 - w) * pi_new: action frequencies over many one-step
+// episodes match the mixture within 5 standard errors.
+TEST(RolloutEngineTest, SamplesTheMixtureOfPolicies) {
+  const auto mdp = OneStepMdp(3);
+  auto engine = MakeEngine(mdp);
+  ASSERT_NE(engine, nullptr);
+  const PolicyCdf old_cdf{TableOf({{1.0, 0.0, 0.0}, {1.0, 0.0, 0.0}})};
+  const PolicyCdf new_cdf{TableOf({{0.2, 0.3, 0.5}, {1.0, 0.0, 0.0}})};
+  constexpr int kEpisodes = 40000;
+  struct Case {
+    double w;
+    std::vector<double> expected;
+  };
+  for (const Case& c :
+       {Case{0.25, {0.4, 0.225, 0.375}}, Case{0.0, {0.2, 0.3, 0.5}}, Case{1.0, {1.0, 0.0, 0.0}}}) {
+    SCOPED_TRACE(testing::Message() << "w=" << c.w);
+    envs::EpisodeBatch batch;
+    ASSERT_TRUE(engine
+                    ->SampleEpisodes(PolicyMixture{&old_cdf, &new_cdf, c.w},
+                                     EpisodeRange{3, 0, 0, kEpisodes}, &batch)
+                    .ok());
+    ASSERT_EQ(batch.num_steps(), kEpisodes);  // every action ends the episode
+    std::vector<int> counts(3, 0);
+    for (const int32_t a : batch.actions) ++counts[a];
+    for (int a = 0; a < 3; ++a) {
+      const double p = c.expected[a];
+      const double tolerance = 5.0 * std::sqrt(p * (1 - p) / kEpisodes);
+      EXPECT_NEAR(counts[a] / static_cast<double>(kEpisodes), p, tolerance) << "action " << a;
+      if (p == 0.0) {
+        EXPECT_EQ(counts[a], 0) << "action " << a;
+      }
+    }
+  }
+}
+
+// Outcomes are drawn with their probabilities: action 0 pays 1, 2 or 3 with 0.1, 0.2, 0.7.
+TEST(RolloutEngineTest, SamplesOutcomesWithTheirProbabilities) {
+  auto engine = MakeEngine(OneStepMdp(2));
+  ASSERT_NE(engine, nullptr);
+  const PolicyCdf only_zero{TableOf({{1.0, 0.0}, {1.0, 0.0}})};
+  constexpr int kEpisodes = 40000;
+  envs::EpisodeBatch batch;
+  ASSERT_TRUE(engine
+                  ->SampleEpisodes(PolicyMixture{&only_zero, &only_zero, 0.5},
+                                   EpisodeRange{11, 4, 0, kEpisodes}, &batch)
+                  .ok());
+  std::vector<int> counts(4, 0);
+  for (const double r : batch.rewards) ++counts[static_cast<int>(r)];
+  EXPECT_EQ(counts[0], 0);
+  const double expected[] = {0.0, 0.1, 0.2, 0.7};
+  for (int r = 1; r <= 3; ++r) {
+    const double p = expected[r];
+    EXPECT_NEAR(counts[r] / static_cast<double>(kEpisodes), p,
+                5.0 * std::sqrt(p * (1 - p) / kEpisodes))
+        << "reward " << r;
+  }
+}
+
+// Independent check of dynamics, starts, step cap and time-dependent rewards together: the
+// mean sampled return converges to the oracle's exact expected return of the mixture.
+TEST(RolloutEngineTest, MeanReturnMatchesTheOracle) {
+  const auto mdp = SmallMdp();
+  auto engine = MakeEngine(mdp);
+  ASSERT_NE(engine, nullptr);
+  const TwoPolicies policies;
+  const double w = 0.35;
+  envs::PolicyTable mixture(mdp->num_states(), mdp->num_actions());
+  for (int s = 0; s < mdp->num_states(); ++s) {
+    for (int a = 0; a < mdp->num_actions(); ++a) {
+      mixture(s, a) = w * policies.old_table(s, a) + (1 - w) * policies.new_table(s, a);
+    }
+  }
+  auto exact = envs::ExpectedReturn(*mdp, mixture);
+  ASSERT_TRUE(exact.ok()) << exact.status();
+  constexpr int kEpisodes = 50000;
+  envs::EpisodeBatch batch;
+  ASSERT_TRUE(
+      engine->SampleEpisodes(policies.Mixture(w), EpisodeRange{5, 0, 0, kEpisodes}, &batch).ok());
+  double sum = 0.0;
+  double squares = 0.0;
+  for (const double g : batch.returns) {
+    sum += g;
+    squares += g * g;
+  }
+  const double mean = sum / kEpisodes;
+  const double stderr_of_mean = std::sqrt((squares / kEpisodes - mean * mean) / kEpisodes);
+  EXPECT_NEAR(mean, *exact, 5.0 * stderr_of_mean);
+  EXPECT_GT(stderr_of_mean, 0.0);
+}
+
+TEST(PolicyCdfTest, RowsAreCumulativeAndEndAtExactlyOne) {
+  const PolicyCdf cdf{TableOf({{0.1, 0.2, 0.7}, {0.0, 0.0, 1.0}, {2.0, 1.0, 1.0}})};
+  EXPECT_EQ(cdf.num_states(), 3);
+  EXPECT_EQ(cdf.num_actions(), 3);
+  EXPECT_DOUBLE_EQ(cdf.row(0)[0], 0.1);
+  EXPECT_DOUBLE_EQ(cdf.row(0)[1], 0.3);
+  EXPECT_EQ(cdf.row(0)[2], 1.0);
+  EXPECT_EQ(cdf.row(1)[0], 0.0);
+  EXPECT_EQ(cdf.row(1)[1], 0.0);
+  EXPECT_EQ(cdf.row(1)[2], 1.0);
+  // A row that does not sum to 1 is normalised.
+  EXPECT_DOUBLE_EQ(cdf.row(2)[0], 0.5);
+  EXPECT_DOUBLE_EQ(cdf.row(2)[1], 0.75);
+  EXPECT_EQ(cdf.row(2)[2], 1.0);
+}
+
+TEST(PolicyCdfTest, UpdateRowsRefreshesOnlyTheListedRows) {
+  envs::PolicyTable table = TableOf({{0.5, 0.5}, {0.5, 0.5}, {0.5, 0.5}});
+  PolicyCdf cdf{table};
+  table(0, 0) = 0.9;
+  table(0, 1) = 0.1;
+  table(2, 0) = 0.2;
+  table(2, 1) = 0.8;
+  const int32_t changed[] = {2};
+  cdf.UpdateRows(table, changed);
+  EXPECT_EQ(cdf.row(0)[0], 0.5);  // stale on purpose: row 0 was not listed
+  EXPECT_EQ(cdf.row(1)[0], 0.5);
+  EXPECT_DOUBLE_EQ(cdf.row(2)[0], 0.2);
+  EXPECT_EQ(cdf.row(2)[1], 1.0);
+  cdf.Assign(table);
+  EXPECT_DOUBLE_EQ(cdf.row(0)[0], 0.9);
+}
+
+}  // namespace
+}  // namespace erpo::worker
