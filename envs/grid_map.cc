@@ -99,17 +99,23 @@ std::vector<bool> CellsReachingGoal(const GridMap& map) {
   return reaches;
 }
 
-absl::StatusOr<GridMap> ParseGridMap(absl::string_view text, const MapRules& rules) {
-  std::vector<absl::string_view> lines = absl::StrSplit(text, '\n');
-  for (absl::string_view& line : lines) {
+MapLines SplitMapLines(absl::string_view text) {
+  MapLines result;
+  result.lines = absl::StrSplit(text, '\n');
+  for (absl::string_view& line : result.lines) {
     while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) {
       line.remove_suffix(1);
     }
   }
-  size_t first = 0;
-  while (first < lines.size() && lines[first].empty()) ++first;
-  size_t last = lines.size();
-  while (last > first && lines[last - 1].empty()) --last;
+  const std::vector<absl::string_view>& lines = result.lines;
+  result.last = lines.size();
+  while (result.first < lines.size() && lines[result.first].empty()) ++result.first;
+  while (result.last > result.first && lines[result.last - 1].empty()) --result.last;
+  return result;
+}
+
+absl::StatusOr<GridMap> ParseGridMap(absl::string_view text, const MapRules& rules) {
+  const auto [lines, first, last] = SplitMapLines(text);
   if (first == last) {
     return absl::InvalidArgumentError(absl::StrCat(rules.family_name, " map is empty"));
   }

@@ -3,10 +3,10 @@
 
 #include <cstdint>
 #include <string>
-#include "absl/strings/string_view.h"
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 
 namespace erpo::envs {
 
@@ -52,6 +52,15 @@ struct MapRules {
   // Line number of the map's first row in its file, so errors point into the file.
   int first_line = 1;
 };
+
+// A map text's lines, trailing whitespace and '\r' removed, and [first, last): the lines left
+// after dropping blank lines at either end. Both map dialects (grid and Taxi) start here.
+struct MapLines {
+  std::vector<absl::string_view> lines;
+  size_t first = 0;
+  size_t last = 0;
+};
+MapLines SplitMapLines(absl::string_view text);
 
 // Parses a map text. Trailing whitespace and '\r' on a line, and blank lines before and after
 // the map, are ignored. Errors say "line L, column C: <what is wrong>" for an unknown letter,

@@ -7,6 +7,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "envs/grid_map.h"
 
 namespace erpo::envs {
 namespace {
@@ -62,16 +63,7 @@ TaxiMap GymnasiumTaxiMap() {
 }
 
 absl::StatusOr<TaxiMap> ParseTaxiMap(absl::string_view text, int first_line, int max_side) {
-  std::vector<absl::string_view> lines = absl::StrSplit(text, '\n');
-  for (absl::string_view& line : lines) {
-    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) {
-      line.remove_suffix(1);
-    }
-  }
-  size_t first = 0;
-  while (first < lines.size() && lines[first].empty()) ++first;
-  size_t last = lines.size();
-  while (last > first && lines[last - 1].empty()) --last;
+  const auto [lines, first, last] = SplitMapLines(text);
   if (last - first < 3) {
     return absl::InvalidArgumentError(
         "taxi map needs a border line, at least one row of cells and a border line");
