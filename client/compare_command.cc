@@ -134,9 +134,7 @@ absl::StatusOr<LevelContext> PrepareLevel(const std::string& level, const std::s
   context.optimal_return = *setup.optimal_return;
   context.pi_old = setup.pi_old;
   context.params = setup.params;
-  ERPO_ASSIGN_OR_RETURN(auto base, LoadEnvironment(entry->spec.base));
-  ERPO_ASSIGN_OR_RETURN(envs::OptimalSolution base_solution, envs::SolveOptimal(base->mdp));
-  context.base_q = std::move(base_solution.q_values);
+  context.base_q = std::move(setup.base_q_values);
   return context;
 }
 

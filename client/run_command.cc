@@ -59,9 +59,9 @@ std::string OptionalText(const std::optional<double>& v, const char* format) {
 
 }  // namespace
 
-absl::StatusOr<envs::PolicyTable> BaseOptimumPolicy(const std::string& base_name,
-                                                    const envs::TabularMdp& target,
-                                                    const envs::OracleOptions& oracle) {
+absl::StatusOr<envs::OptimalSolution> BaseOptimum(const std::string& base_name,
+                                                  const envs::TabularMdp& target,
+                                                  const envs::OracleOptions& oracle) {
   ERPO_ASSIGN_OR_RETURN(auto base, LoadEnvironment(base_name));
   if (base->mdp.num_states() != target.num_states() || base->mdp.num_actions() != target.num_actions()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -75,7 +75,7 @@ absl::StatusOr<envs::PolicyTable> BaseOptimumPolicy(const std::string& base_name
                         absl::StrCat("base optimum of '", base_name, "': ", solution.status().message(),
                                      "; pass --base-policy FILE instead"));
   }
-  return envs::PolicyTable::Deterministic(target.num_actions(), solution->greedy_actions);
+  return solution;
 }
 
 absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
@@ -93,7 +93,9 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
     return absl::InvalidArgumentError("give exactly one of --base LEVEL and --base-policy FILE");
   }
   if (base) {
-    ERPO_ASSIGN_OR_RETURN(setup.pi_old, BaseOptimumPolicy(*base, *setup.mdp, oracle));
+    ERPO_ASSIGN_OR_RETURN(envs::OptimalSolution base_optimum, BaseOptimum(*base, *setup.mdp, oracle));
+    setup.pi_old = envs::PolicyTable::Deterministic(setup.mdp->num_actions(), base_optimum.greedy_actions);
+    setup.base_q_values = std::move(base_optimum.q_values);
     setup.base_label = absl::StrCat("optimum of ", *base);
   } else {
     ERPO_ASSIGN_OR_RETURN(setup.pi_old, ReadPolicyFile(*base_policy_file));

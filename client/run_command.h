@@ -24,13 +24,14 @@ struct AdaptationSetup {
   std::string oracle_note;
   std::string base_label;                       // where pi_old came from
   envs::PolicyTable pi_old;
+  std::vector<double> base_q_values;            // with --base: the base's Q*, for warm starts
   server::ErpoParams params;
 };
 
-// The base level's exact greedy optimum as a one-hot policy for `target`'s state space.
-absl::StatusOr<envs::PolicyTable> BaseOptimumPolicy(const std::string& base_name,
-                                                    const envs::TabularMdp& target,
-                                                    const envs::OracleOptions& oracle);
+// The base level's exact optimum, checked to fit `target`'s state and action spaces.
+absl::StatusOr<envs::OptimalSolution> BaseOptimum(const std::string& base_name,
+                                                  const envs::TabularMdp& target,
+                                                  const envs::OracleOptions& oracle);
 
 // Resolves --env, --base or --base-policy, --preset, --seed and --set (see `erpo run --help`).
 absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,

@@ -18,6 +18,7 @@ using ::testing::SizeIs;
 using ::testing::UnorderedElementsAre;
 using testing_helpers::BuildFromText;
 using testing_helpers::IsOutcome;
+using testing_helpers::kGymnasiumTaxiMap;
 using testing_helpers::OutcomesOf;
 
 // The reward of the single outcome of (state, action) at step t.
@@ -289,16 +290,7 @@ TEST(CliffWalkingTest, SlipperyOption) {
 namespace tx = taxi_action;
 constexpr int kR = 0, kG = 1, kY = 2, kB = 3, kInTaxi = 4;
 
-constexpr char kGymnasiumTaxi[] =
-    "family: taxi\n"
-    "map:\n"
-    "+---------+\n"
-    "|R: | : :G|\n"
-    "| : | : : |\n"
-    "| : : : : |\n"
-    "| | : | : |\n"
-    "|Y| : |B: |\n"
-    "+---------+\n";
+const std::string kGymnasiumTaxi = absl::StrCat("family: taxi\nmap:\n", kGymnasiumTaxiMap);
 
 class TaxiTest : public ::testing::Test {
  protected:
@@ -690,7 +682,7 @@ TEST(EnvironmentTest, MapTextIsTheLayoutInTheFamilysDialect) {
   auto taxi = BuildFromText(kGymnasiumTaxi);
   ASSERT_TRUE(taxi.ok());
   EXPECT_TRUE(std::holds_alternative<TaxiMap>(taxi->layout));
-  EXPECT_EQ(taxi->MapText(), std::string(kGymnasiumTaxi).substr(std::string("family: taxi\nmap:\n").size()));
+  EXPECT_EQ(taxi->MapText(), kGymnasiumTaxiMap);
 }
 
 TEST(EnvironmentTest, MapRulesPerFamily) {

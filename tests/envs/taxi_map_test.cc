@@ -7,6 +7,7 @@
 #include "envs/random.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/envs/test_helpers.h"
 
 namespace erpo::envs {
 namespace {
@@ -15,14 +16,7 @@ using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
-constexpr char kGymnasium[] =
-    "+---------+\n"
-    "|R: | : :G|\n"
-    "| : | : : |\n"
-    "| : : : : |\n"
-    "| | : | : |\n"
-    "|Y| : |B: |\n"
-    "+---------+\n";
+constexpr const char* kGymnasium = testing_helpers::kGymnasiumTaxiMap;
 
 // Gymnasium's map with two horizontal dividers: under (1,2) and under (3,1).
 constexpr char kWithDividers[] =

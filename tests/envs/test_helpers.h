@@ -28,6 +28,16 @@ inline void PrintTo(const Outcome& o, std::ostream* os) {
 
 namespace testing_helpers {
 
+// Gymnasium's Taxi map, restated here rather than taken from the library under test.
+inline constexpr char kGymnasiumTaxiMap[] =
+    "+---------+\n"
+    "|R: | : :G|\n"
+    "| : | : : |\n"
+    "| : : : : |\n"
+    "| | : | : |\n"
+    "|Y| : |B: |\n"
+    "+---------+\n";
+
 inline std::vector<Outcome> OutcomesOf(const TabularMdp& mdp, int state, int action) {
   const auto span = mdp.outcomes(state, action);
   return std::vector<Outcome>(span.begin(), span.end());
