@@ -2,6 +2,8 @@
 
 #include <chrono>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -169,10 +171,11 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     err << "erpo run: " << setup.status().message() << "\n";
     return setup.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
   }
+  setup->base_q_values = std::vector<double>();  // only compare's warm starts use them
   server::AdaptationJob::Options options;
   options.params = setup->params;
   options.mdp = setup->mdp;
-  options.pi_old = setup->pi_old;
+  options.pi_old = std::move(setup->pi_old);  // the job keeps the only copy
   if (!line->Has("no-eval")) options.optimal_return = setup->optimal_return;
   options.oracle = oracle;
   auto job = server::AdaptationJob::Create(std::move(options));
@@ -228,6 +231,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     last = *record;
   }
   const double wall = seconds();
+  source->reset();  // the sampling tables are not needed for the output
 
   const server::AdaptationJob& done = **job;
   envs::PolicyTable chosen = which == "new"      ? done.pi_new()

@@ -44,17 +44,16 @@ FirstVisitAccumulator::FirstVisitAccumulator(int num_states, int num_actions, Fi
     : num_actions_(num_actions),
       mode_(mode),
       gamma_(gamma),
-      pair_stamp_(static_cast<size_t>(num_states) * num_actions, -1),
-      state_stamp_(num_states, -1),
-      pair_slot_(static_cast<size_t>(num_states) * num_actions, -1),
-      state_slot_(num_states, -1) {}
+      pairs_(static_cast<size_t>(num_states) * num_actions),
+      states_(num_states) {}
 
-inline void FirstVisitAccumulator::Record(int32_t key, double x, std::vector<int32_t>& slot_of,
+inline void FirstVisitAccumulator::Record(int32_t key, double x,
+                                          std::vector<KeyState>& key_states,
                                           std::vector<Slot>& slots, std::vector<int32_t>& keys) {
-  int32_t slot = slot_of[key];
+  int32_t slot = key_states[key].slot;
   if (slot < 0) {
     slot = static_cast<int32_t>(slots.size());
-    slot_of[key] = slot;
+    key_states[key].slot = slot;
     slots.emplace_back();
     keys.push_back(key);
   }
@@ -99,19 +98,24 @@ void FirstVisitAccumulator::EndEpisode(absl::Span<const int32_t> states,
     double x = mode_ == FitnessMode::kReturnToGo ? to_go_[j] : episode_return;
     // The exponent is clamped to +-20 so exp stays within FixedSum's range (e^20 < 2^30).
     if (exponential_) x = std::exp(std::clamp(exp_scale_ * (x - exp_mean_), -20.0, 20.0));
-    Record(s * num_actions_ + actions[j], x, pair_slot_, pair_slots_, pair_keys_);
+    Record(s * num_actions_ + actions[j], x, pairs_, pair_slots_, pair_keys_);
     // A state's first visit is the first visit of the pair it starts, so checking states
     // only at pairs' first visits finds them all.
-    if (state_stamp_[s] != episode_) {
-      state_stamp_[s] = episode_;
-      Record(s, x, state_slot_, state_slots_, state_keys_);
+    if (states_[s].stamp != episode_) {
+      states_[s].stamp = episode_;
+      Record(s, x, states_, state_slots_, state_keys_);
     }
     min_value = std::min(min_value, x);
     max_value = std::max(max_value, x);
   }
   totals_.min_value = min_value;
   totals_.max_value = max_value;
-  ++episode_;
+  if (++episode_ == std::numeric_limits<int32_t>::max()) {
+    // Once in 2^31 episodes: clear the stamps so old ones cannot match a reused number.
+    for (KeyState& k : pairs_) k.stamp = -1;
+    for (KeyState& k : states_) k.stamp = -1;
+    episode_ = 0;
+  }
   ++totals_.episodes;
   totals_.steps += static_cast<int64_t>(n);
   totals_.return_sum.Add(undiscounted_return);
@@ -134,22 +138,22 @@ void FirstVisitAccumulator::SetExponentialTransform(double mean, double std, dou
 }
 
 BatchStatistics FirstVisitAccumulator::Take() {
-  auto drain = [](std::vector<int32_t>& keys, std::vector<int32_t>& slot_of,
+  auto drain = [](std::vector<int32_t>& keys, std::vector<KeyState>& key_states,
                   std::vector<Slot>& slots, std::vector<VisitStat>* out) {
     std::sort(keys.begin(), keys.end());
     out->clear();
     out->reserve(keys.size());
     for (const int32_t key : keys) {
-      const Slot& slot = slots[slot_of[key]];
+      const Slot& slot = slots[key_states[key].slot];
       out->push_back(VisitStat{key, slot.count, slot.sum});
-      slot_of[key] = -1;
+      key_states[key].slot = -1;
     }
     keys.clear();
     slots.clear();
   };
   BatchStatistics result = std::move(totals_);
-  drain(pair_keys_, pair_slot_, pair_slots_, &result.pairs);
-  drain(state_keys_, state_slot_, state_slots_, &result.states);
+  drain(pair_keys_, pairs_, pair_slots_, &result.pairs);
+  drain(state_keys_, states_, state_slots_, &result.states);
   totals_ = BatchStatistics{};
   return result;
 }

@@ -127,8 +127,8 @@ class FirstVisitAccumulator {
   // calls MarkVisit for every step j in order and collects, branch-free, the
   // steps where MarkVisit returned true.
   bool MarkVisit(int32_t pair) {
-    const bool first = pair_stamp_[pair] != episode_;
-    pair_stamp_[pair] = episode_;
+    const bool first = pairs_[pair].stamp != episode_;
+    pairs_[pair].stamp = episode_;
     return first;
   }
   // `undiscounted_return` must be the rewards summed in step order from 0.0, as AddEpisode
@@ -148,18 +148,22 @@ class FirstVisitAccumulator {
     int32_t count = 0;
     FixedSum sum;
   };
+  // Per key of the whole MDP, 8 bytes (which matters at 1e6 states): the last episode that
+  // visited it, and its slot in this shard or -1.
+  struct KeyState {
+    int32_t stamp = -1;
+    int32_t slot = -1;
+  };
   // Adds x to key's slot, opening the slot on the shard's first visit.
-  static void Record(int32_t key, double x, std::vector<int32_t>& slot_of,
+  static void Record(int32_t key, double x, std::vector<KeyState>& key_states,
                      std::vector<Slot>& slots, std::vector<int32_t>& keys);
 
   int num_actions_;
   FitnessMode mode_;
   double gamma_;
-  int64_t episode_ = 0;
-  std::vector<int64_t> pair_stamp_;   // last episode that visited the pair
-  std::vector<int64_t> state_stamp_;
-  std::vector<int32_t> pair_slot_;    // index into pair_slots_, or -1
-  std::vector<int32_t> state_slot_;
+  int32_t episode_ = 0;  // stamps; on wrap-around every stamp is cleared
+  std::vector<KeyState> pairs_;
+  std::vector<KeyState> states_;
   std::vector<Slot> pair_slots_;
   std::vector<Slot> state_slots_;
   std::vector<int32_t> pair_keys_;    // keys touched, in first-touch order

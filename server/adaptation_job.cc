@@ -1,6 +1,7 @@
 #include "server/adaptation_job.h"
 
 #include <cmath>
+#include <utility>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
@@ -9,11 +10,10 @@
 
 namespace erpo::server {
 
-envs::PolicyTable SoftenOneHotRows(const envs::PolicyTable& policy, double eps_soft) {
-  envs::PolicyTable soft = policy;
+envs::PolicyTable SoftenOneHotRows(envs::PolicyTable policy, double eps_soft) {
   const int num_actions = policy.num_actions();
   for (int s = 0; s < policy.num_states(); ++s) {
-    absl::Span<double> row = soft.row(s);
+    absl::Span<double> row = policy.row(s);
     int ones = 0;
     int zeros = 0;
     for (const double p : row) {
@@ -23,7 +23,7 @@ envs::PolicyTable SoftenOneHotRows(const envs::PolicyTable& policy, double eps_s
     if (ones != 1 || zeros != num_actions - 1) continue;
     for (double& p : row) p = (1.0 - eps_soft) * p + eps_soft / num_actions;
   }
-  return soft;
+  return policy;
 }
 
 AdaptationJob::AdaptationJob(Options options) : options_(std::move(options)) {
@@ -38,7 +38,7 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
     return absl::InvalidArgumentError(absl::StrCat(
         "optimality needs a positive optimal return; got ", *options.optimal_return));
   }
-  options.pi_old = SoftenOneHotRows(options.pi_old, options.params.eps_soft);
+  options.pi_old = SoftenOneHotRows(std::move(options.pi_old), options.params.eps_soft);
   return std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
 }
 

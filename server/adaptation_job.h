@@ -116,7 +116,8 @@ class AdaptationJob {
 };
 
 // (1 - eps) * onehot + eps / A for rows that are one-hot; other rows unchanged.
-envs::PolicyTable SoftenOneHotRows(const envs::PolicyTable& policy, double eps_soft);
+// Takes the table by value so a caller that moves it in pays for no copy.
+envs::PolicyTable SoftenOneHotRows(envs::PolicyTable policy, double eps_soft);
 
 }  // namespace erpo::server
 
