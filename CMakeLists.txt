@@ -28,6 +28,7 @@ find_package(gRPC REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
+find_package(SQLite3 REQUIRED)
 
 enable_testing()
 

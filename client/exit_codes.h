@@ -8,6 +8,8 @@ enum ExitCode : int {
   kExitOk = 0,
   kExitFailure = 1,  // the command ran and failed: bad input file, environment error, ...
   kExitUsage = 2,    // the command line itself is wrong: unknown command or flag, bad value
+  kExitUnavailable = 3,  // the coordinator could not be reached
+  kExitJobFailed = 4,    // submit --wait or watch: the job ended failed or cancelled
 };
 
 }  // namespace erpo::client

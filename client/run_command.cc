@@ -65,19 +65,7 @@ absl::StatusOr<envs::OptimalSolution> BaseOptimum(const std::string& base_name,
                                                   const envs::TabularMdp& target,
                                                   const envs::OracleOptions& oracle) {
   ERPO_ASSIGN_OR_RETURN(auto base, LoadEnvironment(base_name));
-  if (base->mdp.num_states() != target.num_states() || base->mdp.num_actions() != target.num_actions()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "base '", base_name, "' has ", base->mdp.num_states(), " states x ", base->mdp.num_actions(),
-        " actions; the target has ", target.num_states(), " x ", target.num_actions(),
-        " (the maps must have the same size and family)"));
-  }
-  auto solution = envs::SolveOptimal(base->mdp, oracle);
-  if (!solution.ok()) {
-    return absl::Status(solution.status().code(),
-                        absl::StrCat("base optimum of '", base_name, "': ", solution.status().message(),
-                                     "; pass --base-policy FILE instead"));
-  }
-  return solution;
+  return server::BaseOptimum(*base, base_name, target, oracle);
 }
 
 absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
@@ -87,41 +75,24 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
                                                   const std::optional<std::string>& seed,
                                                   const std::vector<std::string>& settings,
                                                   const envs::OracleOptions& oracle) {
-  AdaptationSetup setup;
-  setup.env_name = env_name;
-  ERPO_ASSIGN_OR_RETURN(setup.env, LoadEnvironment(env_name));
-  setup.mdp = std::shared_ptr<const envs::TabularMdp>(setup.env, &setup.env->mdp);
   if (base.has_value() == base_policy_file.has_value()) {
     return absl::InvalidArgumentError("give exactly one of --base LEVEL and --base-policy FILE");
   }
+  server::AdaptationRequest request;
+  request.env_name = env_name;
+  ERPO_ASSIGN_OR_RETURN(request.env, LoadEnvironment(env_name));
   if (base) {
-    ERPO_ASSIGN_OR_RETURN(envs::OptimalSolution base_optimum, BaseOptimum(*base, *setup.mdp, oracle));
-    setup.pi_old = envs::PolicyTable::Deterministic(setup.mdp->num_actions(), base_optimum.greedy_actions);
-    setup.base_q_values = std::move(base_optimum.q_values);
-    setup.base_label = absl::StrCat("optimum of ", *base);
+    request.base_name = *base;
+    ERPO_ASSIGN_OR_RETURN(request.base_env, LoadEnvironment(*base));
   } else {
-    ERPO_ASSIGN_OR_RETURN(setup.pi_old, ReadPolicyFile(*base_policy_file));
-    ERPO_RETURN_IF_ERROR(setup.pi_old.Validate(setup.mdp->num_states(), setup.mdp->num_actions()));
-    setup.base_label = *base_policy_file;
+    ERPO_ASSIGN_OR_RETURN(request.base_policy, ReadPolicyFile(*base_policy_file));
+    request.base_policy_label = *base_policy_file;
   }
-  const server::PresetContext preset_context{env_name, setup.mdp->max_branching() > 1};
-  ERPO_ASSIGN_OR_RETURN(setup.params, server::ErpoPreset(preset, preset_context));
-  if (seed) ERPO_RETURN_IF_ERROR(server::SetErpoParam(setup.params, "seed", *seed));
-  for (const std::string& setting : settings) {
-    const size_t eq = setting.find('=');
-    if (eq == std::string::npos) {
-      return absl::InvalidArgumentError(absl::StrCat("--set needs KEY=VALUE; got '", setting, "'"));
-    }
-    ERPO_RETURN_IF_ERROR(server::SetErpoParam(setup.params, setting.substr(0, eq), setting.substr(eq + 1)));
-  }
-  ERPO_RETURN_IF_ERROR(server::ValidateErpoParams(setup.params, setup.mdp->num_actions()));
-  auto solution = envs::SolveOptimal(*setup.mdp, oracle);
-  if (solution.ok()) {
-    setup.optimal_return = solution->optimal_return;
-  } else {
-    setup.oracle_note = std::string(solution.status().message());
-  }
-  return setup;
+  request.preset = preset;
+  request.seed = seed;
+  request.settings = settings;
+  request.oracle = oracle;
+  return server::PrepareAdaptation(std::move(request));
 }
 
 int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {

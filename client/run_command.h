@@ -12,23 +12,14 @@
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "server/erpo_params.h"
+#include "server/job_setup.h"
 
 namespace erpo::client {
 
 // Everything an adaptation needs besides its sampler, resolved from names and files.
-struct AdaptationSetup {
-  std::string env_name;
-  std::shared_ptr<const envs::Environment> env;
-  std::shared_ptr<const envs::TabularMdp> mdp;  // aliases env->mdp
-  std::optional<double> optimal_return;         // unset when the oracle is too costly
-  std::string oracle_note;
-  std::string base_label;                       // where pi_old came from
-  envs::PolicyTable pi_old;
-  std::vector<double> base_q_values;            // with --base: the base's Q*, for warm starts
-  server::ErpoParams params;
-};
+using server::AdaptationSetup;
 
-// The base level's exact optimum, checked to fit `target`'s state and action spaces.
+// The exact optimum of the base named `base_name` (catalogue name or spec file) for `target`.
 absl::StatusOr<envs::OptimalSolution> BaseOptimum(const std::string& base_name,
                                                   const envs::TabularMdp& target,
                                                   const envs::OracleOptions& oracle);

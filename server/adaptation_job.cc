@@ -1,6 +1,7 @@
 #include "server/adaptation_job.h"
 
 #include <cmath>
+#include <cstring>
 #include <utility>
 
 #include "absl/status/status.h"
@@ -51,6 +52,92 @@ envs::PolicyTable AdaptationJob::TrainingPolicy() const {
     for (int a = 0; a < train.num_actions(); ++a) row[a] = w * old_row[a] + (1.0 - w) * row[a];
   }
   return train;
+}
+
+namespace {
+
+// Snapshot layout: magic, version, then fixed-width little-endian fields (this project runs
+// on little-endian machines; the magic catches anything else), then pi_new row-major.
+constexpr uint32_t kSnapshotMagic = 0x4f505245;  // "ERPO"
+constexpr uint32_t kSnapshotVersion = 1;
+
+template <typename T>
+void Put(std::string& out, T value) {
+  out.append(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+
+template <typename T>
+bool Get(absl::string_view& in, T* value) {
+  if (in.size() < sizeof(T)) return false;
+  std::memcpy(value, in.data(), sizeof(T));
+  in.remove_prefix(sizeof(T));
+  return true;
+}
+
+}  // namespace
+
+std::string AdaptationJob::Snapshot() const {
+  std::string out;
+  const auto probabilities = pi_new_.data();
+  out.reserve(64 + stop_reason_.size() + probabilities.size() * sizeof(double));
+  Put(out, kSnapshotMagic);
+  Put(out, kSnapshotVersion);
+  Put(out, static_cast<int32_t>(pi_new_.num_states()));
+  Put(out, static_cast<int32_t>(pi_new_.num_actions()));
+  Put(out, iteration_);
+  Put(out, total_env_steps_);
+  Put(out, static_cast<uint8_t>(previous_return_.has_value()));
+  Put(out, previous_return_.value_or(0.0));
+  Put(out, static_cast<int32_t>(quiet_iterations_));
+  Put(out, static_cast<int32_t>(flat_quiet_iterations_));
+  Put(out, static_cast<uint8_t>(done_));
+  Put(out, static_cast<uint32_t>(stop_reason_.size()));
+  out += stop_reason_;
+  for (const double p : probabilities) Put(out, p);
+  return out;
+}
+
+absl::Status AdaptationJob::Restore(absl::string_view snapshot) {
+  const auto bad = [](absl::string_view what) {
+    return absl::InvalidArgumentError(absl::StrCat("not a snapshot of this job: ", what));
+  };
+  uint32_t magic = 0, version = 0, reason_size = 0;
+  int32_t states = 0, actions = 0, quiet = 0, flat_quiet = 0;
+  int64_t iteration = 0, steps = 0;
+  uint8_t has_previous = 0, done = 0;
+  double previous = 0.0;
+  if (!Get(snapshot, &magic) || magic != kSnapshotMagic) return bad("magic");
+  if (!Get(snapshot, &version) || version != kSnapshotVersion) return bad("version");
+  if (!Get(snapshot, &states) || !Get(snapshot, &actions) || states != pi_new_.num_states() ||
+      actions != pi_new_.num_actions()) {
+    return bad("policy shape");
+  }
+  if (!Get(snapshot, &iteration) || !Get(snapshot, &steps) || !Get(snapshot, &has_previous) ||
+      !Get(snapshot, &previous) || !Get(snapshot, &quiet) || !Get(snapshot, &flat_quiet) ||
+      !Get(snapshot, &done) || !Get(snapshot, &reason_size) || snapshot.size() < reason_size) {
+    return bad("truncated header");
+  }
+  if (iteration < 0 || steps < 0 || quiet < 0 || flat_quiet < 0) return bad("negative counter");
+  const std::string reason(snapshot.substr(0, reason_size));
+  snapshot.remove_prefix(reason_size);
+  const size_t values = static_cast<size_t>(states) * static_cast<size_t>(actions);
+  if (snapshot.size() != values * sizeof(double)) return bad("policy size");
+  envs::PolicyTable pi_new(states, actions);
+  for (int s = 0; s < states; ++s) {
+    for (double& p : pi_new.row(s)) Get(snapshot, &p);
+  }
+  ERPO_RETURN_IF_ERROR(pi_new.Validate(states, actions));
+  pi_new_ = std::move(pi_new);
+  iteration_ = iteration;
+  total_env_steps_ = steps;
+  previous_return_ = has_previous != 0 ? std::optional<double>(previous) : std::nullopt;
+  quiet_iterations_ = quiet;
+  flat_quiet_iterations_ = flat_quiet;
+  done_ = done != 0;
+  stop_reason_ = reason;
+  changed_states_.clear();
+  all_changed_ = true;  // a sampler must take every row again
+  return absl::OkStatus();
 }
 
 envs::PolicyTable AdaptationJob::GreedyPolicy() const {

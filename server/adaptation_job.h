@@ -98,6 +98,15 @@ class AdaptationJob {
   envs::PolicyTable TrainingPolicy() const;
   // The greedy policy of pi_train, one-hot.
   envs::PolicyTable GreedyPolicy() const;
+  // The states whose pi_new rows the last iteration changed (what a sampler must refresh).
+  absl::Span<const int32_t> last_changed_states() const { return changed_states_; }
+
+  // The job's evolving state (iteration, counters, stopping-rule state, pi_new) as bytes, for
+  // the durable store; Restore on a job created with the same Options continues exactly where
+  // the snapshot was taken (same results bit for bit). Restore fails with INVALID_ARGUMENT on
+  // bytes that are not a snapshot of this job's shape, leaving the job unchanged.
+  std::string Snapshot() const;
+  absl::Status Restore(absl::string_view snapshot);
 
  private:
   explicit AdaptationJob(Options options);

@@ -54,18 +54,21 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
 }
 
 void PolicyCdf::Assign(const envs::PolicyTable& policy) {
-  num_states_ = policy.num_states();
-  num_actions_ = policy.num_actions();
-  cdf_.assign(static_cast<size_t>(num_states_) * num_actions_, 0.0);
-  for (int s = 0; s < num_states_; ++s) FillRow(policy, s);
+  Resize(policy.num_states(), policy.num_actions());
+  for (int s = 0; s < num_states_; ++s) SetRow(s, policy.row(s));
 }
 
 void PolicyCdf::UpdateRows(const envs::PolicyTable& policy, absl::Span<const int32_t> states) {
-  for (const int32_t s : states) FillRow(policy, s);
+  for (const int32_t s : states) SetRow(s, policy.row(s));
 }
 
-void PolicyCdf::FillRow(const envs::PolicyTable& policy, int state) {
-  const absl::Span<const double> p = policy.row(state);
+void PolicyCdf::Resize(int num_states, int num_actions) {
+  num_states_ = num_states;
+  num_actions_ = num_actions;
+  cdf_.assign(static_cast<size_t>(num_states_) * num_actions_, 0.0);
+}
+
+void PolicyCdf::SetRow(int state, absl::Span<const double> p) {
   double total = 0.0;
   for (const double x : p) total += x;
   double* out = cdf_.data() + static_cast<size_t>(state) * num_actions_;

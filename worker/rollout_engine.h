@@ -50,12 +50,15 @@ class PolicyCdf {
 
   void Assign(const envs::PolicyTable& policy);
   void UpdateRows(const envs::PolicyTable& policy, absl::Span<const int32_t> states);
+  // Row by row, for a policy that arrives in pieces (the worker): Resize, then SetRow with
+  // each row's probabilities (the same cumulative values as Assign of the table).
+  void Resize(int num_states, int num_actions);
+  void SetRow(int state, absl::Span<const double> probabilities);
   int num_states() const { return num_states_; }
   int num_actions() const { return num_actions_; }
   const double* row(int state) const { return cdf_.data() + static_cast<size_t>(state) * num_actions_; }
 
  private:
-  void FillRow(const envs::PolicyTable& policy, int state);
 
   int num_states_ = 0;
   int num_actions_ = 0;

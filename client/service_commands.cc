@@ -1,0 +1,466 @@
+#include "client/service_commands.h"
+
+#include <chrono>
+#include <fstream>
+#include <iterator>
+#include <memory>
+#include <optional>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/command_line.h"
+#include "client/environment_loader.h"
+#include "client/exit_codes.h"
+#include "client/policy_files.h"
+#include "erpo/v1/jobs.grpc.pb.h"
+#include "grpcpp/grpcpp.h"
+#include "nlohmann/json.hpp"
+#include "proto/wire.h"
+
+namespace erpo::client {
+namespace {
+
+using nlohmann::json;
+
+const FlagSpec kHelpFlag{"help", "", "show this help"};
+const FlagSpec kOutputFlag{"output", "text|json", "output format (default text)"};
+
+const std::vector<FlagSpec>& SubmitFlags() {
+  static const auto* flags = new std::vector<FlagSpec>{
+      {"env", "LEVEL|FILE", "target environment: a catalogue name or an environment spec file"},
+      {"base", "LEVEL|FILE", "take pi_old as this environment's exact optimum"},
+      {"base-policy", "FILE", "take pi_old from a policy file (.json, .csv or .npy)"},
+      {"job", "FILE", "a JSON job file: {\"env\", \"base\" or \"base_policy\", \"preset\", \"seed\", \"set\": {k: v}}"},
+      {"preset", "NAME", "parameter preset (as erpo run; default: default)"},
+      {"seed", "N", "job seed (default 1): same spec and seed, same policy bit for bit"},
+      {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2", true},
+      {"no-eval", "", "skip the per-iteration exact evaluation"},
+      {"wait", "", "wait for the job to end, showing progress, then print its result"},
+      kOutputFlag,
+      kHelpFlag,
+  };
+  return *flags;
+}
+
+struct Connection {
+  std::string address;
+  std::unique_ptr<v1::ErpoService::Stub> stub;
+};
+
+// One clear line for the usual failures instead of gRPC's text.
+std::string Describe(const grpc::Status& status, const std::string& address) {
+  switch (status.error_code()) {
+    case grpc::StatusCode::UNAVAILABLE:
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return absl::StrCat("cannot reach the coordinator at ", address,
+                          " (is it running? deploy/local starts one; --coordinator or ERPO_COORDINATOR "
+                          "names another)");
+    default:
+      return status.error_message();
+  }
+}
+
+int ExitFor(const grpc::Status& status) {
+  switch (status.error_code()) {
+    case grpc::StatusCode::UNAVAILABLE:
+    case grpc::StatusCode::DEADLINE_EXCEEDED: return kExitUnavailable;
+    case grpc::StatusCode::INVALID_ARGUMENT: return kExitUsage;
+    default: return kExitFailure;
+  }
+}
+
+Connection Connect(const std::string& address) {
+  auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+  Connection c;
+  c.address = address;
+  c.stub = v1::ErpoService::NewStub(channel);
+  return c;
+}
+
+std::string StateName(v1::JobState state) {
+  switch (state) {
+    case v1::JOB_STATE_QUEUED: return "queued";
+    case v1::JOB_STATE_RUNNING: return "running";
+    case v1::JOB_STATE_DONE: return "done";
+    case v1::JOB_STATE_FAILED: return "failed";
+    case v1::JOB_STATE_CANCELLED: return "cancelled";
+    default: return "unknown";
+  }
+}
+
+json OptionalJson(bool has, double value) { return has ? json(value) : json(nullptr); }
+
+json JobJson(const v1::Job& job) {
+  const v1::IterationEvent& last = job.last();
+  return json{{"job_id", job.job_id()},
+              {"env", job.spec().env().has_catalogue_name() ? job.spec().env().catalogue_name() : "spec"},
+              {"state", StateName(job.state())},
+              {"message", job.message()},
+              {"iteration", job.iterations()},
+              {"env_steps", job.total_env_steps()},
+              {"return", OptionalJson(last.has_train_return(), last.train_return())},
+              {"optimal_return", OptionalJson(job.has_optimal_return(), job.optimal_return())},
+              {"optimality", OptionalJson(last.has_train_optimality(), last.train_optimality())},
+              {"greedy_optimality", OptionalJson(last.has_greedy_optimality(), last.greedy_optimality())},
+              {"batch_return", job.iterations() > 0 ? json(last.mean_return()) : json(nullptr)},
+              {"params", job.params()}};
+}
+
+std::string OptimalityText(const v1::IterationEvent& e) {
+  return e.has_train_optimality() ? absl::StrFormat("%.4f", e.train_optimality()) : std::string("-");
+}
+
+absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref) {
+  auto entry = LoadEnvironmentEntry(name_or_file);
+  if (!entry.ok()) return entry.status();
+  if (entry->name == name_or_file && envs::FindCatalogueEntry(name_or_file).ok()) {
+    ref->set_catalogue_name(name_or_file);
+    return absl::OkStatus();
+  }
+  std::ifstream in(name_or_file, std::ios::binary);
+  ref->set_spec_text(std::string(std::istreambuf_iterator<char>(in), {}));
+  return absl::OkStatus();
+}
+
+// The spec from flags, or from a job file whose keys mirror them.
+absl::StatusOr<v1::JobSpec> SpecFrom(const CommandLine& line) {
+  std::optional<std::string> env = line.Get("env"), base = line.Get("base"),
+                             base_policy = line.Get("base-policy"), preset = line.Get("preset"),
+                             seed = line.Get("seed");
+  std::vector<std::string> settings = line.GetAll("set");
+  if (auto file = line.Get("job")) {
+    std::ifstream in(*file);
+    if (!in) return absl::InvalidArgumentError(absl::StrCat("--job: cannot read '", *file, "'"));
+    const json j = json::parse(in, nullptr, false);
+    if (j.is_discarded() || !j.is_object()) return absl::InvalidArgumentError(absl::StrCat("--job: '", *file, "' is not a JSON object"));
+    for (const auto& [key, value] : j.items()) {
+      if (key == "env" && value.is_string()) env = env.value_or(value.get<std::string>());
+      else if (key == "base" && value.is_string()) base = base.value_or(value.get<std::string>());
+      else if (key == "base_policy" && value.is_string()) base_policy = base_policy.value_or(value.get<std::string>());
+      else if (key == "preset" && value.is_string()) preset = preset.value_or(value.get<std::string>());
+      else if (key == "seed" && value.is_number_unsigned()) seed = seed.value_or(absl::StrCat(value.get<uint64_t>()));
+      else if (key == "set" && value.is_object()) {
+        for (const auto& [k, v] : value.items()) {
+          settings.insert(settings.begin(), absl::StrCat(k, "=", v.is_string() ? v.get<std::string>() : v.dump()));
+        }
+      } else {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "--job: unknown or mistyped key '", key,
+            "'; keys: env, base, base_policy (strings), preset (string), seed (integer), set (object)"));
+      }
+    }
+  }
+  if (!env) return absl::InvalidArgumentError("--env is required (a catalogue name or a spec file)");
+  if (base.has_value() == base_policy.has_value()) {
+    return absl::InvalidArgumentError("give exactly one of --base LEVEL and --base-policy FILE");
+  }
+  v1::JobSpec spec;
+  if (absl::Status st = EnvRefFrom(*env, spec.mutable_env()); !st.ok()) return st;
+  if (base) {
+    if (absl::Status st = EnvRefFrom(*base, spec.mutable_base_env()); !st.ok()) return st;
+  } else {
+    auto policy = ReadPolicyFile(*base_policy);
+    if (!policy.ok()) return policy.status();
+    wire::ToProto(*policy, spec.mutable_base_policy());
+  }
+  spec.set_preset(preset.value_or("default"));
+  if (seed) {
+    uint64_t value = 0;
+    if (!absl::SimpleAtoi(*seed, &value) || value == 0) {
+      return absl::InvalidArgumentError(absl::StrCat("--seed must be a positive integer; got '", *seed, "'"));
+    }
+    spec.set_seed(value);
+  }
+  for (const std::string& s : settings) {
+    const size_t eq = s.find('=');
+    if (eq == std::string::npos) return absl::InvalidArgumentError(absl::StrCat("--set needs KEY=VALUE; got '", s, "'"));
+    (*spec.mutable_params())[s.substr(0, eq)] = s.substr(eq + 1);
+  }
+  spec.set_evaluate(!line.Has("no-eval"));
+  return spec;
+}
+
+// Streams the job's iterations, printing progress; returns the final job, or the error.
+grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, bool live, std::ostream& out,
+                    v1::Job* final_job) {
+  grpc::ClientContext context;
+  v1::WatchJobRequest request;
+  request.set_job_id(job_id);
+  auto reader = c.stub->WatchJob(&context, request);
+  v1::JobEvent event;
+  int64_t max_iterations = 0;
+  {
+    grpc::ClientContext get_context;
+    v1::GetJobRequest get;
+    get.set_job_id(job_id);
+    v1::Job job;
+    if (c.stub->GetJob(&get_context, get, &job).ok()) max_iterations = job.max_iterations();
+  }
+  while (reader->Read(&event)) {
+    if (event.has_job()) {
+      *final_job = event.job();
+      continue;
+    }
+    const v1::IterationEvent& e = event.iteration();
+    if (json_lines) {
+      out << json{{"type", "iteration"},
+                  {"job_id", job_id},
+                  {"iteration", e.iteration()},
+                  {"w", e.w()},
+                  {"batch_return", e.mean_return()},
+                  {"optimality", OptionalJson(e.has_train_optimality(), e.train_optimality())},
+                  {"env_steps", e.total_env_steps()},
+                  {"wall_seconds", e.wall_seconds()}}
+                 .dump()
+          << "\n";
+      continue;
+    }
+    const double rate = e.wall_seconds() > 0 ? static_cast<double>(e.total_env_steps()) / e.wall_seconds() : 0.0;
+    const double per_iteration = e.wall_seconds() / static_cast<double>(e.iteration() + 1);
+    const double eta = per_iteration * static_cast<double>(std::max<int64_t>(0, max_iterations - e.iteration() - 1));
+    const std::string text = absl::StrFormat(
+        "iteration %5d  w %.3f  return %10.2f  optimality %s  %.3g steps/s  ETA <= %.0f s",
+        e.iteration(), e.w(), e.mean_return(), OptimalityText(e), rate, eta);
+    if (live) {
+      out << "\r" << text << "\033[K" << std::flush;
+    } else {
+      out << text << "\n";
+    }
+  }
+  if (live) out << "\n";
+  return reader->Finish();
+}
+
+int Usage(std::ostream& err, const std::string& command, const std::string& message) {
+  err << "erpo " << command << ": " << message << "\n";
+  return kExitUsage;
+}
+
+int Fail(std::ostream& err, const std::string& command, const grpc::Status& status, const std::string& address) {
+  err << "erpo " << command << ": " << Describe(status, address) << "\n";
+  return ExitFor(status);
+}
+
+grpc::Status GetJob(Connection& c, const std::string& id, v1::Job* job) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  v1::GetJobRequest request;
+  request.set_job_id(id);
+  return c.stub->GetJob(&context, request, job);
+}
+
+void PrintJob(const v1::Job& job, bool as_json, std::ostream& out) {
+  if (as_json) {
+    out << JobJson(job).dump() << "\n";
+    return;
+  }
+  out << absl::StrFormat("%s  %s  %s  iteration %d  env steps %d  optimality %s%s\n", job.job_id(),
+                         job.spec().env().has_catalogue_name() ? job.spec().env().catalogue_name() : "spec",
+                         StateName(job.state()), job.iterations(), job.total_env_steps(),
+                         job.iterations() > 0 ? OptimalityText(job.last()) : "-",
+                         job.message().empty() ? "" : absl::StrCat("  (", job.message(), ")"));
+}
+
+}  // namespace
+
+bool IsServiceCommand(const std::string& command) {
+  return command == "submit" || command == "status" || command == "list" || command == "watch" ||
+         command == "cancel" || command == "policy";
+}
+
+int RunServiceCommand(const std::string& command, const std::string& coordinator,
+                      const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
+                      bool stdout_is_terminal) {
+  const bool policy_command = command == "policy";
+  std::vector<std::string> rest = args;
+  if (policy_command) {
+    if (rest.empty() || (rest[0] != "get" && rest[0] != "--help")) {
+      return Usage(err, command, "usage: erpo policy get JOB_ID [--which train|new|greedy] [--format json|csv|npy] [-o FILE]");
+    }
+    if (rest[0] == "get") rest.erase(rest.begin());
+  }
+  for (std::string& a : rest) {
+    if (a == "-o") a = "--out";
+  }
+  std::vector<FlagSpec> flags;
+  std::string usage;
+  std::string summary;
+  if (command == "submit") {
+    flags = SubmitFlags();
+    usage = "erpo submit --env LEVEL|FILE (--base LEVEL|FILE | --base-policy FILE) [--preset NAME] [--seed N] [--set k=v ...] [--wait]\n       erpo submit --job FILE [--wait]";
+    summary = "Submits an adaptation job to the coordinator and prints its id; with --wait, follows it\nto the end and prints its state and optimality. Takes erpo run's job flags.";
+  } else if (command == "status") {
+    flags = {kOutputFlag, kHelpFlag};
+    usage = "erpo status JOB_ID";
+    summary = "Prints a job's state, iteration, env steps and optimality.";
+  } else if (command == "list") {
+    flags = {kOutputFlag, kHelpFlag};
+    usage = "erpo list";
+    summary = "Lists the coordinator's jobs, oldest first.";
+  } else if (command == "watch") {
+    flags = {kOutputFlag, kHelpFlag};
+    usage = "erpo watch JOB_ID";
+    summary = "Follows a job: one progress line per iteration (iteration, w, return, optimality,\nsteps/s, ETA) until it ends; then its final state.";
+  } else if (command == "cancel") {
+    flags = {kOutputFlag, kHelpFlag};
+    usage = "erpo cancel JOB_ID";
+    summary = "Cancels a job; its committed iterations and policy stay available.";
+  } else {
+    flags = {{"which", "train|new|greedy", "which policy (default train)"},
+             {"format", "json|csv|npy", "file format (default: from -o's extension, else json)"},
+             {"out", "FILE", "write to FILE (-o FILE); default standard output"},
+             kHelpFlag};
+    usage = "erpo policy get JOB_ID [--which train|new|greedy] [--format json|csv|npy] [-o FILE]";
+    summary = "Fetches a job's policy of its last committed iteration.";
+  }
+  auto line = CommandLine::Parse(command, rest, flags);
+  if (!line.ok()) return Usage(err, command, std::string(line.status().message()));
+  if (line->Has("help")) {
+    out << FormatHelp(usage, summary, flags)
+        << "\nThe coordinator is --coordinator HOST:PORT before the command, or $ERPO_COORDINATOR\n"
+           "(default 127.0.0.1:7431).\n";
+    return kExitOk;
+  }
+  const std::string output = line->Get("output").value_or("text");
+  if (output != "text" && output != "json") return Usage(err, command, "--output must be text or json");
+  const bool as_json = output == "json";
+  Connection c = Connect(coordinator);
+  const std::vector<std::string>& positional = line->positional();
+  const bool needs_id = command != "submit" && command != "list";
+  if (needs_id && positional.size() != 1) return Usage(err, command, "give exactly one JOB_ID (see erpo list)");
+  if (!needs_id && !positional.empty()) return Usage(err, command, absl::StrCat("unexpected argument '", positional[0], "'"));
+
+  if (command == "submit") {
+    auto spec = SpecFrom(*line);
+    if (!spec.ok()) {
+      err << "erpo submit: " << spec.status().message() << "\n";
+      return spec.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+    }
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    v1::SubmitJobRequest request;
+    *request.mutable_spec() = *std::move(spec);
+    v1::SubmitJobResponse response;
+    if (grpc::Status st = c.stub->SubmitJob(&context, request, &response); !st.ok()) return Fail(err, command, st, c.address);
+    if (!line->Has("wait")) {
+      if (as_json) {
+        out << json{{"job_id", response.job_id()}}.dump() << "\n";
+      } else {
+        out << response.job_id() << "\n";
+      }
+      return kExitOk;
+    }
+    if (!as_json) out << "submitted " << response.job_id() << "\n";
+    v1::Job job;
+    if (grpc::Status st = Follow(c, response.job_id(), false, stdout_is_terminal && !as_json,
+                                 as_json ? err : out, &job);
+        !st.ok()) {
+      return Fail(err, command, st, c.address);
+    }
+    PrintJob(job, as_json, out);
+    return job.state() == v1::JOB_STATE_DONE ? kExitOk : kExitJobFailed;
+  }
+  if (command == "status") {
+    v1::Job job;
+    if (grpc::Status st = GetJob(c, positional[0], &job); !st.ok()) return Fail(err, command, st, c.address);
+    PrintJob(job, as_json, out);
+    return kExitOk;
+  }
+  if (command == "list") {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    v1::ListJobsResponse response;
+    if (grpc::Status st = c.stub->ListJobs(&context, v1::ListJobsRequest(), &response); !st.ok()) {
+      return Fail(err, command, st, c.address);
+    }
+    if (as_json) {
+      json jobs = json::array();
+      for (const v1::Job& job : response.jobs()) jobs.push_back(JobJson(job));
+      out << jobs.dump() << "\n";
+    } else {
+      for (const v1::Job& job : response.jobs()) PrintJob(job, false, out);
+    }
+    return kExitOk;
+  }
+  if (command == "watch") {
+    v1::Job job;
+    if (grpc::Status st = Follow(c, positional[0], as_json, stdout_is_terminal && !as_json, out, &job); !st.ok()) {
+      return Fail(err, command, st, c.address);
+    }
+    PrintJob(job, as_json, out);
+    return job.state() == v1::JOB_STATE_DONE ? kExitOk : kExitJobFailed;
+  }
+  if (command == "cancel") {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    v1::CancelJobRequest request;
+    request.set_job_id(positional[0]);
+    v1::CancelJobResponse response;
+    if (grpc::Status st = c.stub->CancelJob(&context, request, &response); !st.ok()) return Fail(err, command, st, c.address);
+    PrintJob(response.job(), as_json, out);
+    return kExitOk;
+  }
+  // policy get
+  const std::string which = line->Get("which").value_or("train");
+  v1::GetPolicyRequest request;
+  request.set_job_id(positional[0]);
+  if (which == "train") request.set_which(v1::POLICY_WHICH_TRAIN);
+  else if (which == "new") request.set_which(v1::POLICY_WHICH_NEW);
+  else if (which == "greedy") request.set_which(v1::POLICY_WHICH_GREEDY);
+  else return Usage(err, command, "--which must be train, new or greedy");
+  const std::optional<std::string> file = line->Get("out");
+  std::string format = line->Get("format").value_or("");
+  if (format.empty()) {
+    format = "json";
+    if (file) {
+      auto from_name = PolicyFormatOf(*file);
+      if (!from_name.ok()) return Usage(err, command, std::string(from_name.status().message()));
+      format = *from_name;
+    }
+  }
+  if (format != "json" && format != "csv" && format != "npy") return Usage(err, command, "--format must be json, csv or npy");
+  grpc::ClientContext context;
+  auto reader = c.stub->GetPolicy(&context, request);
+  v1::PolicyChunk chunk;
+  std::optional<envs::PolicyTable> table;
+  int next_row = 0;
+  while (reader->Read(&chunk)) {
+    if (!table) table.emplace(chunk.states(), chunk.actions());
+    if (chunk.first_row() != next_row || chunk.states() != table->num_states() ||
+        chunk.probabilities_size() != static_cast<int64_t>(chunk.rows()) * table->num_actions() ||
+        next_row + chunk.rows() > table->num_states()) {
+      err << "erpo policy: the coordinator sent a malformed policy stream\n";
+      return kExitFailure;
+    }
+    for (int r = 0; r < chunk.rows(); ++r) {
+      std::copy_n(chunk.probabilities().begin() + static_cast<ptrdiff_t>(r) * table->num_actions(),
+                  table->num_actions(), table->row(next_row + r).begin());
+    }
+    next_row += chunk.rows();
+  }
+  if (grpc::Status st = reader->Finish(); !st.ok()) return Fail(err, command, st, c.address);
+  if (!table || next_row != table->num_states()) {
+    err << "erpo policy: the policy stream ended early\n";
+    return kExitFailure;
+  }
+  auto bytes = EncodePolicy(*table, format);
+  if (!bytes.ok()) {
+    err << "erpo policy: " << bytes.status().message() << "\n";
+    return kExitFailure;
+  }
+  if (file) {
+    std::ofstream f(*file, std::ios::binary);
+    f << *bytes;
+    if (!f) {
+      err << "erpo policy: cannot write '" << *file << "'\n";
+      return kExitFailure;
+    }
+  } else {
+    out << *bytes;
+  }
+  return kExitOk;
+}
+
+}  // namespace erpo::client

@@ -1,0 +1,92 @@
+#include "proto/wire.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+
+namespace erpo::wire {
+namespace {
+
+void ToProto(const envs::VisitStat& s, v1::VisitStat* out) {
+  out->set_key(s.key);
+  out->set_count(s.count);
+  out->set_sum_high(s.sum.high());
+  out->set_sum_low(s.sum.low());
+}
+
+envs::VisitStat FromProto(const v1::VisitStat& s) {
+  return envs::VisitStat{s.key(), s.count(), envs::FixedSum::FromHalves(s.sum_high(), s.sum_low())};
+}
+
+}  // namespace
+
+void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out) {
+  out->Clear();
+  for (const envs::VisitStat& s : stats.pairs) ToProto(s, out->add_pairs());
+  for (const envs::VisitStat& s : stats.states) ToProto(s, out->add_states());
+  out->set_episodes(stats.episodes);
+  out->set_steps(stats.steps);
+  out->set_return_sum_high(stats.return_sum.high());
+  out->set_return_sum_low(stats.return_sum.low());
+  out->set_min_value(stats.min_value);
+  out->set_max_value(stats.max_value);
+}
+
+envs::BatchStatistics FromProto(const v1::BatchStatistics& stats) {
+  envs::BatchStatistics out;
+  out.pairs.reserve(static_cast<size_t>(stats.pairs_size()));
+  for (const v1::VisitStat& s : stats.pairs()) out.pairs.push_back(FromProto(s));
+  out.states.reserve(static_cast<size_t>(stats.states_size()));
+  for (const v1::VisitStat& s : stats.states()) out.states.push_back(FromProto(s));
+  out.episodes = stats.episodes();
+  out.steps = stats.steps();
+  out.return_sum = envs::FixedSum::FromHalves(stats.return_sum_high(), stats.return_sum_low());
+  out.min_value = stats.min_value();
+  out.max_value = stats.max_value();
+  return out;
+}
+
+void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out) {
+  out->Clear();
+  out->set_first_episode(batch.first_episode);
+  out->mutable_states()->Add(batch.states.begin(), batch.states.end());
+  out->mutable_actions()->Add(batch.actions.begin(), batch.actions.end());
+  out->mutable_rewards()->Add(batch.rewards.begin(), batch.rewards.end());
+  out->mutable_episode_offsets()->Add(batch.episode_offsets.begin(), batch.episode_offsets.end());
+  out->mutable_returns()->Add(batch.returns.begin(), batch.returns.end());
+}
+
+envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch) {
+  envs::EpisodeBatch out;
+  out.first_episode = batch.first_episode();
+  out.states.assign(batch.states().begin(), batch.states().end());
+  out.actions.assign(batch.actions().begin(), batch.actions().end());
+  out.rewards.assign(batch.rewards().begin(), batch.rewards().end());
+  out.episode_offsets.assign(batch.episode_offsets().begin(), batch.episode_offsets().end());
+  out.returns.assign(batch.returns().begin(), batch.returns().end());
+  return out;
+}
+
+void ToProto(const envs::PolicyTable& policy, v1::PolicyTable* out) {
+  out->set_states(policy.num_states());
+  out->set_actions(policy.num_actions());
+  out->mutable_probabilities()->Assign(policy.data().begin(), policy.data().end());
+}
+
+absl::StatusOr<envs::PolicyTable> FromProto(const v1::PolicyTable& policy, const char* field) {
+  if (policy.states() < 1 || policy.actions() < 1 ||
+      static_cast<int64_t>(policy.probabilities_size()) !=
+          static_cast<int64_t>(policy.states()) * policy.actions()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": needs states >= 1, actions >= 1 and states * actions probabilities; got ",
+        policy.states(), " x ", policy.actions(), " and ", policy.probabilities_size(), " values"));
+  }
+  envs::PolicyTable table(policy.states(), policy.actions());
+  for (int s = 0; s < policy.states(); ++s) {
+    std::copy_n(policy.probabilities().begin() + static_cast<ptrdiff_t>(s) * policy.actions(),
+                policy.actions(), table.row(s).begin());
+  }
+  return table;
+}
+
+}  // namespace erpo::wire

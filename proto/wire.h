@@ -1,0 +1,28 @@
+#ifndef ERPO_PROTO_WIRE_H_
+#define ERPO_PROTO_WIRE_H_
+
+// Conversions between the domain types of envs/ and their wire messages, shared by the
+// coordinator, the worker and the CLI so each form has exactly one translation.
+
+#include "absl/status/statusor.h"
+#include "envs/batch.h"
+#include "envs/policy_table.h"
+#include "erpo/v1/jobs.pb.h"
+#include "erpo/v1/worker.pb.h"
+
+namespace erpo::wire {
+
+void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out);
+envs::BatchStatistics FromProto(const v1::BatchStatistics& stats);
+
+void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out);
+envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch);
+
+void ToProto(const envs::PolicyTable& policy, v1::PolicyTable* out);
+// INVALID_ARGUMENT naming `field` when the sizes do not fit (rows are not checked to be
+// distributions: PolicyTable::Validate does that against an environment).
+absl::StatusOr<envs::PolicyTable> FromProto(const v1::PolicyTable& policy, const char* field);
+
+}  // namespace erpo::wire
+
+#endif  // ERPO_PROTO_WIRE_H_

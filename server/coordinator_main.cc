@@ -1,0 +1,117 @@
+// erpo-coordinator: holds the jobs and their policies, leases shards to workers, runs the
+// replicator updates, and serves the client and worker APIs (proto/erpo/v1).
+#include <csignal>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "server/job_manager.h"
+#include "server/rpc/coordinator_service.h"
+#include "spdlog/spdlog.h"
+
+namespace {
+
+constexpr char kUsage[] =
+    "Usage: erpo-coordinator [--listen HOST:PORT] [--state-dir DIR] [--lease-timeout SECONDS]\n"
+    "                        [--oracle-limit N]\n"
+    "\n"
+    "Serves the erpo client API (submit, watch, fetch policies) and the worker API on one port.\n"
+    "Jobs, their per-iteration records and policy snapshots are kept in DIR/erpo.db; a restart on\n"
+    "the same DIR resumes every running job from its last committed iteration.\n"
+    "\n"
+    "Flags:\n"
+    "  --listen HOST:PORT       address to listen on (default 127.0.0.1:7431; port 0 picks one,\n"
+    "                           printed on the first line of standard output)\n"
+    "  --state-dir DIR          state directory (default ./erpo-state)\n"
+    "  --lease-timeout SECONDS  a shard not returned within this is offered again (default 60)\n"
+    "  --oracle-limit N         skip exact evaluation above N outcome evaluations (default 2e9)\n"
+    "  --help                   show this help\n";
+
+int UsageError(const std::string& message) {
+  std::cerr << "erpo-coordinator: " << message << "\n(see erpo-coordinator --help)\n";
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string listen = "127.0.0.1:7431";
+  std::string state_dir = "erpo-state";
+  erpo::server::ManagerOptions options;
+  for (int i = 1; i < argc; ++i) {
+    const std::string flag = argv[i];
+    if (flag == "--help" || flag == "-h") {
+      std::cout << kUsage;
+      return 0;
+    }
+    if (i + 1 >= argc) return UsageError(absl::StrCat(flag, " needs a value, or is unknown"));
+    const std::string value = argv[++i];
+    if (flag == "--listen") {
+      listen = value;
+    } else if (flag == "--state-dir") {
+      state_dir = value;
+    } else if (flag == "--lease-timeout") {
+      double seconds = 0;
+      if (!absl::SimpleAtod(value, &seconds) || !(seconds >= 0.1 && seconds <= 86400)) {
+        return UsageError("--lease-timeout must be seconds in [0.1, 86400]");
+      }
+      options.lease_timeout = absl::Seconds(seconds);
+    } else if (flag == "--oracle-limit") {
+      double limit = 0;
+      if (!absl::SimpleAtod(value, &limit) || !(limit >= 0)) return UsageError("--oracle-limit must be >= 0");
+      options.oracle.max_work = static_cast<int64_t>(limit);
+    } else {
+      return UsageError(absl::StrCat("unknown flag '", flag, "'"));
+    }
+  }
+
+  // Signals are taken by one thread with sigwait, so shutdown runs outside a signal handler.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  auto manager = erpo::server::JobManager::Open(state_dir, options);
+  if (!manager.ok()) {
+    std::cerr << "erpo-coordinator: state directory '" << state_dir << "': " << manager.status().message() << "\n";
+    return 1;
+  }
+  erpo::server::rpc::ErpoServiceImpl client_api(manager->get());
+  erpo::server::rpc::WorkerServiceImpl worker_api(manager->get());
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.SetMaxReceiveMessageSize(64 << 20);  // a submitted base policy may be large
+  builder.RegisterService(&client_api);
+  builder.RegisterService(&worker_api);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (server == nullptr || port == 0) {
+    std::cerr << "erpo-coordinator: cannot listen on " << listen << "\n";
+    return 1;
+  }
+  const std::string host = listen.substr(0, listen.rfind(':'));
+  std::cout << "erpo-coordinator listening on " << host << ":" << port << std::endl;
+  spdlog::info("state in {}", state_dir);
+
+  std::thread waiter([&] {
+    int signal = 0;
+    sigwait(&signals, &signal);
+    spdlog::info("signal {}: shutting down; running jobs resume at the next start", signal);
+    (*manager)->Shutdown();
+    server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  });
+  server->Wait();
+  waiter.join();
+  manager->reset();
+  return 0;
+}

@@ -1,0 +1,791 @@
+#include "server/job_manager.h"
+
+#include <algorithm>
+#include <deque>
+#include <random>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "envs/status_macros.h"
+#include "nlohmann/json.hpp"
+#include "worker/parallel_sampler.h"
+
+namespace erpo::server {
+namespace {
+
+using nlohmann::json;
+
+int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
+
+json SourceJson(const EnvironmentSource& source) {
+  return source.catalogue_name.empty() ? json{{"spec_text", source.spec_text}}
+                                       : json{{"catalogue_name", source.catalogue_name}};
+}
+
+EnvironmentSource SourceFromJson(const json& j) {
+  return EnvironmentSource{j.value("catalogue_name", std::string()), j.value("spec_text", std::string())};
+}
+
+json OptionalJson(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
+std::optional<double> OptionalFromJson(const json& j, const char* key) {
+  if (!j.contains(key) || j[key].is_null()) return std::nullopt;
+  return j[key].get<double>();
+}
+
+std::string EncodeReport(const IterationReport& report) {
+  const IterationRecord& r = report.record;
+  return json{{"iteration", r.iteration},
+              {"w", r.w},
+              {"mean_return", r.mean_return},
+              {"episodes", r.episodes},
+              {"env_steps", r.env_steps},
+              {"total_env_steps", r.total_env_steps},
+              {"states_updated", r.states_updated},
+              {"train_return", OptionalJson(r.train_return)},
+              {"greedy_return", OptionalJson(r.greedy_return)},
+              {"train_optimality", OptionalJson(r.train_optimality)},
+              {"greedy_optimality", OptionalJson(r.greedy_optimality)},
+              {"wall_seconds", report.wall_seconds}}
+      .dump();
+}
+
+absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
+  const json j = json::parse(text.begin(), text.end(), nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return absl::DataLossError("an iteration record is not JSON");
+  IterationReport report;
+  IterationRecord& r = report.record;
+  r.iteration = j.value("iteration", int64_t{0});
+  r.w = j.value("w", 0.0);
+  r.mean_return = j.value("mean_return", 0.0);
+  r.episodes = j.value("episodes", int64_t{0});
+  r.env_steps = j.value("env_steps", int64_t{0});
+  r.total_env_steps = j.value("total_env_steps", int64_t{0});
+  r.states_updated = j.value("states_updated", int64_t{0});
+  r.train_return = OptionalFromJson(j, "train_return");
+  r.greedy_return = OptionalFromJson(j, "greedy_return");
+  r.train_optimality = OptionalFromJson(j, "train_optimality");
+  r.greedy_optimality = OptionalFromJson(j, "greedy_optimality");
+  report.wall_seconds = j.value("wall_seconds", 0.0);
+  return report;
+}
+
+// Checks a worker's batch against its shard, so nothing a worker sends can corrupt a job.
+absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
+                        const envs::TabularMdp& mdp) {
+  const int64_t pairs = mdp.num_pairs();
+  const int64_t max_steps = count * mdp.max_steps();
+  if (const auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
+    if (stats->episodes != count) {
+      return absl::InvalidArgumentError(absl::StrCat("batch has ", stats->episodes, " episodes; the lease has ", count));
+    }
+    if (stats->steps < count || stats->steps > max_steps) return absl::InvalidArgumentError("batch step count out of range");
+    auto check = [&](const std::vector<envs::VisitStat>& list, int64_t limit) {
+      for (size_t i = 0; i < list.size(); ++i) {
+        if (list[i].key < 0 || list[i].key >= limit || (i > 0 && list[i].key <= list[i - 1].key) ||
+            list[i].count < 1 || list[i].count > count) {
+          return false;
+        }
+      }
+      return true;
+    };
+    if (!check(stats->pairs, pairs) || !check(stats->states, mdp.num_states()) || stats->pairs.empty()) {
+      return absl::InvalidArgumentError("batch statistics keys or counts out of range");
+    }
+    if (!(stats->min_value <= stats->max_value)) return absl::InvalidArgumentError("batch min/max out of order");
+    return absl::OkStatus();
+  }
+  const auto& episodes = std::get<envs::EpisodeBatch>(batch);
+  if (episodes.first_episode != first || episodes.num_episodes() != count ||
+      static_cast<int64_t>(episodes.episode_offsets.size()) != count + 1) {
+    return absl::InvalidArgumentError("episode batch does not match its lease's episode range");
+  }
+  const size_t steps = episodes.states.size();
+  if (episodes.actions.size() != steps || episodes.rewards.size() != steps || episodes.episode_offsets[0] != 0 ||
+      episodes.episode_offsets.back() != static_cast<int64_t>(steps)) {
+    return absl::InvalidArgumentError("episode batch arrays have inconsistent sizes");
+  }
+  for (int64_t e = 0; e < count; ++e) {
+    const int64_t length = episodes.episode_offsets[e + 1] - episodes.episode_offsets[e];
+    if (length < 1 || length > mdp.max_steps()) return absl::InvalidArgumentError("episode length out of range");
+  }
+  for (size_t j = 0; j < steps; ++j) {
+    if (episodes.states[j] < 0 || episodes.states[j] >= mdp.num_states() || episodes.actions[j] < 0 ||
+        episodes.actions[j] >= mdp.num_actions()) {
+      return absl::InvalidArgumentError("episode batch has a state or action out of range");
+    }
+  }
+  return absl::OkStatus();
+}
+
+PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64_t version) {
+  PolicyRowsUpdate update;
+  update.old_policy = old_policy;
+  update.version = version;
+  update.from_version = -1;
+  update.num_states = table.num_states();
+  update.num_actions = table.num_actions();
+  update.rows.resize(static_cast<size_t>(table.num_states()));
+  for (int s = 0; s < table.num_states(); ++s) update.rows[static_cast<size_t>(s)] = s;
+  update.probabilities.assign(table.data().begin(), table.data().end());
+  return update;
+}
+
+}  // namespace
+
+std::string EncodeJobRequest(const JobRequest& request) {
+  json j = {{"env", SourceJson(request.env)},
+            {"preset", request.preset},
+            {"params", request.params},
+            {"seed", request.seed},
+            {"evaluate", request.evaluate}};
+  if (request.base_env) j["base_env"] = SourceJson(*request.base_env);
+  if (request.base_policy) {
+    const envs::PolicyTable& p = *request.base_policy;
+    j["base_policy"] = {{"states", p.num_states()},
+                        {"actions", p.num_actions()},
+                        {"probabilities", std::vector<double>(p.data().begin(), p.data().end())}};
+  }
+  return j.dump();
+}
+
+absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text) {
+  const json j = json::parse(text.begin(), text.end(), nullptr, false);
+  if (j.is_discarded() || !j.is_object() || !j.contains("env")) {
+    return absl::DataLossError("a stored job spec is not a job request");
+  }
+  JobRequest request;
+  request.env = SourceFromJson(j["env"]);
+  if (j.contains("base_env")) request.base_env = SourceFromJson(j["base_env"]);
+  if (j.contains("base_policy")) {
+    const json& p = j["base_policy"];
+    const int states = p.value("states", 0);
+    const int actions = p.value("actions", 0);
+    const auto values = p.value("probabilities", std::vector<double>());
+    if (states < 1 || actions < 1 || values.size() != static_cast<size_t>(states) * actions) {
+      return absl::DataLossError("a stored base policy has the wrong size");
+    }
+    envs::PolicyTable table(states, actions);
+    for (int s = 0; s < states; ++s) {
+      std::copy_n(values.begin() + static_cast<std::ptrdiff_t>(s) * actions, actions, table.row(s).begin());
+    }
+    request.base_policy = std::move(table);
+  }
+  request.preset = j.value("preset", std::string());
+  request.params = j.value("params", std::map<std::string, std::string>());
+  request.seed = j.value("seed", uint64_t{0});
+  request.evaluate = j.value("evaluate", false);
+  return request;
+}
+
+bool IsFinal(JobState state) {
+  return state == JobState::kDone || state == JobState::kFailed || state == JobState::kCancelled;
+}
+
+// A job and, while it samples an iteration, that iteration's shards. Fields other than
+// `adaptation` and `setup` are guarded by the manager's mu_; `adaptation`'s policies by
+// `policy_mu` (the job thread holds it as writer from a batch's return to its commit, so a
+// reader sees only committed policies).
+struct JobManager::Job {
+  std::string id;
+  JobRequest request;
+  AdaptationSetup setup;
+  std::unique_ptr<AdaptationJob> adaptation;
+  absl::Mutex policy_mu;
+
+  JobState state = JobState::kQueued;
+  std::string message;
+  int64_t created_unix_ms = 0;
+  int64_t updated_unix_ms = 0;
+  std::vector<IterationReport> reports;  // committed, in order
+  bool cancel_requested = false;
+  absl::Time started = absl::Now();
+
+  struct Shard {
+    int64_t first = 0;
+    int64_t count = 0;
+    std::optional<ShardBatch> result;
+    bool pending = false;  // in `pending`
+  };
+  bool sampling = false;
+  bool want_episodes = false;
+  int64_t iteration = 0;
+  double w = 0.0;
+  int64_t version = 0;
+  std::vector<Shard> shards;
+  std::deque<int> pending;
+  int done_shards = 0;
+  std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
+  bool all_changed = true;
+};
+
+struct JobManager::Worker {
+  std::string name;
+  int slots = 1;
+  int outstanding = 0;
+  struct Known {
+    bool has_old = false;
+    int64_t new_version = -1;
+  };
+  std::map<std::string, Known> known;  // per job: what the worker has been sent
+};
+
+struct JobManager::Lease {
+  std::shared_ptr<Job> job;
+  int64_t iteration = 0;
+  int shard = 0;
+  uint64_t worker = 0;
+  absl::Time deadline;
+};
+
+// The job thread's batch source: puts the iteration's shards up for lease and waits for them.
+class JobManager::RemoteSource : public BatchSource {
+ public:
+  RemoteSource(JobManager* manager, std::shared_ptr<Job> job) : manager_(manager), job_(std::move(job)) {}
+
+  absl::StatusOr<envs::BatchStatistics> SampleStatistics(const SampleRequest& request) override {
+    ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, false));
+    envs::BatchStatistics total;
+    for (const ShardBatch& r : results) total.Merge(std::get<envs::BatchStatistics>(r));
+    return total;
+  }
+
+  absl::StatusOr<std::vector<envs::EpisodeBatch>> SampleEpisodes(const SampleRequest& request) override {
+    ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
+    std::vector<envs::EpisodeBatch> batches;
+    batches.reserve(results.size());
+    for (ShardBatch& r : results) batches.push_back(std::get<envs::EpisodeBatch>(std::move(r)));
+    return batches;
+  }
+
+  // Whether the last Sample returned with the job's policy_mu held as writer.
+  bool policy_locked() const { return policy_locked_; }
+  void UnlockPolicy() {
+    if (policy_locked_) job_->policy_mu.WriterUnlock();
+    policy_locked_ = false;
+  }
+
+ private:
+  absl::StatusOr<std::vector<ShardBatch>> Sample(const SampleRequest& request, bool episodes) {
+    std::vector<ShardBatch> results;
+    {
+      absl::MutexLock lock(&manager_->mu_);
+      Job& job = *job_;
+      job.sampling = true;
+      job.want_episodes = episodes;
+      job.iteration = request.iteration;
+      job.w = request.w;
+      job.version = request.iteration;
+      job.all_changed = request.all_states_changed;
+      job.changed_rows.assign(request.changed_states.begin(), request.changed_states.end());
+      job.shards.clear();
+      job.pending.clear();
+      job.done_shards = 0;
+      for (const worker::Shard& s : worker::CutShards(request.batch_size, request.shard_size)) {
+        job.pending.push_back(static_cast<int>(job.shards.size()));
+        job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true});
+      }
+      manager_->work_available_.SignalAll();
+      const int total = static_cast<int>(job.shards.size());
+      while (job.done_shards < total && !job.cancel_requested && !manager_->shutdown_) {
+        manager_->job_progress_.WaitWithTimeout(&manager_->mu_, absl::Milliseconds(100));
+        manager_->RequeueExpired();
+      }
+      job.sampling = false;
+      job.pending.clear();
+      if (job.done_shards < total) {
+        job.shards.clear();
+        return absl::CancelledError(job.cancel_requested ? "cancelled" : "coordinator shutting down");
+      }
+      results.reserve(job.shards.size());
+      for (Job::Shard& s : job.shards) results.push_back(*std::move(s.result));
+      job.shards.clear();
+    }
+    job_->policy_mu.WriterLock();
+    policy_locked_ = true;
+    return results;
+  }
+
+  JobManager* manager_;
+  std::shared_ptr<Job> job_;
+  bool policy_locked_ = false;
+};
+
+JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
+    : store_(std::move(store)), options_(options) {}
+
+JobManager::~JobManager() {
+  Shutdown();
+  absl::MutexLock lock(&threads_mu_);
+  for (std::thread& t : threads_) t.join();
+}
+
+absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& state_dir,
+                                                             ManagerOptions options) {
+  ERPO_ASSIGN_OR_RETURN(std::unique_ptr<JobStore> store, JobStore::Open(state_dir));
+  auto manager = std::unique_ptr<JobManager>(new JobManager(std::move(store), options));
+  ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored, manager->store_->ListJobs());
+  for (StoredJob& s : stored) {
+    auto request = DecodeJobRequest(s.spec);
+    absl::StatusOr<std::shared_ptr<Job>> job =
+        request.ok() ? manager->CreateJob(s.job_id, *request) : request.status();
+    std::shared_ptr<Job> j;
+    if (job.ok()) {
+      j = *job;
+      ERPO_ASSIGN_OR_RETURN(std::optional<std::string> snapshot, manager->store_->LatestSnapshot(s.job_id));
+      absl::Status restored = snapshot ? j->adaptation->Restore(*snapshot) : absl::OkStatus();
+      ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> iterations, manager->store_->ListIterations(s.job_id, 0));
+      for (const StoredIteration& it : iterations) {
+        auto report = DecodeReport(it.record);
+        if (report.ok()) j->reports.push_back(*report);
+      }
+      if (!restored.ok() && !IsFinal(s.state)) {
+        s.state = JobState::kFailed;
+        s.message = absl::StrCat("cannot resume: ", restored.message());
+        ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, s.state, s.message));
+      }
+    } else {
+      // A job that no longer resolves (say its catalogue level was removed) is kept, failed.
+      j = std::make_shared<Job>();
+      j->id = s.job_id;
+      if (request.ok()) j->request = *request;
+      if (!IsFinal(s.state)) {
+        s.state = JobState::kFailed;
+        s.message = absl::StrCat("cannot resume: ", job.status().message());
+        ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, s.state, s.message));
+      }
+    }
+    j->state = s.state;
+    j->message = s.message;
+    j->created_unix_ms = s.created_unix_ms;
+    j->updated_unix_ms = s.updated_unix_ms;
+    {
+      absl::MutexLock lock(&manager->mu_);
+      manager->jobs_[j->id] = j;
+      manager->job_order_.push_back(j->id);
+    }
+    if (!IsFinal(j->state)) manager->StartJob(j);
+  }
+  return manager;
+}
+
+absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::string job_id,
+                                                                       JobRequest request) {
+  AdaptationRequest adaptation;
+  const bool named = !request.env.catalogue_name.empty();
+  adaptation.env_name = named ? request.env.catalogue_name : "environment spec";
+  ERPO_ASSIGN_OR_RETURN(adaptation.env, BuildEnvironmentFrom(request.env));
+  if (request.base_env.has_value() == request.base_policy.has_value()) {
+    return absl::InvalidArgumentError("spec.base: give exactly one of base_env and base_policy");
+  }
+  if (request.base_env) {
+    adaptation.base_name = request.base_env->catalogue_name.empty() ? "base spec" : request.base_env->catalogue_name;
+    ERPO_ASSIGN_OR_RETURN(adaptation.base_env, BuildEnvironmentFrom(*request.base_env));
+  } else {
+    adaptation.base_policy = request.base_policy;
+    adaptation.base_policy_label = "the submitted policy";
+  }
+  adaptation.preset = request.preset.empty() ? "default" : request.preset;
+  if (request.seed != 0) adaptation.seed = absl::StrCat(request.seed);
+  for (const auto& [key, value] : request.params) adaptation.settings.push_back(absl::StrCat(key, "=", value));
+  adaptation.oracle = options_.oracle;
+  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup, PrepareAdaptation(std::move(adaptation)));
+
+  auto job = std::make_shared<Job>();
+  job->id = std::move(job_id);
+  job->request = std::move(request);
+  AdaptationJob::Options options;
+  options.params = setup.params;
+  options.mdp = setup.mdp;
+  options.pi_old = setup.pi_old;
+  if (job->request.evaluate) options.optimal_return = setup.optimal_return;
+  options.oracle = options_.oracle;
+  ERPO_ASSIGN_OR_RETURN(job->adaptation, AdaptationJob::Create(std::move(options)));
+  setup.pi_old = envs::PolicyTable();  // the adaptation job holds pi_old
+  setup.base_q_values.clear();
+  job->setup = std::move(setup);
+  return job;
+}
+
+absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
+  std::random_device random;
+  const uint64_t bits = (uint64_t{random()} << 32) ^ random();
+  std::string id = absl::StrFormat("job-%016x", bits);
+  const std::string spec = EncodeJobRequest(request);
+  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, CreateJob(id, std::move(request)));
+  StoredJob stored;
+  stored.job_id = id;
+  stored.spec = spec;
+  stored.state = JobState::kQueued;
+  ERPO_RETURN_IF_ERROR(store_->CreateJob(stored));  // acknowledged only once durable
+  job->created_unix_ms = job->updated_unix_ms = NowUnixMs();
+  {
+    absl::MutexLock lock(&mu_);
+    if (shutdown_) return absl::UnavailableError("the coordinator is shutting down");
+    jobs_[id] = job;
+    job_order_.push_back(id);
+  }
+  StartJob(job);
+  return id;
+}
+
+void JobManager::StartJob(const std::shared_ptr<Job>& job) {
+  absl::MutexLock lock(&threads_mu_);
+  threads_.emplace_back([this, job] { RunJob(job); });
+}
+
+void JobManager::FinishJob(Job& job, JobState state, const std::string& message) {
+  const absl::Status stored = store_->SetState(job.id, state, message);
+  absl::MutexLock lock(&mu_);
+  job.state = stored.ok() ? state : JobState::kFailed;
+  job.message = stored.ok() ? message : absl::StrCat("store: ", stored.message());
+  job.updated_unix_ms = NowUnixMs();
+  job_progress_.SignalAll();
+}
+
+void JobManager::RunJob(std::shared_ptr<Job> job) {
+  if (job->state != JobState::kRunning) {
+    if (absl::Status st = store_->SetState(job->id, JobState::kRunning, ""); !st.ok()) {
+      FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", st.message()));
+      return;
+    }
+    absl::MutexLock lock(&mu_);
+    job->state = JobState::kRunning;
+    job->updated_unix_ms = NowUnixMs();
+  }
+  job->started = absl::Now();
+  RemoteSource source(this, job);
+  while (!job->adaptation->done()) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (job->cancel_requested || shutdown_) break;
+    }
+    absl::StatusOr<IterationRecord> record = job->adaptation->RunIteration(source);
+    if (!record.ok()) {
+      source.UnlockPolicy();
+      if (absl::IsCancelled(record.status())) break;
+      FinishJob(*job, JobState::kFailed, std::string(record.status().message()));
+      return;
+    }
+    IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
+    // Committed before it is announced: a watcher never sees an iteration a restart loses.
+    const absl::Status committed =
+        store_->CommitIteration(job->id, record->iteration, EncodeReport(report), job->adaptation->Snapshot());
+    source.UnlockPolicy();
+    if (!committed.ok()) {
+      FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
+      return;
+    }
+    absl::MutexLock lock(&mu_);
+    job->reports.push_back(report);
+    job->updated_unix_ms = NowUnixMs();
+    job_progress_.SignalAll();
+  }
+  bool cancelled = false;
+  {
+    absl::MutexLock lock(&mu_);
+    cancelled = job->cancel_requested;
+  }
+  if (job->adaptation->done()) {
+    FinishJob(*job, JobState::kDone, job->adaptation->stop_reason());
+  } else if (cancelled) {
+    FinishJob(*job, JobState::kCancelled, "cancelled by a client");
+  }
+  // Otherwise the coordinator is shutting down: the job stays running in the store.
+}
+
+JobView JobManager::ViewOf(const Job& job) const {
+  JobView view;
+  view.job_id = job.id;
+  view.request = job.request;
+  view.state = job.state;
+  view.message = job.message;
+  view.iterations = static_cast<int64_t>(job.reports.size());
+  if (!job.reports.empty()) {
+    view.last = job.reports.back();
+    view.total_env_steps = job.reports.back().record.total_env_steps;
+  }
+  view.optimal_return = job.setup.optimal_return;
+  view.created_unix_ms = job.created_unix_ms;
+  view.updated_unix_ms = job.updated_unix_ms;
+  if (job.adaptation) {
+    view.max_iterations = job.adaptation->params().max_iterations;
+    view.params_text = FormatErpoParams(job.adaptation->params());
+  }
+  return view;
+}
+
+absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::FindJob(absl::string_view job_id) {
+  auto it = jobs_.find(std::string(job_id));
+  if (it == jobs_.end()) return absl::NotFoundError(absl::StrCat("no job '", job_id, "'"));
+  return it->second;
+}
+
+absl::StatusOr<JobView> JobManager::GetJob(absl::string_view job_id) {
+  absl::MutexLock lock(&mu_);
+  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
+  return ViewOf(*job);
+}
+
+std::vector<JobView> JobManager::ListJobs() {
+  absl::MutexLock lock(&mu_);
+  std::vector<JobView> views;
+  for (const std::string& id : job_order_) views.push_back(ViewOf(*jobs_.at(id)));
+  return views;
+}
+
+absl::StatusOr<JobView> JobManager::Cancel(absl::string_view job_id) {
+  absl::MutexLock lock(&mu_);
+  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
+  if (!IsFinal(job->state)) {
+    job->cancel_requested = true;
+    job_progress_.SignalAll();
+  }
+  return ViewOf(*job);
+}
+
+absl::StatusOr<JobManager::WatchResult> JobManager::Watch(absl::string_view job_id,
+                                                          int64_t from_iteration, absl::Duration timeout) {
+  if (from_iteration < 0) return absl::InvalidArgumentError("from_iteration must be >= 0");
+  absl::MutexLock lock(&mu_);
+  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
+  const absl::Time deadline = absl::Now() + timeout;
+  while (static_cast<int64_t>(job->reports.size()) <= from_iteration && !IsFinal(job->state) &&
+         !shutdown_ && absl::Now() < deadline) {
+    job_progress_.WaitWithDeadline(&mu_, deadline);
+  }
+  WatchResult result;
+  for (size_t i = static_cast<size_t>(from_iteration); i < job->reports.size(); ++i) {
+    result.iterations.push_back(job->reports[i]);
+  }
+  result.job = ViewOf(*job);
+  return result;
+}
+
+absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl::string_view job_id,
+                                                                            PolicyWhich which) {
+  std::shared_ptr<Job> job;
+  {
+    absl::MutexLock lock(&mu_);
+    ERPO_ASSIGN_OR_RETURN(job, FindJob(job_id));
+  }
+  if (job->adaptation == nullptr) {
+    return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
+  }
+  absl::ReaderMutexLock lock(&job->policy_mu);
+  const AdaptationJob& a = *job->adaptation;
+  envs::PolicyTable table = which == PolicyWhich::kNew      ? a.pi_new()
+                            : which == PolicyWhich::kGreedy ? a.GreedyPolicy()
+                                                            : a.TrainingPolicy();
+  return std::make_pair(std::move(table), a.iteration());
+}
+
+uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
+  absl::MutexLock lock(&mu_);
+  const uint64_t id = next_worker_++;
+  auto worker = std::make_unique<Worker>();
+  worker->name = std::string(name);
+  worker->slots = std::clamp(slots, 1, 256);
+  workers_[id] = std::move(worker);
+  counters_.workers = static_cast<int>(workers_.size());
+  work_available_.SignalAll();
+  return id;
+}
+
+void JobManager::UnregisterWorker(uint64_t worker) {
+  absl::MutexLock lock(&mu_);
+  for (auto it = leases_.begin(); it != leases_.end();) {
+    Lease& lease = *it->second;
+    if (lease.worker != worker) {
+      ++it;
+      continue;
+    }
+    Job& job = *lease.job;
+    if (job.sampling && job.iteration == lease.iteration && !job.shards[lease.shard].result &&
+        !job.shards[lease.shard].pending) {
+      job.shards[lease.shard].pending = true;
+      job.pending.push_front(lease.shard);
+      ++counters_.leases_reoffered;
+    }
+    it = leases_.erase(it);
+  }
+  workers_.erase(worker);
+  counters_.workers = static_cast<int>(workers_.size());
+  work_available_.SignalAll();
+}
+
+void JobManager::RequeueExpired() {
+  const absl::Time now = absl::Now();
+  for (auto it = leases_.begin(); it != leases_.end();) {
+    Lease& lease = *it->second;
+    if (lease.deadline > now) {
+      ++it;
+      continue;
+    }
+    Job& job = *lease.job;
+    if (job.sampling && job.iteration == lease.iteration && !job.shards[lease.shard].result &&
+        !job.shards[lease.shard].pending) {
+      job.shards[lease.shard].pending = true;
+      job.pending.push_front(lease.shard);
+      ++counters_.leases_reoffered;
+      work_available_.SignalAll();
+    }
+    if (auto w = workers_.find(lease.worker); w != workers_.end()) --w->second->outstanding;
+    it = leases_.erase(it);
+  }
+}
+
+std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& worker) {
+  if (worker.outstanding >= worker.slots || job_order_.empty()) return std::nullopt;
+  const size_t n = job_order_.size();
+  for (size_t k = 0; k < n; ++k) {
+    const size_t index = (next_job_ + k) % n;
+    const std::shared_ptr<Job>& job = jobs_.at(job_order_[index]);
+    if (!job->sampling || job->pending.empty()) continue;
+    next_job_ = index + 1;  // round-robin: the next lease starts with the next job
+    const int shard_index = job->pending.front();
+    job->pending.pop_front();
+    Job::Shard& shard = job->shards[shard_index];
+    shard.pending = false;
+
+    LeaseOffer offer;
+    offer.lease_id = next_lease_++;
+    offer.job_id = job->id;
+    offer.env = job->request.env;
+    offer.iteration = job->iteration;
+    offer.first_episode = shard.first;
+    offer.count = shard.count;
+    const ErpoParams& params = job->adaptation->params();
+    offer.seed = params.seed;
+    offer.w = job->w;
+    offer.policy_version = job->version;
+    offer.fitness_mode = params.fitness_mode;
+    offer.gamma = params.gamma;
+    offer.whole_episodes = job->want_episodes;
+    offer.deadline_ms = absl::ToInt64Milliseconds(options_.lease_timeout);
+    // While a job samples, its policies do not change (the update waits for every shard), so
+    // reading them here needs no policy lock.
+    Worker::Known& known = worker.known[job->id];
+    if (!known.has_old) {
+      offer.policy_updates.push_back(FullRows(job->adaptation->pi_old(), true, 0));
+      known.has_old = true;
+    }
+    if (known.new_version != job->version) {
+      const envs::PolicyTable& pi_new = job->adaptation->pi_new();
+      if (known.new_version == job->version - 1 && !job->all_changed) {
+        PolicyRowsUpdate delta;
+        delta.version = job->version;
+        delta.from_version = known.new_version;
+        delta.num_states = pi_new.num_states();
+        delta.num_actions = pi_new.num_actions();
+        delta.rows = job->changed_rows;
+        std::sort(delta.rows.begin(), delta.rows.end());
+        for (const int32_t s : delta.rows) {
+          const auto row = pi_new.row(s);
+          delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
+        }
+        offer.policy_updates.push_back(std::move(delta));
+      } else {
+        offer.policy_updates.push_back(FullRows(pi_new, false, job->version));
+      }
+      known.new_version = job->version;
+    }
+    auto lease = std::make_unique<Lease>();
+    lease->job = job;
+    lease->iteration = job->iteration;
+    lease->shard = shard_index;
+    lease->worker = worker_id;
+    lease->deadline = absl::Now() + options_.lease_timeout;
+    leases_[offer.lease_id] = std::move(lease);
+    ++worker.outstanding;
+    ++counters_.leases_offered;
+    return offer;
+  }
+  return std::nullopt;
+}
+
+std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Duration timeout) {
+  absl::MutexLock lock(&mu_);
+  const absl::Time deadline = absl::Now() + timeout;
+  while (!shutdown_) {
+    auto w = workers_.find(worker_id);
+    if (w == workers_.end()) return std::nullopt;
+    if (auto offer = TakeLease(worker_id, *w->second)) return offer;
+    if (absl::Now() >= deadline) break;
+    work_available_.WaitWithDeadline(&mu_, deadline);
+  }
+  return std::nullopt;
+}
+
+absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int64_t policy_version,
+                                      ShardBatch batch) {
+  absl::MutexLock lock(&mu_);
+  auto it = leases_.find(lease_id);
+  if (it == leases_.end() || it->second->worker != worker_id) {
+    ++counters_.results_stale;  // expired, re-offered to someone else, or never this worker's
+    return absl::OkStatus();
+  }
+  std::unique_ptr<Lease> lease = std::move(it->second);
+  leases_.erase(it);
+  if (auto w = workers_.find(worker_id); w != workers_.end()) --w->second->outstanding;
+  work_available_.SignalAll();
+  Job& job = *lease->job;
+  if (!job.sampling || job.iteration != lease->iteration || job.version != policy_version ||
+      job.shards[lease->shard].result) {
+    ++counters_.results_stale;
+    return absl::OkStatus();
+  }
+  Job::Shard& shard = job.shards[lease->shard];
+  const bool episodes = std::holds_alternative<envs::EpisodeBatch>(batch);
+  absl::Status valid = episodes != job.want_episodes
+                           ? absl::InvalidArgumentError("result is in the wrong form for the lease")
+                           : CheckBatch(batch, shard.first, shard.count, *job.setup.mdp);
+  if (!valid.ok()) {
+    ++counters_.results_rejected;
+    if (!shard.pending) {
+      shard.pending = true;
+      job.pending.push_front(lease->shard);
+      ++counters_.leases_reoffered;
+    }
+    return valid;
+  }
+  shard.result = std::move(batch);
+  ++job.done_shards;
+  ++counters_.results_accepted;
+  job_progress_.SignalAll();
+  return absl::OkStatus();
+}
+
+void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string_view /*message*/) {
+  absl::MutexLock lock(&mu_);
+  auto it = leases_.find(lease_id);
+  if (it == leases_.end() || it->second->worker != worker_id) return;
+  Lease& lease = *it->second;
+  Job& job = *lease.job;
+  if (job.sampling && job.iteration == lease.iteration && !job.shards[lease.shard].result &&
+      !job.shards[lease.shard].pending) {
+    job.shards[lease.shard].pending = true;
+    job.pending.push_front(lease.shard);
+    ++counters_.leases_reoffered;
+  }
+  if (auto w = workers_.find(worker_id); w != workers_.end()) {
+    --w->second->outstanding;
+    w->second->known.erase(job.id);  // resend its policies: the worker may have lost them
+  }
+  leases_.erase(it);
+  work_available_.SignalAll();
+}
+
+void JobManager::Shutdown() {
+  absl::MutexLock lock(&mu_);
+  shutdown_ = true;
+  work_available_.SignalAll();
+  job_progress_.SignalAll();
+}
+
+ManagerCounters JobManager::counters() {
+  absl::MutexLock lock(&mu_);
+  return counters_;
+}
+
+}  // namespace erpo::server

@@ -1,0 +1,200 @@
+#ifndef ERPO_SERVER_JOB_MANAGER_H_
+#define ERPO_SERVER_JOB_MANAGER_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+#include <variant>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "envs/batch.h"
+#include "envs/policy_table.h"
+#include "server/adaptation_job.h"
+#include "server/job_setup.h"
+#include "server/job_store.h"
+
+namespace erpo::server {
+
+// A job as a client submits it, in domain terms (the RPC layer converts the wire form).
+struct JobRequest {
+  EnvironmentSource env;
+  // pi_old: the exact optimum of `base_env`, or `base_policy`.
+  std::optional<EnvironmentSource> base_env;
+  std::optional<envs::PolicyTable> base_policy;
+  std::string preset;                         // empty: "default"
+  std::map<std::string, std::string> params;  // overrides, applied in key order
+  uint64_t seed = 0;                          // 0: the preset's
+  bool evaluate = false;                      // exact evaluation after every iteration
+};
+
+// The request as JSON text, for the store, and back. Doubles round-trip exactly.
+std::string EncodeJobRequest(const JobRequest& request);
+absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text);
+
+// One committed iteration as the manager reports it.
+struct IterationReport {
+  IterationRecord record;
+  double wall_seconds = 0.0;  // since the job started running in this process
+};
+
+// A job's public state.
+struct JobView {
+  std::string job_id;
+  JobRequest request;
+  JobState state = JobState::kQueued;
+  std::string message;
+  int64_t iterations = 0;
+  int64_t total_env_steps = 0;
+  std::optional<double> optimal_return;
+  std::optional<IterationReport> last;
+  int64_t created_unix_ms = 0;
+  int64_t updated_unix_ms = 0;
+  int max_iterations = 0;
+  std::string params_text;  // FormatErpoParams of the resolved parameters
+};
+
+bool IsFinal(JobState state);
+
+enum class PolicyWhich { kTrain, kNew, kGreedy };
+
+// Rows of pi_old or pi_new that a worker needs before it can serve a lease.
+struct PolicyRowsUpdate {
+  bool old_policy = false;   // pi_old (version 0) or pi_new
+  int64_t version = 0;
+  int64_t from_version = -1;  // -1: `rows` is every state
+  int num_states = 0;
+  int num_actions = 0;
+  std::vector<int32_t> rows;
+  std::vector<double> probabilities;  // rows.size() * num_actions
+};
+
+// One shard handed to a worker.
+struct LeaseOffer {
+  uint64_t lease_id = 0;
+  std::string job_id;
+  EnvironmentSource env;
+  int64_t iteration = 0;
+  int64_t first_episode = 0;
+  int64_t count = 0;
+  uint64_t seed = 0;
+  double w = 0.0;
+  int64_t policy_version = 0;
+  envs::FitnessMode fitness_mode = envs::FitnessMode::kEpisodeReturn;
+  double gamma = 1.0;
+  bool whole_episodes = false;
+  int64_t deadline_ms = 0;
+  std::vector<PolicyRowsUpdate> policy_updates;  // to apply, in order, before sampling
+};
+
+using ShardBatch = std::variant<envs::BatchStatistics, envs::EpisodeBatch>;
+
+struct ManagerOptions {
+  absl::Duration lease_timeout = absl::Seconds(60);
+  envs::OracleOptions oracle;
+};
+
+// Counters for logs and tests.
+struct ManagerCounters {
+  int64_t leases_offered = 0;
+  int64_t leases_reoffered = 0;   // after a deadline or a lost worker
+  int64_t results_accepted = 0;
+  int64_t results_stale = 0;      // for a shard already done or an iteration already over
+  int64_t results_rejected = 0;   // malformed (wrong size, keys out of range)
+  int workers = 0;
+};
+
+// The coordinator's domain core: jobs from submission to a final state, each running the ERPO
+// loop (AdaptationJob) in its own thread against a batch source whose shards are leased to
+// workers; the durable store; the lease scheduler (round-robin over jobs with work, at most
+// `slots` leases per worker, deadlines, re-offers, first result wins). No gRPC: the RPC layer
+// calls these methods. Thread-safe.
+class JobManager {
+ public:
+  // Opens the store in `state_dir` and resumes every job that was queued or running, from its
+  // last committed iteration.
+  static absl::StatusOr<std::unique_ptr<JobManager>> Open(const std::string& state_dir,
+                                                          ManagerOptions options);
+  ~JobManager();  // stops the job threads (jobs stay running in the store, to resume)
+
+  // Client side.
+  absl::StatusOr<std::string> Submit(JobRequest request);
+  absl::StatusOr<JobView> GetJob(absl::string_view job_id);
+  std::vector<JobView> ListJobs();
+  absl::StatusOr<JobView> Cancel(absl::string_view job_id);
+  // Committed iterations from `from_iteration` on, waiting up to `timeout` for at least one
+  // new one unless the job is final; `job` is its state after them.
+  struct WatchResult {
+    std::vector<IterationReport> iterations;
+    JobView job;
+  };
+  absl::StatusOr<WatchResult> Watch(absl::string_view job_id, int64_t from_iteration,
+                                    absl::Duration timeout);
+  // The policy of the last committed iteration, and that iteration count.
+  absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> GetPolicy(absl::string_view job_id,
+                                                                  PolicyWhich which);
+
+  // Worker side.
+  uint64_t RegisterWorker(absl::string_view name, int slots);
+  // Its outstanding leases are offered again.
+  void UnregisterWorker(uint64_t worker);
+  // A lease for the worker, waiting up to `timeout`; nullopt when there is none (or the
+  // worker is at its slot limit).
+  std::optional<LeaseOffer> NextLease(uint64_t worker, absl::Duration timeout);
+  // A result; OK also when it is dropped as stale (that is counted); INVALID_ARGUMENT when it
+  // does not fit its lease (the shard is offered again).
+  absl::Status SubmitResult(uint64_t worker, uint64_t lease_id, int64_t policy_version,
+                            ShardBatch batch);
+  void LeaseFailed(uint64_t worker, uint64_t lease_id, absl::string_view message);
+  // Wakes NextLease waiters (shutdown of the RPC layer).
+  void Shutdown();
+
+  ManagerCounters counters();
+
+ private:
+  struct Job;
+  struct Worker;
+  struct Lease;
+  class RemoteSource;
+  JobManager(std::unique_ptr<JobStore> store, ManagerOptions options);
+
+  absl::StatusOr<std::shared_ptr<Job>> CreateJob(std::string job_id, JobRequest request);
+  void StartJob(const std::shared_ptr<Job>& job);
+  void RunJob(std::shared_ptr<Job> job);
+  void FinishJob(Job& job, JobState state, const std::string& message);
+  JobView ViewOf(const Job& job) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<std::shared_ptr<Job>> FindJob(absl::string_view job_id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void RequeueExpired() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  std::optional<LeaseOffer> TakeLease(uint64_t worker_id, Worker& worker)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  std::unique_ptr<JobStore> store_;
+  ManagerOptions options_;
+
+  absl::Mutex mu_;
+  absl::CondVar work_available_;  // a shard became pending, or shutdown
+  absl::CondVar job_progress_;    // a shard finished, a job committed or ended, or cancel
+  std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::string> job_order_ ABSL_GUARDED_BY(mu_);  // submission order
+  size_t next_job_ ABSL_GUARDED_BY(mu_) = 0;                  // round-robin position
+  std::map<uint64_t, std::unique_ptr<Worker>> workers_ ABSL_GUARDED_BY(mu_);
+  uint64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
+  std::map<uint64_t, std::unique_ptr<Lease>> leases_ ABSL_GUARDED_BY(mu_);  // outstanding
+  uint64_t next_lease_ ABSL_GUARDED_BY(mu_) = 1;
+  ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
+  bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
+  std::vector<std::thread> threads_;  // job threads, joined on destruction
+  absl::Mutex threads_mu_;
+};
+
+}  // namespace erpo::server
+
+#endif  // ERPO_SERVER_JOB_MANAGER_H_

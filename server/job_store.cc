@@ -1,0 +1,580 @@
+#include "server/job_store.h"
+
+#include <sqlite3.h>
+
+#include <array>
+#include <filesystem>
+#include <system_error>
+#include <utility>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
+#include "envs/status_macros.h"
+
+namespace erpo::server {
+namespace {
+
+// The schema this binary writes, in PRAGMA user_version. A database at an older version is
+// migrated on Open by running kMigrations[v] for each v from its version up; one at a newer
+// version (written by a newer coordinator) is refused rather than misread.
+constexpr int kSchemaVersion = 1;
+
+// kMigrations[v] takes the schema from version v to v + 1.
+//
+// Version 1. Snapshots live in their own table so that a state change or a listing never
+// rewrites or reads a row of tens of MB. The CHECK on `state` mirrors JobStateName: a new state
+// needs a migration. STRICT tables (SQLite >= 3.37) refuse values of the wrong type.
+constexpr std::array<const char*, kSchemaVersion> kMigrations = {
+    R"sql(
+CREATE TABLE jobs (
+  job_id TEXT PRIMARY KEY NOT NULL,
+  spec TEXT NOT NULL,
+  state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'done', 'failed', 'cancelled')),
+  message TEXT NOT NULL,
+  iterations INTEGER NOT NULL CHECK (iterations >= 0),
+  created_unix_ms INTEGER NOT NULL,
+  updated_unix_ms INTEGER NOT NULL
+) STRICT;
+CREATE TABLE iterations (
+  job_id TEXT NOT NULL REFERENCES jobs (job_id),
+  iteration INTEGER NOT NULL CHECK (iteration >= 0),
+  record TEXT NOT NULL,
+  PRIMARY KEY (job_id, iteration)
+) STRICT;
+CREATE TABLE snapshots (
+  job_id TEXT PRIMARY KEY NOT NULL REFERENCES jobs (job_id),
+  iteration INTEGER NOT NULL,
+  data BLOB NOT NULL
+) STRICT;
+)sql",
+};
+
+// After a checkpoint SQLite truncates the WAL back to this size. One commit of a large
+// snapshot grows the WAL by the snapshot's size; without a limit the file stays that big.
+constexpr int64_t kJournalSizeLimitBytes = int64_t{64} << 20;
+
+// SQLITE_STATIC is `((sqlite3_destructor_type)0)`, an old-style cast; this is the same null
+// destructor. It tells SQLite not to copy a bound buffer: every Statement is stepped and
+// finalised while the caller's arguments are alive.
+constexpr sqlite3_destructor_type kBufferOutlivesStatement = nullptr;
+
+// Maps an extended result code (the connection has them on) to a status code.
+absl::StatusCode CodeForSqlite(int rc) {
+  switch (rc & 0xff) {  // the primary result code
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+    case SQLITE_IOERR:
+    case SQLITE_PROTOCOL:
+      return absl::StatusCode::kUnavailable;
+    case SQLITE_FULL:
+    case SQLITE_NOMEM:
+      return absl::StatusCode::kResourceExhausted;
+    case SQLITE_TOOBIG:
+    case SQLITE_RANGE:
+      return absl::StatusCode::kInvalidArgument;
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB:
+      return absl::StatusCode::kDataLoss;
+    case SQLITE_CANTOPEN:
+    case SQLITE_PERM:
+    case SQLITE_READONLY:
+    case SQLITE_AUTH:
+      return absl::StatusCode::kFailedPrecondition;
+    case SQLITE_CONSTRAINT:  // a duplicate key, or a value the schema's rules refuse
+      return rc == SQLITE_CONSTRAINT_PRIMARYKEY || rc == SQLITE_CONSTRAINT_UNIQUE
+                 ? absl::StatusCode::kAlreadyExists
+                 : absl::StatusCode::kInvalidArgument;
+    default:
+      return absl::StatusCode::kInternal;
+  }
+}
+
+// "JobStore <op>: <sqlite message> (sqlite code <rc>)". `db` may be null (no connection).
+absl::Status SqliteError(sqlite3* db, int rc, absl::string_view op) {
+  const char* text = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+  return {CodeForSqlite(rc), absl::StrCat("JobStore ", op, ": ", text, " (sqlite code ", rc, ")")};
+}
+
+// Runs SQL without parameters (transaction control, PRAGMAs, the schema).
+absl::Status Exec(sqlite3* db, const char* sql, absl::string_view op) {
+  const int rc = sqlite3_exec(db, sql, nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) return SqliteError(db, rc, op);
+  return absl::OkStatus();
+}
+
+// A prepared statement, finalised on destruction. Statements are prepared per call rather than
+// cached: a call is dominated by its fsync, and a statement that lives only as long as the
+// call cannot keep a pointer to a caller's buffer or a read transaction open.
+//
+// Bind* record the first failure instead of returning it, so a statement reads as a list of
+// bindings; Step() reports it.
+class Statement {
+ public:
+  static absl::StatusOr<Statement> Prepare(sqlite3* db, absl::string_view sql,
+                                           absl::string_view op) {
+    sqlite3_stmt* stmt = nullptr;
+    const int rc = sqlite3_prepare_v2(db, sql.data(), static_cast<int>(sql.size()), &stmt, nullptr);
+    if (rc != SQLITE_OK) {
+      sqlite3_finalize(stmt);
+      return SqliteError(db, rc, op);
+    }
+    return Statement(db, stmt, op);
+  }
+
+  Statement(Statement&& other) noexcept
+      : db_(other.db_),
+        stmt_(std::exchange(other.stmt_, nullptr)),
+        op_(other.op_),
+        bind_status_(std::move(other.bind_status_)) {}
+  Statement& operator=(Statement&&) = delete;
+  ~Statement() { sqlite3_finalize(stmt_); }
+
+  // Parameters are numbered from 1, as in the SQL text's ?1, ?2, ...
+  void BindText(int index, absl::string_view value) {
+    // A null pointer would bind SQL NULL; an empty view may have one.
+    const char* data = value.data() != nullptr ? value.data() : "";
+    Check(sqlite3_bind_text64(stmt_, index, data, value.size(), kBufferOutlivesStatement,
+                              SQLITE_UTF8));
+  }
+  void BindBlob(int index, absl::string_view value) {
+    const char* data = value.data() != nullptr ? value.data() : "";
+    Check(sqlite3_bind_blob64(stmt_, index, data, value.size(), kBufferOutlivesStatement));
+  }
+  void BindInt64(int index, int64_t value) { Check(sqlite3_bind_int64(stmt_, index, value)); }
+
+  // True when a row is ready, false when the statement is done.
+  absl::StatusOr<bool> Step() {
+    ERPO_RETURN_IF_ERROR(bind_status_);
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    return SqliteError(db_, rc, op_);
+  }
+  // Steps a statement that returns no rows.
+  absl::Status Run() {
+    ERPO_ASSIGN_OR_RETURN(const bool row, Step());
+    if (row) return absl::InternalError(absl::StrCat("JobStore ", op_, ": unexpected row"));
+    return absl::OkStatus();
+  }
+
+  int64_t ColumnInt64(int column) { return sqlite3_column_int64(stmt_, column); }
+  bool ColumnIsNull(int column) { return sqlite3_column_type(stmt_, column) == SQLITE_NULL; }
+  // Text or blob, byte for byte (column_text/column_blob before column_bytes, as SQLite asks).
+  std::string ColumnText(int column) {
+    const unsigned char* data = sqlite3_column_text(stmt_, column);
+    return Bytes(data, sqlite3_column_bytes(stmt_, column));
+  }
+  std::string ColumnBlob(int column) {
+    const void* data = sqlite3_column_blob(stmt_, column);
+    return Bytes(data, sqlite3_column_bytes(stmt_, column));
+  }
+
+ private:
+  Statement(sqlite3* db, sqlite3_stmt* stmt, absl::string_view op)
+      : db_(db), stmt_(stmt), op_(op) {}
+
+  void Check(int rc) {
+    if (rc != SQLITE_OK && bind_status_.ok()) bind_status_ = SqliteError(db_, rc, op_);
+  }
+  static std::string Bytes(const void* data, int size) {
+    if (data == nullptr || size <= 0) return {};  // empty text/blob comes back null
+    return {static_cast<const char*>(data), static_cast<size_t>(size)};
+  }
+
+  sqlite3* db_;
+  sqlite3_stmt* stmt_;
+  absl::string_view op_;  // a string literal at every call site
+  absl::Status bind_status_;
+};
+
+// A transaction rolled back on destruction unless committed. `Begin(true)` takes the write
+// lock at once (BEGIN IMMEDIATE), so a writer never fails half-way on a lock upgrade.
+class Transaction {
+ public:
+  explicit Transaction(sqlite3* db) : db_(db) {}
+  Transaction(const Transaction&) = delete;
+  Transaction& operator=(const Transaction&) = delete;
+  ~Transaction() {
+    // After some errors (SQLITE_FULL, IOERR) SQLite has rolled back already.
+    if (open_ && sqlite3_get_autocommit(db_) == 0) {
+      sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    }
+  }
+
+  absl::Status Begin(bool write, absl::string_view op) {
+    ERPO_RETURN_IF_ERROR(Exec(db_, write ? "BEGIN IMMEDIATE" : "BEGIN", op));
+    open_ = true;
+    return absl::OkStatus();
+  }
+  absl::Status Commit(absl::string_view op) {
+    ERPO_RETURN_IF_ERROR(Exec(db_, "COMMIT", op));
+    open_ = false;
+    return absl::OkStatus();
+  }
+
+ private:
+  sqlite3* const db_;
+  bool open_ = false;
+};
+
+int64_t SystemNowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
+
+absl::Status NotFound(absl::string_view job_id) {
+  return absl::NotFoundError(absl::StrCat("no job '", job_id, "'"));
+}
+
+// Reads PRAGMA user_version.
+absl::StatusOr<int64_t> SchemaVersion(sqlite3* db) {
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db, "PRAGMA user_version", "Open: read user_version"));
+  ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+  return row ? stmt.ColumnInt64(0) : 0;
+}
+
+// Brings the schema to kSchemaVersion in one write transaction, so a crash mid-migration
+// leaves the old version intact and two processes opening at once do not both migrate.
+absl::Status Migrate(sqlite3* db, const std::string& db_path) {
+  Transaction txn(db);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "Open: begin migration"));
+  ERPO_ASSIGN_OR_RETURN(const int64_t version, SchemaVersion(db));
+  if (version > kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "JobStore Open: ", db_path, " has schema version ", version,
+        ", newer than this coordinator's ", kSchemaVersion, "; run a newer coordinator"));
+  }
+  if (version < 0) {
+    return absl::DataLossError(
+        absl::StrCat("JobStore Open: ", db_path, " has invalid schema version ", version));
+  }
+  if (version == kSchemaVersion) return absl::OkStatus();  // read-only; the rollback is a no-op
+  for (int64_t v = version; v < kSchemaVersion; ++v) {
+    ERPO_RETURN_IF_ERROR(Exec(db, kMigrations[static_cast<size_t>(v)], "Open: migrate schema"));
+  }
+  // PRAGMA takes no bound parameters; the value is this binary's constant, not input.
+  const std::string set_version = absl::StrCat("PRAGMA user_version = ", kSchemaVersion);
+  ERPO_RETURN_IF_ERROR(Exec(db, set_version.c_str(), "Open: set user_version"));
+  return txn.Commit("Open: commit migration");
+}
+
+// Sets the connection up: WAL, synchronous=FULL, foreign keys, busy timeout, schema.
+absl::Status Configure(sqlite3* db, const std::string& db_path, int busy_timeout_ms) {
+  sqlite3_extended_result_codes(db, 1);
+  const int rc = sqlite3_busy_timeout(db, busy_timeout_ms);
+  if (rc != SQLITE_OK) return SqliteError(db, rc, "Open: set busy_timeout");
+  {
+    // Also the first read of the file, so a file that is not a database fails here.
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db, "PRAGMA journal_mode = WAL", "Open: set WAL"));
+    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    const std::string mode = row ? stmt.ColumnText(0) : "";
+    if (mode != "wal") {
+      return absl::FailedPreconditionError(
+          absl::StrCat("JobStore Open: ", db_path, " cannot use WAL journal mode (got '", mode,
+                       "'); is the state directory on a local filesystem?"));
+    }
+  }
+  // In WAL mode FULL syncs the WAL on every commit: an acknowledged commit survives power loss.
+  ERPO_RETURN_IF_ERROR(Exec(db, "PRAGMA synchronous = FULL", "Open: set synchronous"));
+  ERPO_RETURN_IF_ERROR(Exec(db, "PRAGMA foreign_keys = ON", "Open: set foreign_keys"));
+  const std::string limit = absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimitBytes);
+  ERPO_RETURN_IF_ERROR(Exec(db, limit.c_str(), "Open: set journal_size_limit"));
+  return Migrate(db, db_path);
+}
+
+// Reads a jobs row selected as kJobColumns.
+constexpr const char* kJobColumns =
+    "job_id, spec, state, message, iterations, created_unix_ms, updated_unix_ms";
+
+absl::StatusOr<StoredJob> ReadJob(Statement& stmt) {
+  StoredJob job;
+  job.job_id = stmt.ColumnText(0);
+  job.spec = stmt.ColumnText(1);
+  const std::string state = stmt.ColumnText(2);
+  absl::StatusOr<JobState> parsed = ParseJobState(state);
+  if (!parsed.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("JobStore: job '", job.job_id, "' has unknown stored state '", state, "'"));
+  }
+  job.state = *parsed;
+  job.message = stmt.ColumnText(3);
+  job.iterations = stmt.ColumnInt64(4);
+  job.created_unix_ms = stmt.ColumnInt64(5);
+  job.updated_unix_ms = stmt.ColumnInt64(6);
+  return job;
+}
+
+// True if the job exists; for calls that must tell an unknown job from an empty result.
+absl::StatusOr<bool> JobExists(sqlite3* db, absl::string_view job_id, absl::string_view op) {
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db, "SELECT 1 FROM jobs WHERE job_id = ?1", op));
+  stmt.BindText(1, job_id);
+  return stmt.Step();
+}
+
+}  // namespace
+
+absl::string_view JobStateName(JobState state) {
+  switch (state) {
+    case JobState::kQueued:
+      return "queued";
+    case JobState::kRunning:
+      return "running";
+    case JobState::kDone:
+      return "done";
+    case JobState::kFailed:
+      return "failed";
+    case JobState::kCancelled:
+      return "cancelled";
+  }
+  return "unknown";  // only for a value cast from outside the enum
+}
+
+absl::StatusOr<JobState> ParseJobState(absl::string_view name) {
+  for (JobState state : {JobState::kQueued, JobState::kRunning, JobState::kDone, JobState::kFailed,
+                         JobState::kCancelled}) {
+    if (name == JobStateName(state)) return state;
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown job state '", name, "'; expected queued, running, done, failed or cancelled"));
+}
+
+absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& state_dir) {
+  return Open(state_dir, JobStoreOptions{});
+}
+
+absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& state_dir,
+                                                         JobStoreOptions options) {
+  if (state_dir.empty()) return absl::InvalidArgumentError("JobStore Open: state_dir is empty");
+  if (options.busy_timeout_ms < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("JobStore Open: busy_timeout_ms must be >= 0, got ", options.busy_timeout_ms));
+  }
+  const std::filesystem::path dir(state_dir);
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "JobStore Open: cannot create state directory '", state_dir, "': ", ec.message()));
+  }
+  if (!std::filesystem::is_directory(dir, ec)) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("JobStore Open: state directory '", state_dir, "' is not a directory"));
+  }
+  const std::string db_path = (dir / "erpo.db").string();
+
+  sqlite3* db = nullptr;
+  // NOMUTEX: the store's own mutex serialises every use of the connection.
+  const int rc =
+      sqlite3_open_v2(db_path.c_str(), &db,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
+  absl::Status status = rc == SQLITE_OK ? Configure(db, db_path, options.busy_timeout_ms)
+                                        : SqliteError(db, rc, absl::StrCat("Open ", db_path));
+  if (!status.ok()) {
+    sqlite3_close_v2(db);  // also frees the handle sqlite3_open_v2 returns on failure
+    if (!absl::StrContains(status.message(), db_path)) {
+      status = absl::Status(status.code(), absl::StrCat(status.message(), " [", db_path, "]"));
+    }
+    return status;
+  }
+  std::function<int64_t()> now =
+      options.now_unix_ms ? std::move(options.now_unix_ms) : SystemNowUnixMs;
+  return std::unique_ptr<JobStore>(new JobStore(db, std::move(now)));
+}
+
+JobStore::JobStore(sqlite3* db, std::function<int64_t()> now_unix_ms)
+    : now_unix_ms_(std::move(now_unix_ms)), db_(db) {}
+
+JobStore::~JobStore() {
+  // Every Statement is finalised by the end of its call, so the close is immediate; the last
+  // connection to close checkpoints the WAL into erpo.db.
+  sqlite3_close_v2(db_);
+}
+
+absl::Status JobStore::CreateJob(const StoredJob& job) {
+  if (job.job_id.empty()) return absl::InvalidArgumentError("CreateJob: job_id is empty");
+  if (job.iterations != 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "CreateJob: a new job has no committed iterations; got iterations = ", job.iterations));
+  }
+  absl::MutexLock lock(&mu_);
+  const int64_t now = now_unix_ms_();
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt,
+      Statement::Prepare(db_,
+                         "INSERT INTO jobs (job_id, spec, state, message, iterations, "
+                         "created_unix_ms, updated_unix_ms) VALUES (?1, ?2, ?3, ?4, 0, ?5, ?5)",
+                         "CreateJob"));
+  stmt.BindText(1, job.job_id);
+  stmt.BindText(2, job.spec);
+  stmt.BindText(3, JobStateName(job.state));
+  stmt.BindText(4, job.message);
+  stmt.BindInt64(5, now);
+  absl::Status status = stmt.Run();
+  if (status.code() == absl::StatusCode::kAlreadyExists) {  // the primary key: name the job
+    return absl::AlreadyExistsError(
+        absl::StrCat("CreateJob: job '", job.job_id, "' exists (", status.message(), ")"));
+  }
+  return status;
+}
+
+absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
+                                absl::string_view message) {
+  absl::MutexLock lock(&mu_);
+  const int64_t now = now_unix_ms_();
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt,
+      Statement::Prepare(db_,
+                         "UPDATE jobs SET state = ?2, message = ?3, updated_unix_ms = ?4 "
+                         "WHERE job_id = ?1",
+                         "SetState"));
+  stmt.BindText(1, job_id);
+  stmt.BindText(2, JobStateName(state));
+  stmt.BindText(3, message);
+  stmt.BindInt64(4, now);
+  ERPO_RETURN_IF_ERROR(stmt.Run());
+  if (sqlite3_changes(db_) == 0) return NotFound(job_id);
+  return absl::OkStatus();
+}
+
+absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iteration,
+                                       absl::string_view record, absl::string_view snapshot) {
+  if (iteration < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CommitIteration: iteration must be >= 0, got ", iteration));
+  }
+  absl::MutexLock lock(&mu_);
+  const int64_t now = now_unix_ms_();
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "CommitIteration: begin"));
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db_, "SELECT iterations FROM jobs WHERE job_id = ?1",
+                                             "CommitIteration: read job"));
+    stmt.BindText(1, job_id);
+    ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+    if (!found) return NotFound(job_id);
+    const int64_t committed = stmt.ColumnInt64(0);
+    if (iteration < committed) {
+      return absl::AlreadyExistsError(absl::StrCat("CommitIteration: iteration ", iteration,
+                                                   " of job '", job_id, "' is already committed (",
+                                                   committed, " committed)"));
+    }
+    if (iteration > committed) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("CommitIteration: job '", job_id, "' has ", committed,
+                       " iterations committed, so the next is ", committed, "; got ", iteration));
+    }
+  }
+  {
+    ERPO_ASSIGN_OR_RETURN(
+        Statement stmt,
+        Statement::Prepare(db_,
+                           "INSERT INTO iterations (job_id, iteration, record) VALUES (?1, ?2, ?3)",
+                           "CommitIteration: insert iteration"));
+    stmt.BindText(1, job_id);
+    stmt.BindInt64(2, iteration);
+    stmt.BindText(3, record);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  {
+    ERPO_ASSIGN_OR_RETURN(
+        Statement stmt,
+        Statement::Prepare(db_,
+                           "INSERT INTO snapshots (job_id, iteration, data) VALUES (?1, ?2, ?3) "
+                           "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
+                           "data = excluded.data",
+                           "CommitIteration: write snapshot"));
+    stmt.BindText(1, job_id);
+    stmt.BindInt64(2, iteration);
+    stmt.BindBlob(3, snapshot);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  {
+    ERPO_ASSIGN_OR_RETURN(
+        Statement stmt, Statement::Prepare(db_,
+                                           "UPDATE jobs SET iterations = ?2, updated_unix_ms = ?3 "
+                                           "WHERE job_id = ?1",
+                                           "CommitIteration: update job"));
+    stmt.BindText(1, job_id);
+    stmt.BindInt64(2, iteration + 1);
+    stmt.BindInt64(3, now);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  return txn.Commit("CommitIteration: commit");
+}
+
+absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id) {
+  absl::MutexLock lock(&mu_);
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt,
+      Statement::Prepare(db_, absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE job_id = ?1"),
+                         "GetJob"));
+  stmt.BindText(1, job_id);
+  ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+  if (!found) return NotFound(job_id);
+  return ReadJob(stmt);
+}
+
+absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs() {
+  absl::MutexLock lock(&mu_);
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt,
+      Statement::Prepare(
+          db_, absl::StrCat("SELECT ", kJobColumns, " FROM jobs ORDER BY created_unix_ms, job_id"),
+          "ListJobs"));
+  std::vector<StoredJob> jobs;
+  while (true) {
+    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    if (!row) break;
+    ERPO_ASSIGN_OR_RETURN(StoredJob job, ReadJob(stmt));
+    jobs.push_back(std::move(job));
+  }
+  return jobs;
+}
+
+absl::StatusOr<std::vector<StoredIteration>> JobStore::ListIterations(absl::string_view job_id,
+                                                                      int64_t from_iteration) {
+  if (from_iteration < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("ListIterations: from_iteration must be >= 0, got ", from_iteration));
+  }
+  absl::MutexLock lock(&mu_);
+  // One read transaction, so the existence check and the rows see the same database.
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/false, "ListIterations: begin"));
+  ERPO_ASSIGN_OR_RETURN(const bool exists, JobExists(db_, job_id, "ListIterations: read job"));
+  if (!exists) return NotFound(job_id);
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt, Statement::Prepare(db_,
+                                         "SELECT iteration, record FROM iterations "
+                                         "WHERE job_id = ?1 AND iteration >= ?2 ORDER BY iteration",
+                                         "ListIterations"));
+  stmt.BindText(1, job_id);
+  stmt.BindInt64(2, from_iteration);
+  std::vector<StoredIteration> iterations;
+  while (true) {
+    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    if (!row) break;
+    iterations.push_back(StoredIteration{stmt.ColumnInt64(0), stmt.ColumnText(1)});
+  }
+  return iterations;  // the read transaction ends (rolls back) with `txn`
+}
+
+absl::StatusOr<std::optional<std::string>> JobStore::LatestSnapshot(absl::string_view job_id) {
+  absl::MutexLock lock(&mu_);
+  // The LEFT JOIN tells an unknown job (no row) from a job without a snapshot (NULL data).
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db_,
+                                           "SELECT s.data FROM jobs AS j LEFT JOIN snapshots AS s "
+                                           "ON s.job_id = j.job_id WHERE j.job_id = ?1",
+                                           "LatestSnapshot"));
+  stmt.BindText(1, job_id);
+  ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+  if (!found) return NotFound(job_id);
+  if (stmt.ColumnIsNull(0)) return std::optional<std::string>();
+  return std::optional<std::string>(stmt.ColumnBlob(0));
+}
+
+}  // namespace erpo::server

@@ -1,0 +1,121 @@
+#ifndef ERPO_SERVER_JOB_STORE_H_
+#define ERPO_SERVER_JOB_STORE_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
+
+// From <sqlite3.h>; declared here so the header does not pull SQLite into its includers.
+struct sqlite3;
+
+namespace erpo::server {
+
+// The lifecycle of a job. The store records states; which transitions are allowed is the
+// coordinator's rule, not the store's.
+enum class JobState { kQueued, kRunning, kDone, kFailed, kCancelled };
+
+// "queued", "running", "done", "failed", "cancelled" (the text stored in the database).
+absl::string_view JobStateName(JobState state);
+// The inverse of JobStateName; INVALID_ARGUMENT naming the allowed names for anything else.
+absl::StatusOr<JobState> ParseJobState(absl::string_view name);
+
+struct StoredJob {
+  std::string job_id;
+  std::string spec;  // the job spec as submitted (opaque text, JSON in practice)
+  JobState state = JobState::kQueued;
+  std::string message;          // stop or failure reason
+  int64_t iterations = 0;       // iterations committed
+  int64_t created_unix_ms = 0;  // set by the store's clock in CreateJob
+  int64_t updated_unix_ms = 0;  // set by the store's clock on every change
+};
+
+// One committed iteration: the per-iteration record (opaque text, JSON in practice).
+struct StoredIteration {
+  int64_t iteration = 0;
+  std::string record;
+};
+
+// Added to the brief's interface so tests are fast and deterministic (STYLE.md habit 5).
+struct JobStoreOptions {
+  // The time, in Unix milliseconds, stamped into created/updated times. Empty: the system clock.
+  std::function<int64_t()> now_unix_ms;
+  // How long a statement waits for a lock held by another connection (another process on the
+  // same state directory, or a checkpoint) before failing with UNAVAILABLE. 5 s rides out a
+  // checkpoint of a large WAL; tests lower it to see the error quickly.
+  int busy_timeout_ms = 5000;
+};
+
+// The coordinator's durable job store: job spec, state, per-iteration records and the latest
+// policy snapshot of every job, in one SQLite database <state_dir>/erpo.db (WAL journal,
+// synchronous=FULL, so an acknowledged write survives a crash of the process and of the
+// machine). Every call is one transaction: it happens entirely or not at all.
+//
+// Thread-safe: one internal mutex serialises all calls onto one SQLite connection. Errors,
+// including every SQLite error, are returned as absl::Status naming the operation; nothing
+// here crashes on a bad file or a failed write.
+class JobStore {
+ public:
+  // Opens or creates <state_dir>/erpo.db, creating state_dir (and its parents) if missing.
+  // FAILED_PRECONDITION if state_dir cannot be a directory or the database has a schema
+  // version newer than this binary knows; DATA_LOSS if erpo.db is not a database.
+  static absl::StatusOr<std::unique_ptr<JobStore>> Open(const std::string& state_dir);
+  static absl::StatusOr<std::unique_ptr<JobStore>> Open(const std::string& state_dir,
+                                                        JobStoreOptions options);
+
+  JobStore(const JobStore&) = delete;
+  JobStore& operator=(const JobStore&) = delete;
+  ~JobStore();
+
+  // Stores a new job with `job.job_id`, `spec`, `state` and `message`; its created and updated
+  // times are the store's clock (the fields in `job` are ignored). INVALID_ARGUMENT for an
+  // empty id or nonzero `iterations`; ALREADY_EXISTS on a duplicate id.
+  absl::Status CreateJob(const StoredJob& job);
+
+  // Sets the state and message and stamps the updated time. Any state may follow any other.
+  // NOT_FOUND for an unknown job.
+  absl::Status SetState(absl::string_view job_id, JobState state, absl::string_view message);
+
+  // In one transaction: appends iteration `iteration` with its `record`, replaces the job's
+  // snapshot with `snapshot` (opaque bytes, may be tens of MB) and sets iterations =
+  // iteration + 1. `iteration` must equal the job's `iterations`: ALREADY_EXISTS if it is
+  // already committed (a duplicate or a replay after a restart), FAILED_PRECONDITION if it
+  // skips ahead, INVALID_ARGUMENT if negative, NOT_FOUND for an unknown job. On any error
+  // nothing is changed.
+  absl::Status CommitIteration(absl::string_view job_id, int64_t iteration,
+                               absl::string_view record, absl::string_view snapshot);
+
+  // NOT_FOUND for an unknown job.
+  absl::StatusOr<StoredJob> GetJob(absl::string_view job_id);
+  // Every job, by created time, then id.
+  absl::StatusOr<std::vector<StoredJob>> ListJobs();
+  // The committed iterations numbered from_iteration and above, in order. INVALID_ARGUMENT
+  // for a negative from_iteration, NOT_FOUND for an unknown job.
+  absl::StatusOr<std::vector<StoredIteration>> ListIterations(absl::string_view job_id,
+                                                              int64_t from_iteration);
+  // The snapshot of the last committed iteration, or nullopt if none yet. NOT_FOUND for an
+  // unknown job.
+  absl::StatusOr<std::optional<std::string>> LatestSnapshot(absl::string_view job_id);
+
+ private:
+  JobStore(sqlite3* db, std::function<int64_t()> now_unix_ms);
+
+  // Constant after construction.
+  const std::function<int64_t()> now_unix_ms_;
+
+  absl::Mutex mu_;
+  // The connection; SQLite is opened without its own mutex, so every use is under mu_.
+  sqlite3* const db_ ABSL_PT_GUARDED_BY(mu_);
+};
+
+}  // namespace erpo::server
+
+#endif  // ERPO_SERVER_JOB_STORE_H_

@@ -1,0 +1,318 @@
+#include "client/render_command.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_split.h"
+#include "client/exit_codes.h"
+#include "client/policy_files.h"
+#include "envs/environment.h"
+#include "envs/environment_spec.h"
+#include "envs/policy_table.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+
+namespace erpo::client {
+namespace {
+
+using ::testing::AllOf;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::Not;
+using ::testing::StartsWith;
+
+struct CommandResult {
+  int code = -1;
+  std::string out;
+  std::string err;
+  std::vector<std::string> lines;  // out split at '\n', without the empty tail
+};
+
+CommandResult Render(const std::vector<std::string>& args, bool terminal = false) {
+  std::ostringstream out;
+  std::ostringstream err;
+  CommandResult run;
+  run.code = RunRenderCommand(args, out, err, terminal);
+  run.out = out.str();
+  run.err = err.str();
+  run.lines = absl::StrSplit(run.out, '\n', absl::SkipEmpty());
+  return run;
+}
+
+std::string WriteTempFile(const std::string& name, const std::string& text) {
+  const std::filesystem::path dir =
+      std::filesystem::path(::testing::TempDir()) / "render_command_test";
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path path = dir / name;
+  std::ofstream(path, std::ios::binary) << text;
+  return path.string();
+}
+
+envs::Environment Build(const std::string& spec_text) {
+  auto spec = envs::ParseEnvironmentSpec(spec_text);
+  EXPECT_TRUE(spec.ok()) << spec.status();
+  auto env = envs::BuildEnvironment(*spec);
+  EXPECT_TRUE(env.ok()) << env.status();
+  return *std::move(env);
+}
+
+// A 3x3 deterministic lake: the way is right, down, right, down.
+constexpr char kTinyLake[] = "family: frozenlake\nslippery: false\nmap:\nSFH\nFFF\nHFG\n";
+
+// Hand-made, states row by row (row * 3 + col), actions 0 Left 1 Down 2 Right 3 Up. State 3 is
+// stochastic (greedy: Up); rows of holes and the goal are ignored by the environment.
+constexpr char kTinyLakePolicy[] = R"({"format": "erpo-policy-v1", "states": 9, "actions": 4,
+  "probabilities": [
+    [0, 0, 1, 0], [0, 1, 0, 0], [0.25, 0.25, 0.25, 0.25],
+    [0.1, 0.2, 0.3, 0.4], [0, 0, 1, 0], [0, 1, 0, 0],
+    [0.25, 0.25, 0.25, 0.25], [0, 0, 1, 0], [0.25, 0.25, 0.25, 0.25]]})";
+
+TEST(RenderCommandTest, FrozenLakeArrowsFromAHandMadePolicyFile) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  const CommandResult run = Render({"--env", env, "--policy", policy});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  EXPECT_TRUE(run.err.empty());
+  EXPECT_THAT(run.lines, ElementsAre(env + ": greedy actions of " + policy, "→↓H", "↑→↓", "H→G",
+                                     "return 496.00 of optimal 496.00, optimality 1.0000"));
+}
+
+TEST(RenderCommandTest, CsvPolicyGivesTheSameRows) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile(
+      "tiny.csv",
+      "# "
+      "hand-made\n0,0,1,0\n0,1,0,0\n1,0,0,0\n0.1,0.2,0.3,0.4\n0,0,1,0\n0,1,0,0\n1,0,0,0\n0,0,1,0\n"
+      "1,0,0,0\n");
+  const CommandResult run = Render({"--env", env, "--policy", policy});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  ASSERT_EQ(run.lines.size(), 5u);
+  EXPECT_EQ(run.lines[1], "→↓H");
+  EXPECT_EQ(run.lines[2], "↑→↓");
+  EXPECT_EQ(run.lines[3], "H→G");
+}
+
+TEST(RenderCommandTest, BaseOnItsOwnLevelIsOptimal) {
+  const CommandResult run = Render({"--env", "frozenlake/base", "--base", "frozenlake/base"});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  ASSERT_EQ(run.lines.size(), 10u) << run.out;  // header, 8 rows, return
+  EXPECT_EQ(run.lines[0], "frozenlake/base: greedy actions of optimum of frozenlake/base");
+  for (int row = 1; row <= 8; ++row) {
+    EXPECT_EQ(run.lines[static_cast<size_t>(row)].find_first_of("SF"), std::string::npos)
+        << "every free cell shows an arrow: " << run.lines[static_cast<size_t>(row)];
+  }
+  EXPECT_THAT(run.lines[3], HasSubstr("H"));  // the hole at (3, 2)
+  EXPECT_THAT(run.lines[8], testing::EndsWith("G"));
+  EXPECT_THAT(run.lines[9],
+              AllOf(StartsWith("return 435.05 of optimal 435.05"), HasSubstr("optimality 1.0000")));
+}
+
+TEST(RenderCommandTest, BaseOnAShiftedLevelShowsTheLostOptimality) {
+  // docs/ENVIRONMENTS.md's table: the base optimum keeps 0.4755 of frozenlake/level1's optimum.
+  const CommandResult run = Render({"--env", "frozenlake/level1", "--base", "frozenlake/base"});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("optimality 0.4755"));
+}
+
+TEST(RenderCommandTest, CliffWalkingUsesItsOwnActionOrder) {
+  // CliffWalking's actions are 0 Up, 1 Right, 2 Down, 3 Left.
+  const envs::Environment env = Build("family: cliffwalking\nmap:\n...\nSCG\n");
+  const std::vector<int> actions = {1, 1, 2, 0, 0, 0};
+  auto rows = RenderGreedyMap(env, actions);
+  ASSERT_TRUE(rows.ok()) << rows.status();
+  EXPECT_THAT(*rows, ElementsAre("→→↓", "↑CG"));
+}
+
+TEST(RenderCommandTest, ColorWrapsHolesAndGoalsOnlyWhenAsked) {
+  const envs::Environment env = Build(kTinyLake);
+  const std::vector<int> actions(9, 2);
+  RenderOptions options;
+  options.color = true;
+  auto colored = RenderGreedyMap(env, actions, options);
+  ASSERT_TRUE(colored.ok()) << colored.status();
+  EXPECT_EQ((*colored)[0], "→→\x1b[31mH\x1b[0m");
+  EXPECT_EQ((*colored)[2], "\x1b[31mH\x1b[0m→\x1b[32mG\x1b[0m");
+
+  const std::string spec = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  EXPECT_THAT(Render({"--env", spec, "--policy", policy, "--color", "always"}).out,
+              HasSubstr("\x1b[31m"));
+  EXPECT_THAT(Render({"--env", spec, "--policy", policy, "--color", "auto"}, /*terminal=*/true).out,
+              HasSubstr("\x1b["));
+  EXPECT_THAT(Render({"--env", spec, "--policy", policy}).out, Not(HasSubstr("\x1b[")));
+  EXPECT_THAT(Render({"--env", spec, "--policy", policy, "--color", "never"}, true).out,
+              Not(HasSubstr("\x1b[")));
+  EXPECT_THAT(
+      Render({"--env", spec, "--policy", policy, "--color", "always", "--output", "json"}).out,
+      Not(HasSubstr("\\u001b")));
+}
+
+// A 5 x 3 Minigrid corridor: (1, 1) and (2, 1) are free, the goal at (3, 1).
+constexpr char kCorridor[] = "family: minigrid\nmap:\n#####\n#>.G#\n#####\n";
+constexpr int kCorridorWidth = 5;
+
+// Every state turns left, except the ones set.
+std::vector<int> CorridorActions() {
+  return std::vector<int>(static_cast<size_t>(kCorridorWidth * 3 * 4),
+                          envs::minigrid_action::kTurnLeft);
+}
+
+int CorridorState(int x, int direction) {
+  return envs::MinigridState(x, 1, direction, kCorridorWidth);
+}
+
+TEST(RenderCommandTest, MinigridFollowsTurnsUntilForward) {
+  using namespace envs::minigrid_action;
+  std::vector<int> actions = CorridorActions();
+  // (1, 1): east turns right to south, south turns right to west, west goes forward.
+  actions[static_cast<size_t>(CorridorState(1, 0))] = kTurnRight;
+  actions[static_cast<size_t>(CorridorState(1, 1))] = kTurnRight;
+  actions[static_cast<size_t>(CorridorState(1, 2))] = kForward;
+  EXPECT_EQ(MinigridForwardHeading(actions, kCorridorWidth, 1, 1, 0), 2);
+  EXPECT_EQ(MinigridForwardHeading(actions, kCorridorWidth, 1, 1, 3), 2);  // north: left to west
+  // (2, 1) turns left for ever: after 3 turns it has faced every way without moving.
+  EXPECT_EQ(MinigridForwardHeading(actions, kCorridorWidth, 2, 1, 0), std::nullopt);
+  // Left, right, left, ...: never forward either.
+  actions[static_cast<size_t>(CorridorState(2, 3))] = kTurnRight;
+  EXPECT_EQ(MinigridForwardHeading(actions, kCorridorWidth, 2, 1, 0), std::nullopt);
+
+  const envs::Environment env = Build(kCorridor);
+  auto rows = RenderGreedyMap(env, actions);
+  ASSERT_TRUE(rows.ok()) << rows.status();
+  EXPECT_THAT(*rows, ElementsAre("#####", "#←·G#", "#####"));
+
+  // South now goes forward (into the wall): east and south lead south, west and north lead
+  // west. The tie goes to the lower direction id (south); --minigrid-facing picks one facing.
+  actions[static_cast<size_t>(CorridorState(1, 1))] = kForward;
+  EXPECT_EQ(MinigridCellHeading(actions, kCorridorWidth, 1, 1, std::nullopt), 1);
+  EXPECT_EQ(MinigridCellHeading(actions, kCorridorWidth, 1, 1, 2), 2);
+
+  const std::string spec = WriteTempFile("corridor.env", kCorridor);
+  auto policy = envs::PolicyTable::Deterministic(3, actions);
+  const std::string file = WriteTempFile("corridor.json", "");
+  ASSERT_TRUE(WritePolicyFile(file, policy).ok());
+  const CommandResult any = Render({"--env", spec, "--policy", file});
+  ASSERT_EQ(any.code, kExitOk) << any.err;
+  EXPECT_THAT(any.lines, testing::Contains("#↓·G#"));
+  const CommandResult west = Render({"--env", spec, "--policy", file, "--minigrid-facing", "west"});
+  ASSERT_EQ(west.code, kExitOk) << west.err;
+  EXPECT_THAT(west.lines, testing::Contains("#←·G#"));
+}
+
+TEST(RenderCommandTest, MinigridOptimumHeadsForTheGoal) {
+  const std::string spec = WriteTempFile("corridor.env", kCorridor);
+  const CommandResult run = Render({"--env", spec, "--base", spec});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  EXPECT_THAT(run.lines, testing::Contains("#→→G#"));
+  EXPECT_THAT(run.out, HasSubstr("optimality 1.0000"));
+}
+
+TEST(RenderCommandTest, TaxiShowsOnePassengerAndDestination) {
+  // Default view: passenger waiting at R, destination G. At R the optimum picks up.
+  const CommandResult waiting = Render({"--env", "taxi/base", "--base", "taxi/base"});
+  ASSERT_EQ(waiting.code, kExitOk) << waiting.err;
+  ASSERT_EQ(waiting.lines.size(), 10u) << waiting.out;  // header, view, 7 map lines, return
+  EXPECT_THAT(waiting.lines[1],
+              HasSubstr("passenger at R (row 0, col 0), destination G (row 0, col 4)"));
+  EXPECT_EQ(waiting.lines[2], "+---------+");
+  EXPECT_THAT(waiting.lines[3], StartsWith("|P:"));
+  EXPECT_THAT(waiting.out, HasSubstr("optimality 1.0000"));
+
+  // Passenger aboard, bound for G: drop off at G, which is the top-right cell.
+  const CommandResult aboard = Render({"--env", "taxi/base", "--base", "taxi/base",
+                                       "--taxi-passenger", "taxi", "--taxi-destination", "G"});
+  ASSERT_EQ(aboard.code, kExitOk) << aboard.err;
+  EXPECT_THAT(aboard.lines[3], testing::EndsWith(":D|"));
+  EXPECT_THAT(aboard.lines[3], HasSubstr("|"));
+
+  const CommandResult same = Render({"--env", "taxi/base", "--base", "taxi/base",
+                                     "--taxi-passenger", "G", "--taxi-destination", "G"});
+  EXPECT_EQ(same.code, kExitUsage);
+  EXPECT_THAT(same.err, StartsWith("erpo render: "));
+}
+
+TEST(RenderCommandTest, WrongShapePolicyNamesTheExpectedShape) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("big.json", "");
+  ASSERT_TRUE(WritePolicyFile(policy, envs::PolicyTable::Uniform(16, 4)).ok());
+  const CommandResult run = Render({"--env", env, "--policy", policy});
+  EXPECT_EQ(run.code, kExitFailure);
+  EXPECT_TRUE(run.out.empty());
+  EXPECT_THAT(run.err, AllOf(StartsWith("erpo render: "), HasSubstr("[16, 4]"),
+                             HasSubstr("the environment needs [9, 4]")));
+  EXPECT_EQ(std::count(run.err.begin(), run.err.end(), '\n'), 1) << run.err;
+}
+
+TEST(RenderCommandTest, PolicyAndBaseAreExclusiveAndOneIsRequired) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  const CommandResult both = Render({"--env", env, "--policy", policy, "--base", env});
+  EXPECT_EQ(both.code, kExitUsage);
+  EXPECT_THAT(both.err, HasSubstr("exactly one of --policy FILE and --base"));
+  const CommandResult neither = Render({"--env", env});
+  EXPECT_EQ(neither.code, kExitUsage);
+  EXPECT_THAT(neither.err, HasSubstr("exactly one of --policy FILE and --base"));
+  EXPECT_EQ(Render({"--policy", policy}).code, kExitUsage);  // no --env
+  EXPECT_EQ(Render({"--env", env, "--policy", policy, "--color", "red"}).code, kExitUsage);
+  EXPECT_EQ(Render({"--env", env, "--policy", policy, "--taxi-passenger", "R"}).code, kExitUsage);
+  EXPECT_EQ(Render({"--env", env, "--policy", policy, "--frobnicate"}).code, kExitUsage);
+  EXPECT_EQ(Render({"--env", env + ".missing", "--policy", policy}).code, kExitFailure);
+}
+
+TEST(RenderCommandTest, JsonHasTheRowsAndTheOraclesNumbers) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  const CommandResult run = Render({"--env", env, "--policy", policy, "--output", "json"});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  const nlohmann::json j = nlohmann::json::parse(run.out, nullptr, /*allow_exceptions=*/false);
+  ASSERT_FALSE(j.is_discarded()) << run.out;
+  for (const char* key : {"env", "policy", "rows", "return", "optimal_return", "optimality"}) {
+    EXPECT_TRUE(j.contains(key)) << key;
+  }
+  EXPECT_EQ(j["env"], env);
+  EXPECT_EQ(j["rows"], nlohmann::json({"→↓H", "↑→↓", "H→G"}));
+  EXPECT_DOUBLE_EQ(j["return"].get<double>(), 496.0);
+  EXPECT_DOUBLE_EQ(j["optimal_return"].get<double>(), 496.0);
+  EXPECT_DOUBLE_EQ(j["optimality"].get<double>(), 1.0);
+  EXPECT_TRUE(j["oracle_note"].is_null());
+}
+
+TEST(RenderCommandTest, OracleLimitSkipsTheReturnWithANote) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  const CommandResult text = Render({"--env", env, "--policy", policy, "--oracle-limit", "10"});
+  ASSERT_EQ(text.code, kExitOk) << text.err;
+  EXPECT_EQ(text.lines[1], "→↓H");
+  EXPECT_THAT(text.lines.back(), AllOf(StartsWith("return -, optimality -: exact oracle skipped"),
+                                       HasSubstr("--oracle-limit")));
+  const CommandResult json =
+      Render({"--env", env, "--policy", policy, "--oracle-limit", "10", "--output", "json"});
+  const nlohmann::json j = nlohmann::json::parse(json.out);
+  EXPECT_TRUE(j["return"].is_null());
+  EXPECT_TRUE(j["optimality"].is_null());
+  EXPECT_THAT(j["oracle_note"].get<std::string>(), HasSubstr("over the limit of 10"));
+  // --base needs the oracle for the base's optimum itself.
+  const CommandResult base = Render({"--env", env, "--base", env, "--oracle-limit", "10"});
+  EXPECT_EQ(base.code, kExitFailure);
+  EXPECT_THAT(base.err, AllOf(StartsWith("erpo render: "), HasSubstr("exact oracle skipped")));
+}
+
+TEST(RenderCommandTest, HelpListsEveryFlag) {
+  const CommandResult run = Render({"--help"});
+  EXPECT_EQ(run.code, kExitOk);
+  EXPECT_THAT(run.out, HasSubstr("Usage: erpo render"));
+  for (const char* flag :
+       {"--env", "--policy", "--base", "--color", "--output", "--oracle-limit", "--taxi-passenger",
+        "--taxi-destination", "--minigrid-facing", "--help"}) {
+    EXPECT_THAT(run.out, HasSubstr(flag));
+  }
+  EXPECT_TRUE(run.err.empty());
+}
+
+}  // namespace
+}  // namespace erpo::client

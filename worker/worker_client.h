@@ -1,0 +1,43 @@
+#ifndef ERPO_WORKER_WORKER_CLIENT_H_
+#define ERPO_WORKER_WORKER_CLIENT_H_
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+namespace erpo::worker {
+
+struct WorkerOptions {
+  std::string coordinator = "127.0.0.1:7431";
+  int threads = 1;          // slots: leases sampled at once
+  std::string name;         // empty: host:pid
+};
+
+// erpo-worker's RPC layer (worker.proto): connects to the coordinator, reconnecting with
+// backoff; keeps per job the environment, its sampling tables and the policy versions it was
+// sent; samples each lease with the rollout engine and streams the result back. Holds no
+// state that must outlive a lease.
+class WorkerClient {
+ public:
+  explicit WorkerClient(WorkerOptions options);
+  ~WorkerClient();
+
+  // Serves until Stop; returns the process exit code.
+  int Run();
+  // Stops taking leases, finishes those it holds, closes the stream (async-signal-safe: only
+  // sets a flag).
+  void Stop() { stopping_ = true; }
+
+ private:
+  struct Connection;
+  // One stream's life; false when the coordinator could not be reached or the stream broke
+  // (reconnect), true when it ended because of Stop.
+  bool Serve(uint64_t incarnation);
+
+  WorkerOptions options_;
+  std::atomic<bool> stopping_{false};
+};
+
+}  // namespace erpo::worker
+
+#endif  // ERPO_WORKER_WORKER_CLIENT_H_
