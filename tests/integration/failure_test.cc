@@ -1,0 +1,187 @@
+// DESIGN.md "Contracts: Failure" and "Durability" on a real cluster: workers that join late,
+// die (SIGKILL) or drain (SIGTERM) mid-job, a cancelled job, and a coordinator killed and
+// restarted on its state directory. Each disturbed job must end with the policy of the
+// undisturbed run, bit for bit.
+#include <csignal>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "tests/integration/cluster.h"
+
+namespace erpo::integration {
+namespace {
+
+constexpr absl::Duration kJobTimeout = absl::Seconds(60);
+
+// About 2 s of work on one worker: long enough to disturb it part-way.
+JobParams LongJob() {
+  JobParams job;
+  job.env = "frozenlake/level3";
+  job.base = "frozenlake/base";
+  job.params = {{"max_iterations", "300"}, {"shard_size", "25"}};
+  job.seed = 5;
+  return job;
+}
+
+JobParams ShortJob() {
+  JobParams job;
+  job.env = "frozenlake/level1";
+  job.base = "frozenlake/base";
+  job.params = {{"max_iterations", "10"}};
+  job.seed = 11;
+  return job;
+}
+
+TEST(IntegrationFailure, JobWaitsForItsFirstWorker) {
+  const JobParams job = ShortJob();
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  absl::SleepFor(absl::Milliseconds(700));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job waiting, GetJob(cluster.stub(), id));
+  EXPECT_EQ(waiting.state(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(waiting.iterations(), 0);
+
+  IT_ASSERT_OK(cluster.AddWorkers(1));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
+  EXPECT_EQ(done.iterations(), 10);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  IT_ASSERT_OK_AND_ASSIGN(const Policy in_process, RunInProcess(job, cluster.dir()));
+  EXPECT_EQ(DifferingEntries(policy, in_process), 0);
+}
+
+// Runs LongJob undisturbed and then again, sending `signal` to worker 0 once `kill_after`
+// iterations are committed; both must give the same policy.
+void DisturbedRunMatches(int signal) {
+  const JobParams job = LongJob();
+  constexpr int64_t kKillAfter = 30;
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator(/*lease_timeout_seconds=*/1.0));
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string undisturbed_id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job undisturbed, WaitForFinal(cluster.stub(), undisturbed_id, kJobTimeout));
+  ASSERT_EQ(undisturbed.state(), v1::JOB_STATE_DONE) << undisturbed.message();
+  IT_ASSERT_OK_AND_ASSIGN(const Policy expected, FetchPolicy(cluster.stub(), undisturbed_id));
+
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job before, WaitForIterations(cluster.stub(), id, kKillAfter, kJobTimeout));
+  ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING) << "the job ended before the worker could be disturbed";
+  cluster.worker(0).Signal(signal);
+  const std::optional<int> exit_code = cluster.worker(0).WaitForExit(absl::Seconds(20));
+  ASSERT_TRUE(exit_code.has_value()) << "worker 0 did not exit after signal " << signal;
+  if (signal == SIGTERM) {
+    EXPECT_EQ(*exit_code, 0) << "a draining worker should exit cleanly";
+  } else {
+    EXPECT_EQ(*exit_code, 128 + signal);
+  }
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job after_kill, GetJob(cluster.stub(), id));
+  EXPECT_EQ(after_kill.state(), v1::JOB_STATE_RUNNING);
+
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
+  EXPECT_EQ(done.iterations(), undisturbed.iterations());
+  EXPECT_EQ(done.total_env_steps(), undisturbed.total_env_steps());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(policy, expected), 0) << "the disturbed job's policy differs";
+}
+
+TEST(IntegrationFailure, WorkerKilledMidJobSamePolicy) { DisturbedRunMatches(SIGKILL); }
+
+TEST(IntegrationFailure, WorkerDrainedMidJobSamePolicy) { DisturbedRunMatches(SIGTERM); }
+
+TEST(IntegrationFailure, CancelledJobKeepsItsCommittedPolicy) {
+  JobParams job = ShortJob();
+  job.params["max_iterations"] = "1000000";
+  job.params["patience"] = "1000000";  // never stops by itself
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK(cluster.AddWorkers(1));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job running, WaitForIterations(cluster.stub(), id, 5, kJobTimeout));
+  ASSERT_EQ(running.state(), v1::JOB_STATE_RUNNING);
+
+  const CommandResult cancel = RunCli({"--coordinator", cluster.coordinator().address(), "cancel", id}, cluster.dir());
+  EXPECT_EQ(cancel.exit_code, 0) << cancel.err;
+  EXPECT_NE(cancel.out.find(id), std::string::npos) << cancel.out;
+
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job cancelled, WaitForFinal(cluster.stub(), id, absl::Seconds(10)));
+  EXPECT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED) << cancelled.message();
+  EXPECT_GE(cancelled.iterations(), 5);
+  absl::SleepFor(absl::Milliseconds(300));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job later, GetJob(cluster.stub(), id));
+  EXPECT_EQ(later.iterations(), cancelled.iterations()) << "a cancelled job kept committing";
+  EXPECT_EQ(later.state(), v1::JOB_STATE_CANCELLED);
+
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(policy.iteration, cancelled.iterations());
+  ASSERT_EQ(policy.states, 64);
+  for (int s = 0; s < policy.states; ++s) {
+    double sum = 0;
+    for (int a = 0; a < policy.actions; ++a) sum += policy.probabilities[static_cast<size_t>(s * policy.actions + a)];
+    EXPECT_NEAR(sum, 1.0, 1e-9) << "row " << s;
+  }
+  // The committed policy is the one a job stopped at that iteration would have.
+  JobParams prefix = job;
+  prefix.params["max_iterations"] = std::to_string(cancelled.iterations());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy in_process, RunInProcess(prefix, cluster.dir()));
+  EXPECT_EQ(DifferingEntries(policy, in_process), 0);
+
+  // The worker is free again: a new job still runs.
+  IT_ASSERT_OK_AND_ASSIGN(const std::string next, SubmitJob(cluster.stub(), ShortJob().ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job next_done, WaitForFinal(cluster.stub(), next, kJobTimeout));
+  EXPECT_EQ(next_done.state(), v1::JOB_STATE_DONE);
+}
+
+TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) {
+  const JobParams job = LongJob();
+  constexpr int64_t kKillAfter = 40;
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+
+  // A finished job, then the long one.
+  IT_ASSERT_OK_AND_ASSIGN(const std::string short_id, SubmitJob(cluster.stub(), ShortJob().ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job short_done, WaitForFinal(cluster.stub(), short_id, kJobTimeout));
+  ASSERT_EQ(short_done.state(), v1::JOB_STATE_DONE);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy short_policy, FetchPolicy(cluster.stub(), short_id));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job before, WaitForIterations(cluster.stub(), id, kKillAfter, kJobTimeout));
+  ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING) << "the job ended before the coordinator was killed";
+  const std::string old_address = cluster.coordinator().address();
+
+  cluster.StopCoordinator(SIGKILL);
+  cluster.KillWorkers();
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  EXPECT_NE(cluster.coordinator().address(), old_address) << "expected a new ephemeral port";
+
+  // Before any worker is back: every acknowledged job is listed, the long one where it was.
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job resumed, GetJob(cluster.stub(), id));
+  EXPECT_EQ(resumed.state(), v1::JOB_STATE_RUNNING);
+  EXPECT_GE(resumed.iterations(), before.iterations()) << "committed iterations were lost";
+  {
+    grpc::ClientContext context;
+    v1::ListJobsResponse list;
+    IT_ASSERT_OK(FromGrpc(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list)));
+    std::vector<std::string> listed;
+    for (const v1::Job& j : list.jobs()) listed.push_back(j.job_id());
+    EXPECT_EQ(listed, (std::vector<std::string>{short_id, id})) << "ListJobs after the restart (oldest first)";
+  }
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job short_after, GetJob(cluster.stub(), short_id));
+  EXPECT_EQ(short_after.state(), v1::JOB_STATE_DONE);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy short_policy_after, FetchPolicy(cluster.stub(), short_id));
+  EXPECT_EQ(DifferingEntries(short_policy_after, short_policy), 0) << "a finished job's policy changed";
+
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
+  EXPECT_EQ(done.iterations(), 300);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(policy, expected), 0) << "the resumed job's policy differs from an undisturbed run";
+}
+
+}  // namespace
+}  // namespace erpo::integration
