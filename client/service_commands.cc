@@ -105,6 +105,7 @@ json JobJson(const v1::Job& job) {
               {"optimality", OptionalJson(last.has_train_optimality(), last.train_optimality())},
               {"greedy_optimality", OptionalJson(last.has_greedy_optimality(), last.greedy_optimality())},
               {"batch_return", job.iterations() > 0 ? json(last.mean_return()) : json(nullptr)},
+              {"wall_seconds", last.wall_seconds()},
               {"params", job.params()}};
 }
 

@@ -24,7 +24,7 @@ enum class FitnessTransformKind { kMinMax, kFixedShift, kExponential };
 // were chosen); the paper's settings are presets. Plain value type.
 struct ErpoParams {
   int64_t batch_size = 200;          // B: episodes per iteration
-  int64_t shard_size = 50;           // episodes per shard (the unit of work handed out; a
+  int64_t shard_size = 100;          // episodes per shard (the unit of work handed out; a
                                      // shard costs a lease round trip, about 0.1 ms)
   double w0 = 1.0;                   // initial weight of pi_old in pi_train
   double nu = 0.05;                  // w decrease per iteration

@@ -217,7 +217,7 @@ Cluster::~Cluster() {
   workers_.clear();
   coordinator_.reset();
   if (dir_.empty()) return;
-  if (::testing::Test::HasFailure()) {
+  if (::testing::Test::HasFailure() || std::getenv("ERPO_IT_KEEP") != nullptr) {
     std::cerr << "[cluster] logs and state kept in " << dir_ << "\n";
   } else {
     std::error_code ignored;

@@ -93,7 +93,8 @@ class Coordinator {
 };
 
 // A coordinator and its workers over one temporary directory (state, logs). The directory is
-// removed on destruction unless the current test failed (its path is then printed).
+// removed on destruction unless the current test failed or $ERPO_IT_KEEP is set (its path is
+// then printed).
 class Cluster {
  public:
   Cluster();

@@ -2,8 +2,9 @@
 // die (SIGKILL) or drain (SIGTERM) mid-job, a cancelled job, and a coordinator killed and
 // restarted on its state directory. Each disturbed job must end with the policy of the
 // undisturbed run, bit for bit.
+#include <chrono>
 #include <csignal>
-#include <set>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,12 +16,14 @@ namespace {
 
 constexpr absl::Duration kJobTimeout = absl::Seconds(60);
 
-// About 2 s of work on one worker: long enough to disturb it part-way.
+constexpr int64_t kLongJobIterations = 600;
+
+// About a second of work on two workers: long enough to disturb it part-way.
 JobParams LongJob() {
   JobParams job;
   job.env = "frozenlake/level3";
   job.base = "frozenlake/base";
-  job.params = {{"max_iterations", "300"}, {"shard_size", "25"}};
+  job.params = {{"max_iterations", std::to_string(kLongJobIterations)}, {"shard_size", "25"}};
   job.seed = 5;
   return job;
 }
@@ -32,6 +35,23 @@ JobParams ShortJob() {
   job.params = {{"max_iterations", "10"}};
   job.seed = 11;
   return job;
+}
+
+// The committed event of `iteration`, read through WatchJob.
+absl::StatusOr<v1::IterationEvent> IterationEventAt(v1::ErpoService::Stub& stub, const std::string& id,
+                                                    int64_t iteration) {
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  v1::WatchJobRequest request;
+  request.set_job_id(id);
+  request.set_from_iteration(iteration);
+  auto reader = stub.WatchJob(&context, request);
+  v1::JobEvent event;
+  const bool got = reader->Read(&event);
+  context.TryCancel();
+  reader->Finish();
+  if (!got || !event.has_iteration()) return absl::NotFoundError("no iteration event");
+  return event.iteration();
 }
 
 TEST(IntegrationFailure, JobWaitsForItsFirstWorker) {
@@ -92,10 +112,72 @@ TEST(IntegrationFailure, WorkerKilledMidJobSamePolicy) { DisturbedRunMatches(SIG
 
 TEST(IntegrationFailure, WorkerDrainedMidJobSamePolicy) { DisturbedRunMatches(SIGTERM); }
 
+// A worker that stops answering (SIGSTOP) but whose connection stays open: its leases must be
+// offered again once the 1 s lease deadline passes; when it wakes, its late results are stale.
+//
+// Disabled: BUG server/job_manager.cc keeps no worker liveness (no last-heard time; heartbeats
+// are ignored in server/rpc/coordinator_service.cc's reader, "heartbeats and repeated hellos
+// carry nothing to act on"), contrary to worker.proto step 4 ("a coordinator that hears nothing
+// from a worker for the lease deadline treats its leases as lost"). RequeueExpired re-queues
+// an expired shard and decrements the silent worker's `outstanding`, and its Connect loop,
+// woken by the same SignalAll, is handed the re-offered shard again (TakeLease never skips a
+// silent worker); the frozen worker keeps swallowing shards until gRPC flow control blocks its
+// stream writes. Observed: 30 -> 36 iterations in 15 s (about 250 iterations/s undisturbed).
+TEST(IntegrationFailure, DISABLED_WorkerFrozenMidJobLeasesReoffered) {
+  const JobParams job = LongJob();
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator(/*lease_timeout_seconds=*/1.0));
+  IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job before, WaitForIterations(cluster.stub(), id, 30, kJobTimeout));
+  ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING);
+  cluster.worker(0).Signal(SIGSTOP);
+  // Progress continues on the other worker within a few lease deadlines.
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job progressed,
+                          WaitForIterations(cluster.stub(), id, before.iterations() + 20, absl::Seconds(15)));
+  cluster.worker(0).Signal(SIGCONT);
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(policy, expected), 0);
+  EXPECT_TRUE(cluster.worker(0).Running()) << "the woken worker should carry on";
+}
+
+TEST(IntegrationFailure, CancelWithoutWorkersEndsTheJob) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), ShortJob().ToSpec()));
+  absl::SleepFor(absl::Milliseconds(200));
+  grpc::ClientContext context;
+  v1::CancelJobRequest request;
+  request.set_job_id(id);
+  v1::CancelJobResponse response;
+  IT_ASSERT_OK(FromGrpc(cluster.stub().CancelJob(&context, request, &response)));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job cancelled, WaitForFinal(cluster.stub(), id, absl::Seconds(10)));
+  EXPECT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(cancelled.iterations(), 0);
+  // No iteration committed: either pi_train at iteration 0 or FAILED_PRECONDITION (jobs.proto).
+  const auto policy = FetchPolicy(cluster.stub(), id);
+  if (policy.ok()) {
+    EXPECT_EQ(policy->iteration, 0);
+  } else {
+    EXPECT_EQ(policy.status().code(), absl::StatusCode::kFailedPrecondition) << policy.status();
+  }
+  // A late worker gets no lease of the cancelled job and the coordinator stays healthy.
+  IT_ASSERT_OK(cluster.AddWorkers(1));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string next, SubmitJob(cluster.stub(), ShortJob().ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job next_done, WaitForFinal(cluster.stub(), next, kJobTimeout));
+  EXPECT_EQ(next_done.state(), v1::JOB_STATE_DONE);
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job still, GetJob(cluster.stub(), id));
+  EXPECT_EQ(still.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(still.iterations(), 0);
+}
+
 TEST(IntegrationFailure, CancelledJobKeepsItsCommittedPolicy) {
   JobParams job = ShortJob();
   job.params["max_iterations"] = "1000000";
-  job.params["patience"] = "1000000";  // never stops by itself
+  job.params["patience"] = "10000";  // the maximum: it does not stop by itself
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
   IT_ASSERT_OK(cluster.AddWorkers(1));
@@ -135,7 +217,7 @@ TEST(IntegrationFailure, CancelledJobKeepsItsCommittedPolicy) {
   EXPECT_EQ(next_done.state(), v1::JOB_STATE_DONE);
 }
 
-TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) {
+void RestartResumes(int signal) {
   const JobParams job = LongJob();
   constexpr int64_t kKillAfter = 40;
   Cluster cluster;
@@ -152,7 +234,16 @@ TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) {
   IT_ASSERT_OK_AND_ASSIGN(const v1::Job before, WaitForIterations(cluster.stub(), id, kKillAfter, kJobTimeout));
   ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING) << "the job ended before the coordinator was killed";
   const std::string old_address = cluster.coordinator().address();
+  const int64_t probe = before.iterations() - 1;
+  IT_ASSERT_OK_AND_ASSIGN(const v1::IterationEvent event_before, IterationEventAt(cluster.stub(), id, probe));
+  EXPECT_EQ(event_before.iteration(), probe);
 
+  if (signal == SIGTERM) {
+    cluster.coordinator().process().Signal(SIGTERM);
+    const std::optional<int> code = cluster.coordinator().process().WaitForExit(absl::Seconds(15));
+    ASSERT_TRUE(code.has_value()) << "the coordinator did not exit within 15 s of SIGTERM";
+    EXPECT_EQ(*code, 0);
+  }
   cluster.StopCoordinator(SIGKILL);
   cluster.KillWorkers();
   IT_ASSERT_OK(cluster.StartCoordinator());
@@ -170,6 +261,14 @@ TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) {
     for (const v1::Job& j : list.jobs()) listed.push_back(j.job_id());
     EXPECT_EQ(listed, (std::vector<std::string>{short_id, id})) << "ListJobs after the restart (oldest first)";
   }
+  // The committed per-iteration statistics survived too.
+  IT_ASSERT_OK_AND_ASSIGN(const v1::IterationEvent event_after, IterationEventAt(cluster.stub(), id, probe));
+  EXPECT_EQ(event_after.iteration(), probe);
+  EXPECT_EQ(event_after.w(), event_before.w());
+  EXPECT_EQ(event_after.mean_return(), event_before.mean_return());
+  EXPECT_EQ(event_after.env_steps(), event_before.env_steps());
+  EXPECT_EQ(event_after.total_env_steps(), event_before.total_env_steps());
+  EXPECT_EQ(event_after.states_updated(), event_before.states_updated());
   IT_ASSERT_OK_AND_ASSIGN(const v1::Job short_after, GetJob(cluster.stub(), short_id));
   EXPECT_EQ(short_after.state(), v1::JOB_STATE_DONE);
   IT_ASSERT_OK_AND_ASSIGN(const Policy short_policy_after, FetchPolicy(cluster.stub(), short_id));
@@ -178,10 +277,14 @@ TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) {
   IT_ASSERT_OK(cluster.AddWorkers(2));
   IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
   EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
-  EXPECT_EQ(done.iterations(), 300);
+  EXPECT_EQ(done.iterations(), kLongJobIterations);
   IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
   EXPECT_EQ(DifferingEntries(policy, expected), 0) << "the resumed job's policy differs from an undisturbed run";
 }
+
+TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) { RestartResumes(SIGKILL); }
+
+TEST(IntegrationRestart, CoordinatorTerminatedAndRestartedResumesJob) { RestartResumes(SIGTERM); }
 
 }  // namespace
 }  // namespace erpo::integration

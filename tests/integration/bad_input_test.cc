@@ -1,0 +1,217 @@
+// DESIGN.md "Contracts: Bad input" on a real coordinator: bad requests get INVALID_ARGUMENT
+// naming the field (NOT_FOUND for an unknown job), nothing is stored, and the coordinator stays
+// up; the CLI against an address where nothing listens prints one line and exits 3.
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <string>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "gtest/gtest.h"
+#include "tests/integration/cluster.h"
+
+namespace erpo::integration {
+namespace {
+
+v1::JobSpec GoodSpec() {
+  JobParams job;
+  job.env = "frozenlake/level1";
+  job.base = "frozenlake/base";
+  job.params = {{"max_iterations", "2"}};
+  return job.ToSpec();
+}
+
+struct BadCase {
+  std::string name;
+  v1::JobSpec spec;
+  std::string field;  // the message must name it
+};
+
+std::vector<BadCase> BadSpecs() {
+  std::vector<BadCase> cases;
+  {
+    v1::JobSpec s = GoodSpec();
+    s.clear_env();
+    cases.push_back({"missing env", s, "spec.env"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    s.clear_base_env();
+    cases.push_back({"missing base", s, "spec.base"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    (*s.mutable_params())["no_such_key"] = "1";
+    cases.push_back({"unknown param key", s, "no_such_key"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    (*s.mutable_params())["max_iterations"] = "0";
+    cases.push_back({"param out of range", s, "max_iterations"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    s.set_preset("no-such-preset");
+    cases.push_back({"bad preset", s, "preset"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    v1::PolicyTable* p = s.mutable_base_policy();
+    p->set_states(64);
+    p->set_actions(4);
+    p->mutable_probabilities()->Resize(10, 0.25);  // 64 x 4 expected
+    cases.push_back({"base policy of the wrong size", s, "base_policy"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    v1::PolicyTable* p = s.mutable_base_policy();
+    p->set_states(16);  // the level has 64 states
+    p->set_actions(4);
+    p->mutable_probabilities()->Resize(64, 0.25);
+    cases.push_back({"base policy of the wrong shape", s, "64"});
+  }
+  {
+    v1::JobSpec s = GoodSpec();
+    s.mutable_env()->set_spec_text("this is not an environment spec");
+    cases.push_back({"garbage spec text", s, "environment spec"});
+  }
+  return cases;
+}
+
+TEST(IntegrationBadInput, SubmitJobInvalidArgumentNamesTheField) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  for (const BadCase& c : BadSpecs()) {
+    SCOPED_TRACE(c.name);
+    const auto id = SubmitJob(cluster.stub(), c.spec);
+    ASSERT_FALSE(id.ok()) << "accepted as " << *id;
+    EXPECT_EQ(id.status().code(), absl::StatusCode::kInvalidArgument) << id.status();
+    EXPECT_TRUE(absl::StrContains(id.status().message(), c.field))
+        << "message does not name '" << c.field << "': " << id.status().message();
+  }
+  // Nothing was stored, and the coordinator still serves.
+  EXPECT_TRUE(cluster.coordinator().process().Running());
+  grpc::ClientContext context;
+  v1::ListJobsResponse list;
+  IT_ASSERT_OK(FromGrpc(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list)));
+  EXPECT_EQ(list.jobs_size(), 0);
+  IT_ASSERT_OK_AND_ASSIGN(const std::string good, SubmitJob(cluster.stub(), GoodSpec()));
+  EXPECT_TRUE(absl::StartsWith(good, "job-") && good.size() == 20) << good;
+}
+
+// Disabled: BUG server/job_setup.cc BuildEnvironmentFrom (ERPO_ASSIGN_OR_RETURN of
+// envs::FindCatalogueEntry) passes the catalogue's NOT_FOUND through, and the RPC layer's
+// ToGrpc keeps the code, so SubmitJob with an unknown catalogue name (env or base_env) answers
+// NOT_FOUND "no environment named 'frozenlake/level99' in the catalogue; names: ..." instead of
+// INVALID_ARGUMENT naming the field spec.env / spec.base_env (DESIGN.md "Bad input";
+// jobs.proto reserves NOT_FOUND for an unknown job id).
+TEST(IntegrationBadInput, DISABLED_UnknownCatalogueNameIsInvalidArgumentNamingTheField) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  for (const bool base : {false, true}) {
+    SCOPED_TRACE(base ? "base_env" : "env");
+    v1::JobSpec s = GoodSpec();
+    (base ? s.mutable_base_env() : s.mutable_env())->set_catalogue_name("frozenlake/level99");
+    const auto id = SubmitJob(cluster.stub(), s);
+    ASSERT_FALSE(id.ok()) << "accepted as " << *id;
+    EXPECT_EQ(id.status().code(), absl::StatusCode::kInvalidArgument) << id.status();
+    EXPECT_TRUE(absl::StrContains(id.status().message(), base ? "spec.base_env" : "spec.env")) << id.status();
+    EXPECT_TRUE(absl::StrContains(id.status().message(), "frozenlake/level99")) << id.status();
+  }
+  EXPECT_TRUE(cluster.coordinator().process().Running());
+}
+
+TEST(IntegrationBadInput, UnknownJobIsNotFoundEverywhere) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  const std::string unknown = "job-00000000deadbeef";
+  EXPECT_EQ(GetJob(cluster.stub(), unknown).status().code(), absl::StatusCode::kNotFound);
+  {
+    grpc::ClientContext context;
+    v1::CancelJobRequest request;
+    request.set_job_id(unknown);
+    v1::CancelJobResponse response;
+    EXPECT_EQ(cluster.stub().CancelJob(&context, request, &response).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  EXPECT_EQ(FetchPolicy(cluster.stub(), unknown).status().code(), absl::StatusCode::kNotFound);
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    v1::WatchJobRequest request;
+    request.set_job_id(unknown);
+    auto reader = cluster.stub().WatchJob(&context, request);
+    v1::JobEvent event;
+    EXPECT_FALSE(reader->Read(&event));
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    // A negative from_iteration of a real job: INVALID_ARGUMENT naming the field.
+    IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), GoodSpec()));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    v1::WatchJobRequest request;
+    request.set_job_id(id);
+    request.set_from_iteration(-1);
+    auto reader = cluster.stub().WatchJob(&context, request);
+    v1::JobEvent event;
+    EXPECT_FALSE(reader->Read(&event));
+    const grpc::Status st = reader->Finish();
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_TRUE(absl::StrContains(st.error_message(), "from_iteration")) << st.error_message();
+  }
+  EXPECT_TRUE(cluster.coordinator().process().Running());
+  const CommandResult status = RunCli({"--coordinator", cluster.coordinator().address(), "status", unknown},
+                                      cluster.dir());
+  EXPECT_EQ(status.exit_code, 1) << status.err;
+  EXPECT_TRUE(absl::StrContains(status.err, unknown)) << status.err;
+}
+
+// A loopback port nothing listens on: bound, then released.
+int UnusedPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    close(fd);
+    return -1;
+  }
+  socklen_t len = sizeof addr;
+  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  close(fd);
+  return ntohs(addr.sin_port);
+}
+
+TEST(IntegrationBadInput, CliAgainstUnreachableCoordinatorExits3WithOneLine) {
+  const int port = UnusedPort();
+  ASSERT_GT(port, 0);
+  const std::string address = absl::StrCat("127.0.0.1:", port);
+  Cluster scratch;  // only for its temporary directory
+  const std::vector<std::vector<std::string>> commands = {
+      {"list"},
+      {"status", "job-0000000000000001"},
+      {"cancel", "job-0000000000000001"},
+      {"watch", "job-0000000000000001"},
+      {"policy", "get", "job-0000000000000001"},
+      {"submit", "--env", "frozenlake/level1", "--base", "frozenlake/base"},
+  };
+  for (const std::vector<std::string>& command : commands) {
+    SCOPED_TRACE(command[0]);
+    std::vector<std::string> args = {"--coordinator", address};
+    args.insert(args.end(), command.begin(), command.end());
+    const absl::Time start = absl::Now();
+    const CommandResult r = RunCli(args, scratch.dir(), absl::Seconds(30));
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_LT(absl::Now() - start, absl::Seconds(15)) << "too slow to give up";
+    EXPECT_TRUE(r.out.empty()) << r.out;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_TRUE(absl::StrContains(r.err, address)) << r.err;
+  }
+}
+
+}  // namespace
+}  // namespace erpo::integration
