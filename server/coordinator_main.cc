@@ -15,6 +15,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "server/job_manager.h"
 #include "server/rpc/coordinator_service.h"
+#include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 
 namespace {
@@ -45,6 +46,7 @@ int UsageError(const std::string& message) {
 int main(int argc, char** argv) {
   // Abseil's lock-order checking costs a graph lookup per lock; the locking here is simple.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  spdlog::set_default_logger(spdlog::stderr_color_mt("coordinator"));  // stdout: the address
   std::string listen = "127.0.0.1:7431";
   std::string state_dir = "erpo-state";
   erpo::server::ManagerOptions options;

@@ -7,6 +7,8 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "spdlog/sinks/stdout_color_sinks.h"
+#include "spdlog/spdlog.h"
 #include "worker/worker_client.h"
 
 namespace {
@@ -60,6 +62,7 @@ int main(int argc, char** argv) {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }
   }
+  spdlog::set_default_logger(spdlog::stderr_color_mt("worker"));
   erpo::worker::WorkerClient client(options);
   g_client = &client;
   std::signal(SIGTERM, OnSignal);
