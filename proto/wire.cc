@@ -7,23 +7,39 @@
 namespace erpo::wire {
 namespace {
 
-void ToProto(const envs::VisitStat& s, v1::VisitStat* out) {
-  out->set_key(s.key);
-  out->set_count(s.count);
-  out->set_sum_high(s.sum.high());
-  out->set_sum_low(s.sum.low());
+void ToProto(const std::vector<envs::VisitStat>& stats, v1::VisitStats* out) {
+  const int n = static_cast<int>(stats.size());
+  out->mutable_keys()->Reserve(n);
+  out->mutable_counts()->Reserve(n);
+  out->mutable_sum_high()->Reserve(n);
+  out->mutable_sum_low()->Reserve(n);
+  for (const envs::VisitStat& s : stats) {
+    out->add_keys(s.key);
+    out->add_counts(s.count);
+    out->add_sum_high(s.sum.high());
+    out->add_sum_low(s.sum.low());
+  }
 }
 
-envs::VisitStat FromProto(const v1::VisitStat& s) {
-  return envs::VisitStat{s.key(), s.count(), envs::FixedSum::FromHalves(s.sum_high(), s.sum_low())};
+// Arrays of unequal length are cut to the shortest; the coordinator's checks catch a batch
+// whose counts then do not add up.
+std::vector<envs::VisitStat> FromProto(const v1::VisitStats& stats) {
+  const int n = std::min({stats.keys_size(), stats.counts_size(), stats.sum_high_size(), stats.sum_low_size()});
+  std::vector<envs::VisitStat> out;
+  out.reserve(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    out.push_back(envs::VisitStat{stats.keys(i), stats.counts(i),
+                                  envs::FixedSum::FromHalves(stats.sum_high(i), stats.sum_low(i))});
+  }
+  return out;
 }
 
 }  // namespace
 
 void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out) {
   out->Clear();
-  for (const envs::VisitStat& s : stats.pairs) ToProto(s, out->add_pairs());
-  for (const envs::VisitStat& s : stats.states) ToProto(s, out->add_states());
+  ToProto(stats.pairs, out->mutable_pairs());
+  ToProto(stats.states, out->mutable_states());
   out->set_episodes(stats.episodes);
   out->set_steps(stats.steps);
   out->set_return_sum_high(stats.return_sum.high());
@@ -34,10 +50,8 @@ void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out) {
 
 envs::BatchStatistics FromProto(const v1::BatchStatistics& stats) {
   envs::BatchStatistics out;
-  out.pairs.reserve(static_cast<size_t>(stats.pairs_size()));
-  for (const v1::VisitStat& s : stats.pairs()) out.pairs.push_back(FromProto(s));
-  out.states.reserve(static_cast<size_t>(stats.states_size()));
-  for (const v1::VisitStat& s : stats.states()) out.states.push_back(FromProto(s));
+  out.pairs = FromProto(stats.pairs());
+  out.states = FromProto(stats.states());
   out.episodes = stats.episodes();
   out.steps = stats.steps();
   out.return_sum = envs::FixedSum::FromHalves(stats.return_sum_high(), stats.return_sum_low());
