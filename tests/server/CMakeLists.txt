@@ -6,9 +6,10 @@ add_executable(server_tests
   adaptation_job_test.cc
   erpo_convergence_test.cc
   erpo_params_test.cc
+  job_manager_test.cc
   job_store_test.cc
   replicator_test.cc
   replicator_theorem_test.cc)
-target_link_libraries(server_tests PRIVATE erpo::erpo erpo::store erpo::client erpo::rollout erpo::envs
+target_link_libraries(server_tests PRIVATE erpo::erpo erpo::jobs erpo::store erpo::client erpo::rollout erpo::envs
                       SQLite::SQLite3 absl::strings absl::str_format GTest::gtest_main GTest::gmock)
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60)

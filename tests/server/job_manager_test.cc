@@ -1,0 +1,288 @@
+// JobManager without gRPC: workers here are threads that take leases from the manager and
+// sample them with the real rollout engine, as erpo-worker does over its stream.
+#include "server/job_manager.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "client/local_batch_source.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "server/adaptation_job.h"
+#include "server/job_setup.h"
+#include "worker/rollout_engine.h"
+
+namespace erpo::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::string FreshDir(const std::string& name) {
+  const std::string dir = ::testing::TempDir() + "/job_manager_test_" + name + "_" + std::to_string(getpid());
+  std::filesystem::remove_all(dir);
+  return dir;
+}
+
+JobRequest FrozenLakeRequest(int iterations, uint64_t seed = 3) {
+  JobRequest r;
+  r.env.catalogue_name = "frozenlake/level1";
+  r.base_env = EnvironmentSource{"frozenlake/base", ""};
+  r.params["max_iterations"] = std::to_string(iterations);
+  r.params["batch_size"] = "40";
+  r.params["shard_size"] = "7";
+  r.seed = seed;
+  return r;
+}
+
+// A worker: leases from the manager, sampled with the rollout engine.
+class ThreadWorker {
+ public:
+  ThreadWorker(JobManager* manager, int slots = 1) : manager_(manager) {
+    id_ = manager_->RegisterWorker("test", slots);
+    thread_ = std::thread([this] { Loop(); });
+  }
+  ~ThreadWorker() { Stop(); }
+  void Stop() {
+    if (!thread_.joinable()) return;
+    stop_ = true;
+    thread_.join();
+    manager_->UnregisterWorker(id_);
+  }
+  uint64_t id() const { return id_; }
+
+ private:
+  struct Tables {
+    std::shared_ptr<const envs::Environment> env;
+    std::shared_ptr<const worker::CompiledMdp> compiled;
+    worker::PolicyCdf old_cdf;
+    std::map<int64_t, worker::PolicyCdf> new_cdfs;
+  };
+
+  void Loop() {
+    while (!stop_) {
+      std::optional<LeaseOffer> offer = manager_->NextLease(id_, absl::Milliseconds(10));
+      if (!offer) continue;
+      Tables& t = tables_[offer->job_id];
+      if (t.env == nullptr) {
+        t.env = *BuildEnvironmentFrom(offer->env);
+        t.compiled = *worker::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(t.env, &t.env->mdp));
+      }
+      for (const PolicyRowsUpdate& u : offer->policy_updates) {
+        worker::PolicyCdf* cdf = &t.old_cdf;
+        if (!u.old_policy) {
+          worker::PolicyCdf next = u.from_version < 0 ? worker::PolicyCdf() : t.new_cdfs.at(u.from_version);
+          t.new_cdfs[u.version] = next;
+          cdf = &t.new_cdfs[u.version];
+        }
+        if (u.from_version < 0) cdf->Resize(u.num_states, u.num_actions);
+        for (size_t i = 0; i < u.rows.size(); ++i) {
+          cdf->SetRow(u.rows[i], absl::MakeConstSpan(u.probabilities.data() + i * u.num_actions,
+                                                      static_cast<size_t>(u.num_actions)));
+        }
+      }
+      auto engine = *worker::RolloutEngine::Create(t.compiled, {offer->fitness_mode, offer->gamma});
+      const worker::PolicyMixture mixture{&t.old_cdf, &t.new_cdfs.at(offer->policy_version), offer->w};
+      const worker::EpisodeRange range{offer->seed, offer->iteration, offer->first_episode, offer->count};
+      ShardBatch batch;
+      if (offer->whole_episodes) {
+        envs::EpisodeBatch episodes;
+        ASSERT_TRUE(engine->SampleEpisodes(mixture, range, &episodes).ok());
+        batch = std::move(episodes);
+      } else {
+        batch = *engine->SampleStatistics(mixture, range);
+      }
+      EXPECT_TRUE(manager_->SubmitResult(id_, offer->lease_id, offer->policy_version, std::move(batch)).ok());
+    }
+  }
+
+  JobManager* manager_;
+  uint64_t id_ = 0;
+  std::atomic<bool> stop_{false};
+  std::map<std::string, Tables> tables_;
+  std::thread thread_;
+};
+
+JobView WaitFinal(JobManager& manager, const std::string& id) {
+  const absl::Time deadline = absl::Now() + absl::Seconds(60);
+  int64_t seen = 0;
+  while (absl::Now() < deadline) {
+    auto watched = manager.Watch(id, seen, absl::Milliseconds(200));
+    if (!watched.ok()) break;
+    if (IsFinal(watched->job.state)) return watched->job;
+    seen = watched->job.iterations;
+  }
+  ADD_FAILURE() << "job " << id << " did not finish";
+  return *manager.GetJob(id);
+}
+
+// The same job run in-process, as erpo run does.
+envs::PolicyTable InProcessPolicy(const JobRequest& request) {
+  AdaptationRequest a;
+  a.env_name = request.env.catalogue_name;
+  a.env = *BuildEnvironmentFrom(request.env);
+  a.base_name = request.base_env->catalogue_name;
+  a.base_env = *BuildEnvironmentFrom(*request.base_env);
+  a.seed = std::to_string(request.seed);
+  for (const auto& [k, v] : request.params) a.settings.push_back(k + "=" + v);
+  AdaptationSetup setup = *PrepareAdaptation(std::move(a));
+  AdaptationJob::Options options;
+  options.params = setup.params;
+  options.mdp = setup.mdp;
+  options.pi_old = setup.pi_old;
+  auto job = *AdaptationJob::Create(std::move(options));
+  auto source = *client::LocalBatchSource::Create(setup.mdp, {setup.params.fitness_mode, setup.params.gamma}, 2);
+  while (!job->done()) EXPECT_TRUE(job->RunIteration(*source).ok());
+  return job->TrainingPolicy();
+}
+
+void ExpectBitIdentical(const envs::PolicyTable& a, const envs::PolicyTable& b) {
+  ASSERT_EQ(a.num_states(), b.num_states());
+  ASSERT_EQ(a.num_actions(), b.num_actions());
+  for (size_t i = 0; i < a.data().size(); ++i) ASSERT_EQ(a.data()[i], b.data()[i]) << "entry " << i;
+}
+
+TEST(JobManagerTest, BadRequestsAreRejectedAndNothingIsStored) {
+  auto manager = *JobManager::Open(FreshDir("bad"), {});
+  JobRequest unknown_env = FrozenLakeRequest(3);
+  unknown_env.env.catalogue_name = "frozenlake/level9";
+  EXPECT_THAT(manager->Submit(unknown_env).status().message(), HasSubstr("frozenlake/level9"));
+  JobRequest bad_key = FrozenLakeRequest(3);
+  bad_key.params["lakes"] = "2";
+  auto st = manager->Submit(bad_key).status();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(st.message(), HasSubstr("unknown parameter 'lakes'"));
+  JobRequest no_base = FrozenLakeRequest(3);
+  no_base.base_env.reset();
+  EXPECT_EQ(manager->Submit(no_base).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(manager->ListJobs().empty());
+  EXPECT_EQ(manager->GetJob("job-nope").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST(JobManagerTest, JobThroughWorkersMatchesTheInProcessRun) {
+  auto manager = *JobManager::Open(FreshDir("match"), {});
+  const JobRequest request = FrozenLakeRequest(12);
+  const std::string id = *manager->Submit(request);
+  {
+    ThreadWorker a(manager.get()), b(manager.get(), 2);
+    const JobView done = WaitFinal(*manager, id);
+    EXPECT_EQ(done.state, JobState::kDone);
+    EXPECT_EQ(done.iterations, 12);
+  }
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  EXPECT_EQ(iterations, 12);
+  ExpectBitIdentical(policy, InProcessPolicy(request));
+  const ManagerCounters counters = manager->counters();
+  EXPECT_EQ(counters.results_accepted, 12 * 6);  // 40 episodes in shards of 7
+  EXPECT_EQ(counters.results_stale, 0);
+}
+
+TEST(JobManagerTest, ExpiredLeaseIsOfferedAgainAndTheLateResultIsStale) {
+  ManagerOptions options;
+  options.lease_timeout = absl::Milliseconds(100);
+  auto manager = *JobManager::Open(FreshDir("expire"), options);
+  const JobRequest request = FrozenLakeRequest(3);
+  const std::string id = *manager->Submit(request);
+  // A worker that takes one lease and sits on it.
+  const uint64_t sleeper = manager->RegisterWorker("sleeper", 1);
+  std::optional<LeaseOffer> held;
+  for (int i = 0; i < 100 && !held; ++i) held = manager->NextLease(sleeper, absl::Milliseconds(20));
+  ASSERT_TRUE(held.has_value());
+  {
+    ThreadWorker worker(manager.get());
+    EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+  }
+  EXPECT_GE(manager->counters().leases_reoffered, 1);
+  // Its result, long after the deadline, is dropped.
+  const int64_t stale_before = manager->counters().results_stale;
+  envs::BatchStatistics late;
+  late.episodes = held->count;
+  EXPECT_TRUE(manager->SubmitResult(sleeper, held->lease_id, held->policy_version, late).ok());
+  EXPECT_EQ(manager->counters().results_stale, stale_before + 1);
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
+TEST(JobManagerTest, MalformedResultIsRejectedAndItsShardOfferedAgain) {
+  auto manager = *JobManager::Open(FreshDir("malformed"), {});
+  const std::string id = *manager->Submit(FrozenLakeRequest(2));
+  const uint64_t liar = manager->RegisterWorker("liar", 1);
+  std::optional<LeaseOffer> offer;
+  for (int i = 0; i < 100 && !offer; ++i) offer = manager->NextLease(liar, absl::Milliseconds(20));
+  ASSERT_TRUE(offer.has_value());
+  envs::BatchStatistics wrong;
+  wrong.episodes = offer->count + 1;
+  const absl::Status st = manager->SubmitResult(liar, offer->lease_id, offer->policy_version, wrong);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(manager->counters().results_rejected, 1);
+  manager->UnregisterWorker(liar);
+  ThreadWorker worker(manager.get());
+  EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+}
+
+TEST(JobManagerTest, LeasesAlternateBetweenJobs) {
+  auto manager = *JobManager::Open(FreshDir("fair"), {});
+  const std::string a = *manager->Submit(FrozenLakeRequest(2, 1));
+  const std::string b = *manager->Submit(FrozenLakeRequest(2, 2));
+  const uint64_t w = manager->RegisterWorker("w", 4);
+  absl::SleepFor(absl::Milliseconds(200));  // both jobs post their first iteration's shards
+  std::vector<std::string> order;
+  for (int i = 0; i < 4; ++i) {
+    auto offer = manager->NextLease(w, absl::Seconds(1));
+    ASSERT_TRUE(offer.has_value());
+    order.push_back(offer->job_id);
+  }
+  EXPECT_NE(order[0], order[1]);
+  EXPECT_EQ(order[0], order[2]);
+  EXPECT_EQ(order[1], order[3]);
+  manager->UnregisterWorker(w);
+  ThreadWorker worker(manager.get());
+  EXPECT_EQ(WaitFinal(*manager, a).state, JobState::kDone);
+  EXPECT_EQ(WaitFinal(*manager, b).state, JobState::kDone);
+}
+
+TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
+  auto manager = *JobManager::Open(FreshDir("cancel"), {});
+  const std::string id = *manager->Submit(FrozenLakeRequest(100000));
+  ThreadWorker worker(manager.get());
+  ASSERT_TRUE(manager->Watch(id, 2, absl::Seconds(20)).ok());
+  ASSERT_TRUE(manager->Cancel(id).ok());
+  const JobView view = WaitFinal(*manager, id);
+  EXPECT_EQ(view.state, JobState::kCancelled);
+  auto policy = manager->GetPolicy(id, PolicyWhich::kGreedy);
+  ASSERT_TRUE(policy.ok());
+  EXPECT_EQ(policy->second, view.iterations);
+}
+
+TEST(JobManagerTest, ReopenedManagerResumesTheJobAndEndsWithTheSamePolicy) {
+  const std::string dir = FreshDir("resume");
+  const JobRequest request = FrozenLakeRequest(30);
+  std::string id;
+  {
+    auto manager = *JobManager::Open(dir, {});
+    id = *manager->Submit(request);
+    ThreadWorker worker(manager.get());
+    ASSERT_TRUE(manager->Watch(id, 5, absl::Seconds(20)).ok());
+    worker.Stop();
+  }  // the manager stops mid-job; the job stays running in the store
+  auto manager = *JobManager::Open(dir, {});
+  const JobView reopened = *manager->GetJob(id);
+  EXPECT_EQ(reopened.state, JobState::kRunning);
+  EXPECT_GE(reopened.iterations, 5);
+  EXPECT_LT(reopened.iterations, 30);
+  ThreadWorker worker(manager.get());
+  const JobView done = WaitFinal(*manager, id);
+  EXPECT_EQ(done.state, JobState::kDone);
+  EXPECT_EQ(done.iterations, 30);
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
+}  // namespace
+}  // namespace erpo::server
