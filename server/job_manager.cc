@@ -206,6 +206,8 @@ struct JobManager::Job {
     int64_t count = 0;
     std::optional<ShardBatch> result;
     bool pending = false;  // in `pending`
+    int copies = 0;        // leases made of it
+    absl::Time offered_at;  // of the first lease
   };
   bool sampling = false;
   bool want_episodes = false;
@@ -215,6 +217,7 @@ struct JobManager::Job {
   std::vector<Shard> shards;
   std::deque<int> pending;
   int done_shards = 0;
+  absl::Duration done_time;  // summed over the done shards, from first offer to result
   std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
   bool all_changed = true;
 };
@@ -281,9 +284,10 @@ class JobManager::RemoteSource : public BatchSource {
       job.shards.clear();
       job.pending.clear();
       job.done_shards = 0;
+      job.done_time = absl::ZeroDuration();
       for (const worker::Shard& s : worker::CutShards(request.batch_size, request.shard_size)) {
         job.pending.push_back(static_cast<int>(job.shards.size()));
-        job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true});
+        job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true, 0, absl::Time()});
       }
       manager_->work_available_.SignalAll();
       const int total = static_cast<int>(job.shards.size());
@@ -647,63 +651,94 @@ std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& work
     next_job_ = index + 1;  // round-robin: the next lease starts with the next job
     const int shard_index = job->pending.front();
     job->pending.pop_front();
-    Job::Shard& shard = job->shards[shard_index];
-    shard.pending = false;
-
-    LeaseOffer offer;
-    offer.lease_id = next_lease_++;
-    offer.job_id = job->id;
-    offer.env = job->request.env;
-    offer.iteration = job->iteration;
-    offer.first_episode = shard.first;
-    offer.count = shard.count;
-    const ErpoParams& params = job->adaptation->params();
-    offer.seed = params.seed;
-    offer.w = job->w;
-    offer.policy_version = job->version;
-    offer.fitness_mode = params.fitness_mode;
-    offer.gamma = params.gamma;
-    offer.whole_episodes = job->want_episodes;
-    offer.deadline_ms = absl::ToInt64Milliseconds(options_.lease_timeout);
-    // While a job samples, its policies do not change (the update waits for every shard), so
-    // reading them here needs no policy lock.
-    Worker::Known& known = worker.known[job->id];
-    if (!known.has_old) {
-      offer.policy_updates.push_back(FullRows(job->adaptation->pi_old(), true, 0));
-      known.has_old = true;
+    job->shards[shard_index].pending = false;
+    return MakeOffer(worker_id, worker, job, shard_index);
+  }
+  // Nothing pending: a free worker takes a second copy of a shard another worker still holds
+  // in an iteration that is more than half done, so one slow worker does not stall the job.
+  // The copies sample the same episodes; the first result wins.
+  if (worker.outstanding > 0) return std::nullopt;
+  for (const std::string& id : job_order_) {
+    const std::shared_ptr<Job>& job = jobs_.at(id);
+    if (!job->sampling || job->done_shards == 0 ||
+        2 * job->done_shards < static_cast<int>(job->shards.size())) {
+      continue;
     }
-    if (known.new_version != job->version) {
-      const envs::PolicyTable& pi_new = job->adaptation->pi_new();
-      if (known.new_version == job->version - 1 && !job->all_changed) {
-        PolicyRowsUpdate delta;
-        delta.version = job->version;
-        delta.from_version = known.new_version;
-        delta.num_states = pi_new.num_states();
-        delta.num_actions = pi_new.num_actions();
-        delta.rows = job->changed_rows;
-        std::sort(delta.rows.begin(), delta.rows.end());
-        for (const int32_t s : delta.rows) {
-          const auto row = pi_new.row(s);
-          delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
-        }
-        offer.policy_updates.push_back(std::move(delta));
-      } else {
-        offer.policy_updates.push_back(FullRows(pi_new, false, job->version));
+    // A shard is straggling once it has taken three times the iteration's mean so far.
+    const absl::Duration patience =
+        std::max(absl::Milliseconds(50), 3 * job->done_time / job->done_shards);
+    const absl::Time now = absl::Now();
+    for (int s = 0; s < static_cast<int>(job->shards.size()); ++s) {
+      Job::Shard& shard = job->shards[s];
+      if (shard.result || shard.pending || shard.copies >= 2 || now - shard.offered_at < patience) continue;
+      bool held_here = false;
+      for (const auto& [lease_id, lease] : leases_) {
+        held_here |= lease->job == job && lease->shard == s && lease->worker == worker_id;
       }
-      known.new_version = job->version;
+      if (held_here) continue;
+      ++counters_.leases_duplicated;
+      return MakeOffer(worker_id, worker, job, s);
     }
-    auto lease = std::make_unique<Lease>();
-    lease->job = job;
-    lease->iteration = job->iteration;
-    lease->shard = shard_index;
-    lease->worker = worker_id;
-    lease->deadline = absl::Now() + options_.lease_timeout;
-    leases_[offer.lease_id] = std::move(lease);
-    ++worker.outstanding;
-    ++counters_.leases_offered;
-    return offer;
   }
   return std::nullopt;
+}
+
+LeaseOffer JobManager::MakeOffer(uint64_t worker_id, Worker& worker, const std::shared_ptr<Job>& job,
+                               int shard_index) {
+  Job::Shard& shard = job->shards[shard_index];
+  if (shard.copies++ == 0) shard.offered_at = absl::Now();
+  LeaseOffer offer;
+  offer.lease_id = next_lease_++;
+  offer.job_id = job->id;
+  offer.env = job->request.env;
+  offer.iteration = job->iteration;
+  offer.first_episode = shard.first;
+  offer.count = shard.count;
+  const ErpoParams& params = job->adaptation->params();
+  offer.seed = params.seed;
+  offer.w = job->w;
+  offer.policy_version = job->version;
+  offer.fitness_mode = params.fitness_mode;
+  offer.gamma = params.gamma;
+  offer.whole_episodes = job->want_episodes;
+  offer.deadline_ms = absl::ToInt64Milliseconds(options_.lease_timeout);
+  // While a job samples, its policies do not change (the update waits for every shard), so
+  // reading them here needs no policy lock.
+  Worker::Known& known = worker.known[job->id];
+  if (!known.has_old) {
+    offer.policy_updates.push_back(FullRows(job->adaptation->pi_old(), true, 0));
+    known.has_old = true;
+  }
+  if (known.new_version != job->version) {
+    const envs::PolicyTable& pi_new = job->adaptation->pi_new();
+    if (known.new_version == job->version - 1 && !job->all_changed) {
+      PolicyRowsUpdate delta;
+      delta.version = job->version;
+      delta.from_version = known.new_version;
+      delta.num_states = pi_new.num_states();
+      delta.num_actions = pi_new.num_actions();
+      delta.rows = job->changed_rows;
+      std::sort(delta.rows.begin(), delta.rows.end());
+      for (const int32_t s : delta.rows) {
+        const auto row = pi_new.row(s);
+        delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
+      }
+      offer.policy_updates.push_back(std::move(delta));
+    } else {
+      offer.policy_updates.push_back(FullRows(pi_new, false, job->version));
+    }
+    known.new_version = job->version;
+  }
+  auto lease = std::make_unique<Lease>();
+  lease->job = job;
+  lease->iteration = job->iteration;
+  lease->shard = shard_index;
+  lease->worker = worker_id;
+  lease->deadline = absl::Now() + options_.lease_timeout;
+  leases_[offer.lease_id] = std::move(lease);
+  ++worker.outstanding;
+  ++counters_.leases_offered;
+  return offer;
 }
 
 std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Duration timeout) {
@@ -753,6 +788,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   }
   shard.result = std::move(batch);
   ++job.done_shards;
+  job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
   job_progress_.SignalAll();
   return absl::OkStatus();

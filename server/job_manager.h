@@ -105,6 +105,7 @@ struct ManagerOptions {
 struct ManagerCounters {
   int64_t leases_offered = 0;
   int64_t leases_reoffered = 0;   // after a deadline or a lost worker
+  int64_t leases_duplicated = 0;  // second copies of straggling shards
   int64_t results_accepted = 0;
   int64_t results_stale = 0;      // for a shard already done or an iteration already over
   int64_t results_rejected = 0;   // malformed (wrong size, keys out of range)
@@ -175,6 +176,8 @@ class JobManager {
   void RequeueExpired() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   std::optional<LeaseOffer> TakeLease(uint64_t worker_id, Worker& worker)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  LeaseOffer MakeOffer(uint64_t worker_id, Worker& worker, const std::shared_ptr<Job>& job,
+                       int shard_index) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   std::unique_ptr<JobStore> store_;
   ManagerOptions options_;

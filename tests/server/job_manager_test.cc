@@ -180,7 +180,7 @@ TEST(JobManagerTest, JobThroughWorkersMatchesTheInProcessRun) {
   ExpectBitIdentical(policy, InProcessPolicy(request));
   const ManagerCounters counters = manager->counters();
   EXPECT_EQ(counters.results_accepted, 12 * 6);  // 40 episodes in shards of 7
-  EXPECT_EQ(counters.results_stale, 0);
+  EXPECT_LE(counters.results_stale, counters.leases_duplicated);  // only a straggler's copy
 }
 
 TEST(JobManagerTest, ExpiredLeaseIsOfferedAgainAndTheLateResultIsStale) {
@@ -198,13 +198,39 @@ TEST(JobManagerTest, ExpiredLeaseIsOfferedAgainAndTheLateResultIsStale) {
     ThreadWorker worker(manager.get());
     EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
   }
-  EXPECT_GE(manager->counters().leases_reoffered, 1);
+  // The held shard went to the other worker: as a straggler's copy or after the deadline.
+  const ManagerCounters counters = manager->counters();
+  EXPECT_GE(counters.leases_reoffered + counters.leases_duplicated, 1);
   // Its result, long after the deadline, is dropped.
   const int64_t stale_before = manager->counters().results_stale;
   envs::BatchStatistics late;
   late.episodes = held->count;
   EXPECT_TRUE(manager->SubmitResult(sleeper, held->lease_id, held->policy_version, late).ok());
   EXPECT_EQ(manager->counters().results_stale, stale_before + 1);
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
+// A worker that holds a shard far longer than the others (here: forever, with a deadline of a
+// minute) does not stall the job: the straggling shard is copied to an idle worker.
+TEST(JobManagerTest, SlowWorkerDoesNotStallTheJob) {
+  ManagerOptions options;
+  options.lease_timeout = absl::Seconds(60);
+  auto manager = *JobManager::Open(FreshDir("slow"), options);
+  const JobRequest request = FrozenLakeRequest(4);
+  const std::string id = *manager->Submit(request);
+  const uint64_t sleeper = manager->RegisterWorker("sleeper", 1);
+  std::optional<LeaseOffer> held;
+  for (int i = 0; i < 100 && !held; ++i) held = manager->NextLease(sleeper, absl::Milliseconds(20));
+  ASSERT_TRUE(held.has_value());
+  const absl::Time start = absl::Now();
+  {
+    ThreadWorker worker(manager.get());
+    EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+  }
+  EXPECT_LT(absl::Now() - start, absl::Seconds(10));
+  EXPECT_GE(manager->counters().leases_duplicated, 1);
+  EXPECT_EQ(manager->counters().leases_reoffered, 0);
   auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
   ExpectBitIdentical(policy, InProcessPolicy(request));
 }
