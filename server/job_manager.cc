@@ -226,6 +226,7 @@ struct JobManager::Worker {
   std::string name;
   int slots = 1;
   int outstanding = 0;
+  bool silent = false;  // a lease of it expired and it has not been heard from since
   struct Known {
     bool has_old = false;
     int64_t new_version = -1;
@@ -378,13 +379,21 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   AdaptationRequest adaptation;
   const bool named = !request.env.catalogue_name.empty();
   adaptation.env_name = named ? request.env.catalogue_name : "environment spec";
-  ERPO_ASSIGN_OR_RETURN(adaptation.env, BuildEnvironmentFrom(request.env));
+  auto field_error = [](const char* field, const absl::Status& st) {
+    // A name the catalogue lacks or a spec that does not parse is a bad request.
+    return absl::InvalidArgumentError(absl::StrCat(field, ": ", st.message()));
+  };
+  auto env = BuildEnvironmentFrom(request.env);
+  if (!env.ok()) return field_error("spec.env", env.status());
+  adaptation.env = *std::move(env);
   if (request.base_env.has_value() == request.base_policy.has_value()) {
     return absl::InvalidArgumentError("spec.base: give exactly one of base_env and base_policy");
   }
   if (request.base_env) {
     adaptation.base_name = request.base_env->catalogue_name.empty() ? "base spec" : request.base_env->catalogue_name;
-    ERPO_ASSIGN_OR_RETURN(adaptation.base_env, BuildEnvironmentFrom(*request.base_env));
+    auto base = BuildEnvironmentFrom(*request.base_env);
+    if (!base.ok()) return field_error("spec.base_env", base.status());
+    adaptation.base_env = *std::move(base);
   } else {
     adaptation.base_policy = request.base_policy;
     adaptation.base_policy_label = "the submitted policy";
@@ -634,7 +643,10 @@ void JobManager::RequeueExpired() {
       ++counters_.leases_reoffered;
       work_available_.SignalAll();
     }
-    if (auto w = workers_.find(lease.worker); w != workers_.end()) --w->second->outstanding;
+    if (auto w = workers_.find(lease.worker); w != workers_.end()) {
+      --w->second->outstanding;
+      w->second->silent = true;
+    }
     it = leases_.erase(it);
   }
 }
@@ -642,7 +654,7 @@ void JobManager::RequeueExpired() {
 std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& worker) {
   // Up to two leases a slot: the second is queued at the worker, so it never waits a round
   // trip for work (and no more than that is buffered).
-  if (worker.outstanding >= 2 * worker.slots || job_order_.empty()) return std::nullopt;
+  if (worker.silent || worker.outstanding >= 2 * worker.slots || job_order_.empty()) return std::nullopt;
   const size_t n = job_order_.size();
   for (size_t k = 0; k < n; ++k) {
     const size_t index = (next_job_ + k) % n;
@@ -812,6 +824,19 @@ void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string
   }
   leases_.erase(it);
   work_available_.SignalAll();
+}
+
+void JobManager::Heard(uint64_t worker) {
+  absl::MutexLock lock(&mu_);
+  if (auto w = workers_.find(worker); w != workers_.end() && w->second->silent) {
+    w->second->silent = false;
+    work_available_.SignalAll();
+  }
+}
+
+bool JobManager::shutting_down() {
+  absl::MutexLock lock(&mu_);
+  return shutdown_;
 }
 
 void JobManager::Shutdown() {

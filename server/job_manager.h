@@ -154,6 +154,11 @@ class JobManager {
   absl::Status SubmitResult(uint64_t worker, uint64_t lease_id, int64_t policy_version,
                             ShardBatch batch);
   void LeaseFailed(uint64_t worker, uint64_t lease_id, absl::string_view message);
+  // The worker said something (any message): it is alive. A worker one of whose leases
+  // expired gets no new lease until it is heard from again, so a frozen worker stops
+  // swallowing the shards offered again.
+  void Heard(uint64_t worker);
+  bool shutting_down();
   // Wakes NextLease waiters (shutdown of the RPC layer).
   void Shutdown();
 

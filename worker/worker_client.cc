@@ -190,10 +190,21 @@ bool WorkerClient::Serve(uint64_t incarnation) {
 
   // Stop: tell the coordinator, finish what is held, then close our side of the stream.
   std::thread drainer([&] {
+    auto last_beat = std::chrono::steady_clock::now();
     while (!stopping_) {
-      std::unique_lock<std::mutex> lock(mu);
-      if (closing) return;
-      cv.wait_for(lock, std::chrono::milliseconds(50));
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        if (closing) return;
+        cv.wait_for(lock, std::chrono::milliseconds(50));
+      }
+      // A heartbeat twice a second tells the coordinator this worker is alive while it
+      // samples a long shard (and clears a "silent" mark after an expired lease).
+      if (std::chrono::steady_clock::now() - last_beat > std::chrono::milliseconds(500)) {
+        v1::WorkerMessage beat;
+        beat.mutable_heartbeat();
+        write(beat);
+        last_beat = std::chrono::steady_clock::now();
+      }
     }
     v1::WorkerMessage drain;
     drain.mutable_drain();

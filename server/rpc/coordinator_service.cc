@@ -254,6 +254,7 @@ grpc::Status WorkerServiceImpl::Connect(
   std::thread reader([&] {
     v1::WorkerMessage message;
     while (stream->Read(&message)) {
+      manager_->Heard(worker);
       switch (message.message_case()) {
         case v1::WorkerMessage::kResult: {
           const v1::Result& r = message.result();
@@ -283,7 +284,7 @@ grpc::Status WorkerServiceImpl::Connect(
   });
 
   absl::Time last_write = absl::Now();
-  while (reading && !context->IsCancelled()) {
+  while (reading && !context->IsCancelled() && !manager_->shutting_down()) {
     std::optional<LeaseOffer> offer;
     if (!draining) offer = manager_->NextLease(worker, absl::Milliseconds(200));
     else absl::SleepFor(absl::Milliseconds(50));

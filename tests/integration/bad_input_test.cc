@@ -102,13 +102,9 @@ TEST(IntegrationBadInput, SubmitJobInvalidArgumentNamesTheField) {
   EXPECT_TRUE(absl::StartsWith(good, "job-") && good.size() == 20) << good;
 }
 
-// Disabled: BUG server/job_setup.cc BuildEnvironmentFrom (ERPO_ASSIGN_OR_RETURN of
-// envs::FindCatalogueEntry) passes the catalogue's NOT_FOUND through, and the RPC layer's
-// ToGrpc keeps the code, so SubmitJob with an unknown catalogue name (env or base_env) answers
-// NOT_FOUND "no environment named 'frozenlake/level99' in the catalogue; names: ..." instead of
-// INVALID_ARGUMENT naming the field spec.env / spec.base_env (DESIGN.md "Bad input";
-// jobs.proto reserves NOT_FOUND for an unknown job id).
-TEST(IntegrationBadInput, DISABLED_UnknownCatalogueNameIsInvalidArgumentNamingTheField) {
+// An unknown catalogue name is a bad request naming its field, not NOT_FOUND (which the API
+// keeps for unknown job ids).
+TEST(IntegrationBadInput, UnknownCatalogueNameIsInvalidArgumentNamingTheField) {
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
   for (const bool base : {false, true}) {

@@ -65,6 +65,11 @@ absl::StatusOr<std::unique_ptr<ChildProcess>> ChildProcess::Start(const Options&
   if (options.pipe_stdout && pipe2(pipe_fds, O_CLOEXEC) != 0) {
     return absl::InternalError(absl::StrCat("pipe: ", std::strerror(errno)));
   }
+  // exec's outcome: the child writes errno here if execv fails; a successful exec closes the
+  // write end (O_CLOEXEC), so the parent reads EOF. (The build directory is shared: a binary
+  // being relinked at that moment fails with ETXTBSY, which should not look like a hang.)
+  int exec_fds[2] = {-1, -1};
+  if (pipe2(exec_fds, O_CLOEXEC) != 0) return absl::InternalError(absl::StrCat("pipe: ", std::strerror(errno)));
   const pid_t parent = getpid();
   const pid_t pid = fork();
   if (pid < 0) return absl::InternalError(absl::StrCat("fork: ", std::strerror(errno)));
@@ -76,7 +81,28 @@ absl::StatusOr<std::unique_ptr<ChildProcess>> ChildProcess::Start(const Options&
     dup2(options.pipe_stdout ? pipe_fds[1] : out_fd, 1);
     dup2(log_fd, 2);
     execv(argv[0], argv.data());
+    const int error = errno;
+    [[maybe_unused]] const ssize_t written = write(exec_fds[1], &error, sizeof error);
     _exit(127);
+  }
+  close(exec_fds[1]);
+  int exec_error = 0;
+  ssize_t got = 0;
+  do {
+    got = read(exec_fds[0], &exec_error, sizeof exec_error);
+  } while (got < 0 && errno == EINTR);
+  close(exec_fds[0]);
+  if (got > 0) {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    close(log_fd);
+    if (out_fd != log_fd) close(out_fd);
+    if (null_fd >= 0) close(null_fd);
+    if (options.pipe_stdout) {
+      close(pipe_fds[0]);
+      close(pipe_fds[1]);
+    }
+    return absl::InternalError(absl::StrCat("exec ", options.argv[0], ": ", std::strerror(exec_error)));
   }
   close(log_fd);
   if (out_fd != log_fd) close(out_fd);

@@ -114,16 +114,8 @@ TEST(IntegrationFailure, WorkerDrainedMidJobSamePolicy) { DisturbedRunMatches(SI
 
 // A worker that stops answering (SIGSTOP) but whose connection stays open: its leases must be
 // offered again once the 1 s lease deadline passes; when it wakes, its late results are stale.
-//
-// Disabled: BUG server/job_manager.cc keeps no worker liveness (no last-heard time; heartbeats
-// are ignored in server/rpc/coordinator_service.cc's reader, "heartbeats and repeated hellos
-// carry nothing to act on"), contrary to worker.proto step 4 ("a coordinator that hears nothing
-// from a worker for the lease deadline treats its leases as lost"). RequeueExpired re-queues
-// an expired shard and decrements the silent worker's `outstanding`, and its Connect loop,
-// woken by the same SignalAll, is handed the re-offered shard again (TakeLease never skips a
-// silent worker); the frozen worker keeps swallowing shards until gRPC flow control blocks its
-// stream writes. Observed: 30 -> 36 iterations in 15 s (about 250 iterations/s undisturbed).
-TEST(IntegrationFailure, DISABLED_WorkerFrozenMidJobLeasesReoffered) {
+// (This test found that a silent worker kept being handed the shards offered again.)
+TEST(IntegrationFailure, WorkerFrozenMidJobLeasesReoffered) {
   const JobParams job = LongJob();
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator(/*lease_timeout_seconds=*/1.0));
