@@ -467,6 +467,12 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     job->updated_unix_ms = NowUnixMs();
   }
   job->started = absl::Now();
+  // Small policies are snapshotted with every iteration; large ones (a 10^6-state table is 32
+  // MB) at most every few seconds and at the end. A restart resumes from the last snapshot
+  // and replays the iterations after it: deterministic, so they come out as committed.
+  const size_t snapshot_bytes = job->adaptation->pi_new().data().size() * sizeof(double);
+  const bool snapshot_always = snapshot_bytes <= options_.snapshot_every_iteration_bytes;
+  absl::Time last_snapshot = absl::Now();
   RemoteSource source(this, job);
   while (!job->adaptation->done()) {
     {
@@ -481,9 +487,32 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       return;
     }
     IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
+    std::optional<IterationReport> replayed;
+    {
+      absl::MutexLock lock(&mu_);
+      if (record->iteration < static_cast<int64_t>(job->reports.size())) {
+        replayed = job->reports[static_cast<size_t>(record->iteration)];
+      }
+    }
+    if (replayed) {  // committed before a restart: check it came out the same, and go on
+      source.UnlockPolicy();
+      if (replayed->record.mean_return != record->mean_return ||
+          replayed->record.total_env_steps != record->total_env_steps) {
+        FinishJob(*job, JobState::kFailed,
+                  absl::StrCat("replaying iteration ", record->iteration,
+                               " after a restart gave a different batch than was committed"));
+        return;
+      }
+      continue;
+    }
+    std::optional<std::string> snapshot;
+    if (snapshot_always || job->adaptation->done() || absl::Now() - last_snapshot >= options_.snapshot_interval) {
+      snapshot = job->adaptation->Snapshot();
+      last_snapshot = absl::Now();
+    }
     // Committed before it is announced: a watcher never sees an iteration a restart loses.
     const absl::Status committed =
-        store_->CommitIteration(job->id, record->iteration, EncodeReport(report), job->adaptation->Snapshot());
+        store_->CommitIteration(job->id, record->iteration, EncodeReport(report), snapshot);
     source.UnlockPolicy();
     if (!committed.ok()) {
       FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", committed.message()));

@@ -98,6 +98,10 @@ using ShardBatch = std::variant<envs::BatchStatistics, envs::EpisodeBatch>;
 
 struct ManagerOptions {
   absl::Duration lease_timeout = absl::Seconds(60);
+  // Policies up to this size are snapshotted with every iteration; larger ones every
+  // `snapshot_interval` and at the end (a resumed job replays the iterations since).
+  size_t snapshot_every_iteration_bytes = size_t{64} << 10;
+  absl::Duration snapshot_interval = absl::Seconds(5);
   envs::OracleOptions oracle;
 };
 

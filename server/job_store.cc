@@ -439,7 +439,8 @@ absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
 }
 
 absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iteration,
-                                       absl::string_view record, absl::string_view snapshot) {
+                                       absl::string_view record,
+                                       std::optional<absl::string_view> snapshot) {
   if (iteration < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("CommitIteration: iteration must be >= 0, got ", iteration));
@@ -478,7 +479,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
     stmt.BindText(3, record);
     ERPO_RETURN_IF_ERROR(stmt.Run());
   }
-  {
+  if (snapshot.has_value()) {
     ERPO_ASSIGN_OR_RETURN(
         Statement stmt,
         Statement::Prepare(db_,
@@ -488,7 +489,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
                            "CommitIteration: write snapshot"));
     stmt.BindText(1, job_id);
     stmt.BindInt64(2, iteration);
-    stmt.BindBlob(3, snapshot);
+    stmt.BindBlob(3, *snapshot);
     ERPO_RETURN_IF_ERROR(stmt.Run());
   }
   {

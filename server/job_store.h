@@ -85,13 +85,15 @@ class JobStore {
   absl::Status SetState(absl::string_view job_id, JobState state, absl::string_view message);
 
   // In one transaction: appends iteration `iteration` with its `record`, replaces the job's
-  // snapshot with `snapshot` (opaque bytes, may be tens of MB) and sets iterations =
+  // snapshot with `snapshot` when given (opaque bytes, may be tens of MB; without one the
+  // previous snapshot stays, and a resumed job replays from it) and sets iterations =
   // iteration + 1. `iteration` must equal the job's `iterations`: ALREADY_EXISTS if it is
   // already committed (a duplicate or a replay after a restart), FAILED_PRECONDITION if it
   // skips ahead, INVALID_ARGUMENT if negative, NOT_FOUND for an unknown job. On any error
   // nothing is changed.
   absl::Status CommitIteration(absl::string_view job_id, int64_t iteration,
-                               absl::string_view record, absl::string_view snapshot);
+                               absl::string_view record,
+                               std::optional<absl::string_view> snapshot);
 
   // NOT_FOUND for an unknown job.
   absl::StatusOr<StoredJob> GetJob(absl::string_view job_id);

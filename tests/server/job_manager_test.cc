@@ -310,5 +310,32 @@ TEST(JobManagerTest, ReopenedManagerResumesTheJobAndEndsWithTheSamePolicy) {
   ExpectBitIdentical(policy, InProcessPolicy(request));
 }
 
+// With snapshots only at the end, a restart replays every committed iteration from the start:
+// the replay must reproduce them (it is checked) and the job end as if never interrupted.
+TEST(JobManagerTest, ResumeReplaysIterationsCommittedWithoutASnapshot) {
+  const std::string dir = FreshDir("replay");
+  ManagerOptions options;
+  options.snapshot_every_iteration_bytes = 0;
+  options.snapshot_interval = absl::Hours(1);
+  const JobRequest request = FrozenLakeRequest(30);
+  std::string id;
+  {
+    auto manager = *JobManager::Open(dir, options);
+    id = *manager->Submit(request);
+    ThreadWorker worker(manager.get());
+    ASSERT_TRUE(manager->Watch(id, 8, absl::Seconds(20)).ok());
+    worker.Stop();
+  }
+  auto manager = *JobManager::Open(dir, options);
+  const int64_t committed = manager->GetJob(id)->iterations;
+  EXPECT_GE(committed, 8);
+  ThreadWorker worker(manager.get());
+  const JobView done = WaitFinal(*manager, id);
+  EXPECT_EQ(done.state, JobState::kDone) << done.message;
+  EXPECT_EQ(done.iterations, 30);
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
 }  // namespace
 }  // namespace erpo::server

@@ -287,6 +287,18 @@ TEST_F(JobStoreTest, CommitIterationAppendsInOrderAndReplacesTheSnapshot) {
   EXPECT_EQ(store->ListIterations("j", 5)->at(0).record, "");
 }
 
+// A commit without a snapshot keeps the previous one (a job replays from it after a restart).
+TEST_F(JobStoreTest, CommitWithoutASnapshotKeepsThePreviousOne) {
+  auto store = OpenStore();
+  ASSERT_TRUE(store->CreateJob(Job("j")).ok());
+  ASSERT_TRUE(store->CommitIteration("j", 0, Record(0), std::nullopt).ok());
+  EXPECT_FALSE(store->LatestSnapshot("j")->has_value());
+  ASSERT_TRUE(store->CommitIteration("j", 1, Record(1), "one").ok());
+  ASSERT_TRUE(store->CommitIteration("j", 2, Record(2), std::nullopt).ok());
+  EXPECT_EQ(store->LatestSnapshot("j")->value(), "one");
+  EXPECT_EQ(store->GetJob("j")->iterations, 3);
+}
+
 TEST_F(JobStoreTest, ThirtyTwoMegabyteSnapshotRoundTripsByteForByte) {
   constexpr size_t kSize = size_t{32} << 20;
   std::string big(kSize, '\0');
