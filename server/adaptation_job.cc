@@ -43,15 +43,18 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
   return std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
 }
 
-envs::PolicyTable AdaptationJob::TrainingPolicy() const {
-  const double w = CurrentWeight();
-  envs::PolicyTable train = pi_new_;
-  for (int s = 0; s < train.num_states(); ++s) {
-    absl::Span<double> row = train.row(s);
-    const absl::Span<const double> old_row = options_.pi_old.row(s);
-    for (int a = 0; a < train.num_actions(); ++a) row[a] = w * old_row[a] + (1.0 - w) * row[a];
+envs::PolicyTable AdaptationJob::MixPolicies(const envs::PolicyTable& pi_old, envs::PolicyTable pi_new,
+                                             double w) {
+  for (int s = 0; s < pi_new.num_states(); ++s) {
+    absl::Span<double> row = pi_new.row(s);
+    const absl::Span<const double> old_row = pi_old.row(s);
+    for (int a = 0; a < pi_new.num_actions(); ++a) row[a] = w * old_row[a] + (1.0 - w) * row[a];
   }
-  return train;
+  return pi_new;
+}
+
+envs::PolicyTable AdaptationJob::TrainingPolicy() const {
+  return MixPolicies(options_.pi_old, pi_new_, CurrentWeight());
 }
 
 namespace {

@@ -96,6 +96,8 @@ class AdaptationJob {
   double CurrentWeight() const { return options_.params.WeightAt(iteration_); }
   // pi_train = w * pi_old + (1 - w) * pi_new with the current weight: Algorithm 1's output.
   envs::PolicyTable TrainingPolicy() const;
+  // w * pi_old + (1 - w) * pi_new for tables of one shape.
+  static envs::PolicyTable MixPolicies(const envs::PolicyTable& pi_old, envs::PolicyTable pi_new, double w);
   // The greedy policy of pi_train, one-hot.
   envs::PolicyTable GreedyPolicy() const;
   // The states whose pi_new rows the last iteration changed (what a sampler must refresh).

@@ -182,16 +182,18 @@ bool IsFinal(JobState state) {
   return state == JobState::kDone || state == JobState::kFailed || state == JobState::kCancelled;
 }
 
-// A job and, while it samples an iteration, that iteration's shards. Fields other than
-// `adaptation` and `setup` are guarded by the manager's mu_; `adaptation`'s policies by
-// `policy_mu` (the job thread holds it as writer from a batch's return to its commit, so a
-// reader sees only committed policies).
+// A job and, while it samples an iteration, that iteration's shards. `adaptation` belongs to
+// the job thread (TakeLease reads its policies while the job waits for its shards);
+// `committed_pi_new` and `committed_iterations` are guarded by `policy_mu`; the rest by the
+// manager's mu_.
 struct JobManager::Job {
   std::string id;
   JobRequest request;
   AdaptationSetup setup;
   std::unique_ptr<AdaptationJob> adaptation;
   absl::Mutex policy_mu;
+  envs::PolicyTable committed_pi_new;  // pi_new as of the last committed iteration: GetPolicy's
+  int64_t committed_iterations = 0;
 
   JobState state = JobState::kQueued;
   std::string message;
@@ -262,13 +264,6 @@ class JobManager::RemoteSource : public BatchSource {
     return batches;
   }
 
-  // Whether the last Sample returned with the job's policy_mu held as writer.
-  bool policy_locked() const { return policy_locked_; }
-  void UnlockPolicy() {
-    if (policy_locked_) job_->policy_mu.WriterUnlock();
-    policy_locked_ = false;
-  }
-
  private:
   absl::StatusOr<std::vector<ShardBatch>> Sample(const SampleRequest& request, bool episodes) {
     std::vector<ShardBatch> results;
@@ -306,14 +301,11 @@ class JobManager::RemoteSource : public BatchSource {
       for (Job::Shard& s : job.shards) results.push_back(*std::move(s.result));
       job.shards.clear();
     }
-    job_->policy_mu.WriterLock();
-    policy_locked_ = true;
     return results;
   }
 
   JobManager* manager_;
   std::shared_ptr<Job> job_;
-  bool policy_locked_ = false;
 };
 
 JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
@@ -339,6 +331,8 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       j = *job;
       ERPO_ASSIGN_OR_RETURN(std::optional<std::string> snapshot, manager->store_->LatestSnapshot(s.job_id));
       absl::Status restored = snapshot ? j->adaptation->Restore(*snapshot) : absl::OkStatus();
+      j->committed_pi_new = j->adaptation->pi_new();
+      j->committed_iterations = j->adaptation->iteration();
       ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> iterations, manager->store_->ListIterations(s.job_id, 0));
       for (const StoredIteration& it : iterations) {
         auto report = DecodeReport(it.record);
@@ -414,6 +408,7 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
   options.oracle = options_.oracle;
   ERPO_ASSIGN_OR_RETURN(job->adaptation, AdaptationJob::Create(std::move(options)));
+  job->committed_pi_new = job->adaptation->pi_new();
   setup.pi_old = envs::PolicyTable();  // the adaptation job holds pi_old
   setup.base_q_values.clear();
   job->setup = std::move(setup);
@@ -456,6 +451,88 @@ void JobManager::FinishJob(Job& job, JobState state, const std::string& message)
   job_progress_.SignalAll();
 }
 
+// One iteration's durable record, and what GetPolicy serves once it is committed.
+struct JobManager::Commit {
+  IterationReport report;
+  std::optional<std::string> snapshot;
+  envs::PolicyTable pi_new;
+};
+
+// Commits a job's iterations in order on a thread of its own, one at a time, so iteration i's
+// fsync overlaps the sampling of i + 1; announces each (watchers, GetPolicy) once durable.
+class JobManager::Committer {
+ public:
+  Committer(JobManager* manager, std::shared_ptr<Job> job)
+      : manager_(manager), job_(std::move(job)), thread_([this] { Loop(); }) {}
+  ~Committer() {
+    Drain().IgnoreError();  // the job thread has taken any error from Submit or Drain
+    {
+      absl::MutexLock lock(&mu_);
+      stop_ = true;
+    }
+    thread_.join();
+  }
+
+  // Waits for the previous commit, then hands this one over; the previous one's error if any.
+  absl::Status Submit(Commit commit) {
+    absl::MutexLock lock(&mu_);
+    mu_.Await(absl::Condition(this, &Committer::Idle));
+    if (!error_.ok()) return error_;
+    next_ = std::move(commit);
+    return absl::OkStatus();
+  }
+
+  absl::Status Drain() {
+    absl::MutexLock lock(&mu_);
+    mu_.Await(absl::Condition(this, &Committer::Idle));
+    return error_;
+  }
+
+ private:
+  bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !next_.has_value() && !busy_; }
+  bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return next_.has_value() || stop_; }
+
+  void Loop() {
+    while (true) {
+      Commit commit;
+      {
+        absl::MutexLock lock(&mu_);
+        mu_.Await(absl::Condition(this, &Committer::HasWork));
+        if (!next_) return;
+        commit = *std::move(next_);
+        next_.reset();
+        busy_ = true;
+      }
+      const int64_t iteration = commit.report.record.iteration;
+      absl::Status st = manager_->store_->CommitIteration(job_->id, iteration, EncodeReport(commit.report),
+                                                          commit.snapshot);
+      if (st.ok()) {
+        {
+          absl::WriterMutexLock lock(&job_->policy_mu);
+          job_->committed_pi_new = std::move(commit.pi_new);
+          job_->committed_iterations = iteration + 1;
+        }
+        absl::MutexLock lock(&manager_->mu_);
+        job_->reports.push_back(commit.report);
+        job_->updated_unix_ms = NowUnixMs();
+        manager_->job_progress_.SignalAll();
+      }
+      absl::MutexLock lock(&mu_);
+      if (!st.ok()) error_ = st;
+      busy_ = false;
+    }
+  }
+
+  JobManager* manager_;
+  std::shared_ptr<Job> job_;
+  absl::Mutex mu_;
+  std::optional<Commit> next_ ABSL_GUARDED_BY(mu_);
+  bool busy_ ABSL_GUARDED_BY(mu_) = false;
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status error_ ABSL_GUARDED_BY(mu_);
+  std::thread thread_;
+};
+
 void JobManager::RunJob(std::shared_ptr<Job> job) {
   if (job->state != JobState::kRunning) {
     if (absl::Status st = store_->SetState(job->id, JobState::kRunning, ""); !st.ok()) {
@@ -474,6 +551,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   const bool snapshot_always = snapshot_bytes <= options_.snapshot_every_iteration_bytes;
   absl::Time last_snapshot = absl::Now();
   RemoteSource source(this, job);
+  Committer committer(this, job);
   while (!job->adaptation->done()) {
     {
       absl::MutexLock lock(&mu_);
@@ -481,8 +559,8 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     }
     absl::StatusOr<IterationRecord> record = job->adaptation->RunIteration(source);
     if (!record.ok()) {
-      source.UnlockPolicy();
       if (absl::IsCancelled(record.status())) break;
+      committer.Drain().IgnoreError();  // the job fails with the iteration's own error
       FinishJob(*job, JobState::kFailed, std::string(record.status().message()));
       return;
     }
@@ -495,7 +573,6 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       }
     }
     if (replayed) {  // committed before a restart: check it came out the same, and go on
-      source.UnlockPolicy();
       if (replayed->record.mean_return != record->mean_return ||
           replayed->record.total_env_steps != record->total_env_steps) {
         FinishJob(*job, JobState::kFailed,
@@ -510,18 +587,17 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       snapshot = job->adaptation->Snapshot();
       last_snapshot = absl::Now();
     }
-    // Committed before it is announced: a watcher never sees an iteration a restart loses.
+    // Committed (while the next iteration samples) before it is announced.
     const absl::Status committed =
-        store_->CommitIteration(job->id, record->iteration, EncodeReport(report), snapshot);
-    source.UnlockPolicy();
+        committer.Submit(Commit{report, std::move(snapshot), job->adaptation->pi_new()});
     if (!committed.ok()) {
       FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
       return;
     }
-    absl::MutexLock lock(&mu_);
-    job->reports.push_back(report);
-    job->updated_unix_ms = NowUnixMs();
-    job_progress_.SignalAll();
+  }
+  if (absl::Status st = committer.Drain(); !st.ok()) {
+    FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", st.message()));
+    return;
   }
   bool cancelled = false;
   {
@@ -614,12 +690,20 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
   if (job->adaptation == nullptr) {
     return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
   }
-  absl::ReaderMutexLock lock(&job->policy_mu);
-  const AdaptationJob& a = *job->adaptation;
-  envs::PolicyTable table = which == PolicyWhich::kNew      ? a.pi_new()
-                            : which == PolicyWhich::kGreedy ? a.GreedyPolicy()
-                                                            : a.TrainingPolicy();
-  return std::make_pair(std::move(table), a.iteration());
+  envs::PolicyTable pi_new;
+  int64_t iterations = 0;
+  {
+    absl::ReaderMutexLock lock(&job->policy_mu);
+    pi_new = job->committed_pi_new;
+    iterations = job->committed_iterations;
+  }
+  if (which == PolicyWhich::kNew) return std::make_pair(std::move(pi_new), iterations);
+  const AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
+  envs::PolicyTable train = AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), a.params().WeightAt(iterations));
+  if (which == PolicyWhich::kGreedy) {
+    train = envs::PolicyTable::Deterministic(train.num_actions(), train.GreedyActions());
+  }
+  return std::make_pair(std::move(train), iterations);
 }
 
 uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {

@@ -172,7 +172,9 @@ class JobManager {
   struct Job;
   struct Worker;
   struct Lease;
+  struct Commit;
   class RemoteSource;
+  class Committer;
   JobManager(std::unique_ptr<JobStore> store, ManagerOptions options);
 
   absl::StatusOr<std::shared_ptr<Job>> CreateJob(std::string job_id, JobRequest request);
