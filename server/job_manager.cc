@@ -765,9 +765,9 @@ void JobManager::RequeueExpired() {
 }
 
 std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& worker) {
-  // Up to two leases a slot: the second is queued at the worker, so it never waits a round
-  // trip for work (and no more than that is buffered).
-  if (worker.silent || worker.outstanding >= 2 * worker.slots || job_order_.empty()) return std::nullopt;
+  // Up to four leases a slot: the others queue at the worker, so it never waits a round trip
+  // (about 1 ms on the development VM) for work, and no more than that is buffered.
+  if (worker.silent || worker.outstanding >= 4 * worker.slots || job_order_.empty()) return std::nullopt;
   const size_t n = job_order_.size();
   for (size_t k = 0; k < n; ++k) {
     const size_t index = (next_job_ + k) % n;

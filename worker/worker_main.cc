@@ -7,6 +7,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "worker/worker_client.h"
@@ -62,6 +63,7 @@ int main(int argc, char** argv) {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }
   }
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);  // see the coordinator
   spdlog::set_default_logger(spdlog::stderr_color_mt("worker"));
   erpo::worker::WorkerClient client(options);
   g_client = &client;
