@@ -1,6 +1,11 @@
 // erpo-coordinator: holds the jobs and their policies, leases shards to workers, runs the
 // replicator updates, and serves the client and worker APIs (proto/erpo/v1).
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <csignal>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -84,6 +89,17 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
+  // One coordinator per state directory: two would run the same jobs and both write their
+  // results. The lock is released when the process ends, however it ends.
+  std::error_code ec;
+  std::filesystem::create_directories(state_dir, ec);
+  const std::string lock_path = state_dir + "/coordinator.lock";
+  const int lock_fd = open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd < 0 || flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    std::cerr << "erpo-coordinator: state directory '" << state_dir << "' is "
+              << (lock_fd < 0 ? "not writable" : "in use by another coordinator") << "\n";
+    return 1;
+  }
   auto manager = erpo::server::JobManager::Open(state_dir, options);
   if (!manager.ok()) {
     std::cerr << "erpo-coordinator: state directory '" << state_dir << "': " << manager.status().message() << "\n";

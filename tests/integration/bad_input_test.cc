@@ -3,7 +3,10 @@
 // up; the CLI against an address where nothing listens prints one line and exits 3.
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <cstdio>
 
 #include <string>
 #include <vector>
@@ -210,4 +213,25 @@ TEST(IntegrationBadInput, CliAgainstUnreachableCoordinatorExits3WithOneLine) {
 }
 
 }  // namespace
+// Two coordinators on one state directory would run the same jobs twice; the second refuses
+// to start, and the first carries on.
+TEST(IntegrationBadInput, SecondCoordinatorOnTheSameStateDirIsRefused) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  const std::string command = absl::StrCat(ERPO_COORDINATOR_BINARY, " --listen 127.0.0.1:0 --state-dir '",
+                                           cluster.state_dir(), "' 2>&1");
+  FILE* pipe = popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string output;
+  char buffer[256];
+  while (fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
+  const int status = pclose(pipe);
+  ASSERT_TRUE(WIFEXITED(status)) << output;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << output;
+  EXPECT_TRUE(absl::StrContains(output, "in use by another coordinator")) << output;
+  grpc::ClientContext context;
+  v1::ListJobsResponse list;
+  IT_ASSERT_OK(FromGrpc(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list)));
+}
+
 }  // namespace erpo::integration
