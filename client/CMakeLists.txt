@@ -3,7 +3,7 @@ add_library(erpo_client command_line.cc compare_command.cc environment_loader.cc
             policy_files.cc render_command.cc run_command.cc service_commands.cc)
 add_library(erpo::client ALIAS erpo_client)
 target_link_libraries(erpo_client PUBLIC erpo::envs erpo::erpo erpo::baselines erpo::rollout absl::status absl::statusor absl::strings
-                      absl::str_format nlohmann_json::nlohmann_json erpo::wire gRPC::grpc++)
+                      absl::str_format nlohmann_json::nlohmann_json erpo::wire erpo::channel gRPC::grpc++)
 
 add_executable(erpo main.cc)
 target_link_libraries(erpo PRIVATE erpo::client)

@@ -16,7 +16,8 @@
 namespace {
 
 constexpr char kHelp[] =
-    "Usage: erpo [--coordinator HOST:PORT] <command> [flags]\n"
+    "Usage: erpo [--coordinator HOST:PORT] [--token-file F] [--tls-ca F [--tls-cert F --tls-key F]]\n"
+    "            <command> [flags]\n"
     "\n"
     "Adapts tabular reinforcement-learning policies after the environment shifts (ERPO).\n"
     "\n"
@@ -27,7 +28,8 @@ constexpr char kHelp[] =
     "  render   draw a map with a policy's greedy action in each cell, and its exact return\n"
     "\n"
     "Commands that talk to a coordinator (--coordinator, or $ERPO_COORDINATOR; default\n"
-    "127.0.0.1:7431):\n"
+    "127.0.0.1:7431; a bearer token from --token-file or $ERPO_TOKEN_FILE; TLS with --tls-ca or\n"
+    "$ERPO_TLS_CA, and a client certificate with --tls-cert/--tls-key for mutual TLS):\n"
     "  submit   submit an adaptation job (erpo run's job flags); --wait follows it\n"
     "  status   a job's state, iteration and optimality\n"
     "  list     all jobs\n"
@@ -45,20 +47,48 @@ int main(int argc, char** argv) {
     std::cout << kHelp;
     return args.empty() ? erpo::client::kExitUsage : erpo::client::kExitOk;
   }
-  const char* from_env = std::getenv("ERPO_COORDINATOR");
-  std::string coordinator = from_env != nullptr && *from_env != '\0' ? from_env : "127.0.0.1:7431";
-  while (!args.empty() && (args[0] == "--coordinator" || args[0].rfind("--coordinator=", 0) == 0)) {
-    if (args[0] == "--coordinator") {
-      if (args.size() < 2) {
-        std::cerr << "erpo: --coordinator needs HOST:PORT\n";
-        return erpo::client::kExitUsage;
+  // Where the coordinator is and how to reach it: global flags before the command, else the
+  // environment, else 127.0.0.1:7431 in plaintext without a token.
+  auto from_env = [](const char* name) {
+    const char* v = std::getenv(name);
+    return std::string(v != nullptr ? v : "");
+  };
+  erpo::wire::ChannelOptions coordinator{from_env("ERPO_COORDINATOR"), from_env("ERPO_TOKEN_FILE"),
+                                         from_env("ERPO_TLS_CA"), from_env("ERPO_TLS_CERT"),
+                                         from_env("ERPO_TLS_KEY")};
+  if (coordinator.address.empty()) coordinator.address = "127.0.0.1:7431";
+  const std::vector<std::pair<std::string, std::string*>> global_flags = {
+      {"--coordinator", &coordinator.address}, {"--token-file", &coordinator.token_file},
+      {"--tls-ca", &coordinator.tls_ca},       {"--tls-cert", &coordinator.tls_cert},
+      {"--tls-key", &coordinator.tls_key}};
+  while (!args.empty() && args[0].rfind("--", 0) == 0 && args[0] != "--help") {
+    std::string* target = nullptr;
+    std::string value;
+    for (const auto& [name, field] : global_flags) {
+      if (args[0] == name) {
+        if (args.size() < 2) {
+          std::cerr << "erpo: " << name << " needs a value\n";
+          return erpo::client::kExitUsage;
+        }
+        target = field;
+        value = args[1];
+        args.erase(args.begin(), args.begin() + 2);
+        break;
       }
-      coordinator = args[1];
-      args.erase(args.begin(), args.begin() + 2);
-    } else {
-      coordinator = args[0].substr(std::string("--coordinator=").size());
-      args.erase(args.begin());
+      if (args[0].rfind(name + "=", 0) == 0) {
+        target = field;
+        value = args[0].substr(name.size() + 1);
+        args.erase(args.begin());
+        break;
+      }
     }
+    if (target == nullptr) {
+      std::cerr << "erpo: unknown option '" << args[0]
+                << "' before the command; global options: --coordinator, --token-file, --tls-ca, "
+                   "--tls-cert, --tls-key (see erpo --help)\n";
+      return erpo::client::kExitUsage;
+    }
+    *target = value;
   }
   if (args.empty()) {
     std::cerr << kHelp;

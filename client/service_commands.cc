@@ -17,6 +17,7 @@
 #include "erpo/v1/jobs.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "nlohmann/json.hpp"
+#include "proto/channel.h"
 #include "proto/wire.h"
 
 namespace erpo::client {
@@ -46,7 +47,15 @@ const std::vector<FlagSpec>& SubmitFlags() {
 
 struct Connection {
   std::string address;
+  wire::CoordinatorChannel channel;
   std::unique_ptr<v1::ErpoService::Stub> stub;
+  // Every call carries the token, and most a deadline.
+  void Prepare(grpc::ClientContext& context, std::optional<int> deadline_seconds = 10) const {
+    channel.Prepare(context);
+    if (deadline_seconds) {
+      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(*deadline_seconds));
+    }
+  }
 };
 
 // One clear line for the usual failures instead of gRPC's text.
@@ -71,11 +80,13 @@ int ExitFor(const grpc::Status& status) {
   }
 }
 
-Connection Connect(const std::string& address) {
-  auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+absl::StatusOr<Connection> Connect(const wire::ChannelOptions& options) {
+  auto channel = wire::OpenChannel(options);
+  if (!channel.ok()) return channel.status();
   Connection c;
-  c.address = address;
-  c.stub = v1::ErpoService::NewStub(channel);
+  c.address = options.address;
+  c.channel = *std::move(channel);
+  c.stub = v1::ErpoService::NewStub(c.channel.channel);
   return c;
 }
 
@@ -187,6 +198,7 @@ absl::StatusOr<v1::JobSpec> SpecFrom(const CommandLine& line) {
 grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, bool live, std::ostream& out,
                     v1::Job* final_job) {
   grpc::ClientContext context;
+  c.Prepare(context, std::nullopt);  // a watch lasts as long as the job
   v1::WatchJobRequest request;
   request.set_job_id(job_id);
   auto reader = c.stub->WatchJob(&context, request);
@@ -194,6 +206,7 @@ grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, b
   int64_t max_iterations = 0;
   {
     grpc::ClientContext get_context;
+    c.Prepare(get_context);
     v1::GetJobRequest get;
     get.set_job_id(job_id);
     v1::Job job;
@@ -246,7 +259,7 @@ int Fail(std::ostream& err, const std::string& command, const grpc::Status& stat
 
 grpc::Status GetJob(Connection& c, const std::string& id, v1::Job* job) {
   grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  c.Prepare(context);
   v1::GetJobRequest request;
   request.set_job_id(id);
   return c.stub->GetJob(&context, request, job);
@@ -271,7 +284,7 @@ bool IsServiceCommand(const std::string& command) {
          command == "cancel" || command == "policy";
 }
 
-int RunServiceCommand(const std::string& command, const std::string& coordinator,
+int RunServiceCommand(const std::string& command, const wire::ChannelOptions& coordinator,
                       const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
                       bool stdout_is_terminal) {
   const bool policy_command = command == "policy";
@@ -327,7 +340,12 @@ int RunServiceCommand(const std::string& command, const std::string& coordinator
   const std::string output = line->Get("output").value_or("text");
   if (output != "text" && output != "json") return Usage(err, command, "--output must be text or json");
   const bool as_json = output == "json";
-  Connection c = Connect(coordinator);
+  auto connected = Connect(coordinator);
+  if (!connected.ok()) {
+    err << "erpo " << command << ": " << connected.status().message() << "\n";
+    return kExitUsage;
+  }
+  Connection& c = *connected;
   const std::vector<std::string>& positional = line->positional();
   const bool needs_id = command != "submit" && command != "list";
   if (needs_id && positional.size() != 1) return Usage(err, command, "give exactly one JOB_ID (see erpo list)");
@@ -340,7 +358,7 @@ int RunServiceCommand(const std::string& command, const std::string& coordinator
       return spec.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
     }
     grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    c.Prepare(context, 60);
     v1::SubmitJobRequest request;
     *request.mutable_spec() = *std::move(spec);
     v1::SubmitJobResponse response;
@@ -371,7 +389,7 @@ int RunServiceCommand(const std::string& command, const std::string& coordinator
   }
   if (command == "list") {
     grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    c.Prepare(context);
     v1::ListJobsResponse response;
     if (grpc::Status st = c.stub->ListJobs(&context, v1::ListJobsRequest(), &response); !st.ok()) {
       return Fail(err, command, st, c.address);
@@ -395,7 +413,7 @@ int RunServiceCommand(const std::string& command, const std::string& coordinator
   }
   if (command == "cancel") {
     grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    c.Prepare(context);
     v1::CancelJobRequest request;
     request.set_job_id(positional[0]);
     v1::CancelJobResponse response;
@@ -423,6 +441,7 @@ int RunServiceCommand(const std::string& command, const std::string& coordinator
   }
   if (format != "json" && format != "csv" && format != "npy") return Usage(err, command, "--format must be json, csv or npy");
   grpc::ClientContext context;
+  c.Prepare(context, std::nullopt);  // a large policy takes a while
   auto reader = c.stub->GetPolicy(&context, request);
   v1::PolicyChunk chunk;
   std::optional<envs::PolicyTable> table;

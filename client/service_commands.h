@@ -8,10 +8,12 @@
 #include <string>
 #include <vector>
 
+#include "proto/channel.h"
+
 namespace erpo::client {
 
-// `coordinator` is HOST:PORT. `args` are the command's own arguments (after its name).
-int RunServiceCommand(const std::string& command, const std::string& coordinator,
+// `coordinator`: its address, TLS files and token file. `args` are the command's own arguments (after its name).
+int RunServiceCommand(const std::string& command, const wire::ChannelOptions& coordinator,
                       const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
                       bool stdout_is_terminal);
 

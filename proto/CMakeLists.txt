@@ -19,3 +19,9 @@ add_library(erpo_wire wire.cc)
 add_library(erpo::wire ALIAS erpo_wire)
 target_link_libraries(erpo_wire PUBLIC erpo::proto erpo::envs absl::statusor absl::strings)
 target_include_directories(erpo_wire PUBLIC ${PROJECT_SOURCE_DIR})
+
+# How clients and workers reach a coordinator (TLS, bearer tokens).
+add_library(erpo_channel channel.cc)
+add_library(erpo::channel ALIAS erpo_channel)
+target_link_libraries(erpo_channel PUBLIC gRPC::grpc++ absl::statusor absl::strings)
+target_include_directories(erpo_channel PUBLIC ${PROJECT_SOURCE_DIR})

@@ -6,6 +6,9 @@
 
 #include <csignal>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <optional>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -27,7 +30,8 @@ namespace {
 
 constexpr char kUsage[] =
     "Usage: erpo-coordinator [--listen HOST:PORT] [--state-dir DIR] [--lease-timeout SECONDS]\n"
-    "                        [--oracle-limit N]\n"
+    "                        [--oracle-limit N] [--client-token-file F --worker-token-file F]\n"
+    "                        [--tls-cert F --tls-key F [--tls-client-ca F]]\n"
     "\n"
     "Serves the erpo client API (submit, watch, fetch policies) and the worker API on one port.\n"
     "Jobs, their per-iteration records and policy snapshots are kept in DIR/erpo.db; a restart on\n"
@@ -39,7 +43,17 @@ constexpr char kUsage[] =
     "  --state-dir DIR          state directory (default ./erpo-state)\n"
     "  --lease-timeout SECONDS  a shard not returned within this is offered again (default 60)\n"
     "  --oracle-limit N         skip exact evaluation above N outcome evaluations (default 2e9)\n"
+    "  --client-token-file F    bearer token clients must send (first line of F); with\n"
+    "  --worker-token-file F    the one workers must send; the two must differ\n"
+    "  --tls-cert F, --tls-key F  serve TLS with this certificate chain and private key (PEM)\n"
+    "  --tls-client-ca F        mutual TLS: require client certificates signed by this CA\n"
     "  --help                   show this help\n";
+
+std::optional<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (path.empty() || !in) return std::nullopt;
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
 
 int UsageError(const std::string& message) {
   std::cerr << "erpo-coordinator: " << message << "\n(see erpo-coordinator --help)\n";
@@ -49,12 +63,21 @@ int UsageError(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Signals are taken by one thread with sigwait, so shutdown runs outside a signal handler.
+  // Blocked first of all: threads started later (gRPC starts some as soon as credentials are
+  // made) inherit the mask, so none of them can take a SIGTERM's default action.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   // Abseil's lock-order checking costs a graph lookup per lock; the locking here is simple.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   spdlog::set_default_logger(spdlog::stderr_color_mt("coordinator"));  // stdout: the address
   std::string listen = "127.0.0.1:7431";
   std::string state_dir = "erpo-state";
   erpo::server::ManagerOptions options;
+  std::string client_token_file, worker_token_file, tls_cert, tls_key, tls_client_ca;
   for (int i = 1; i < argc; ++i) {
     const std::string flag = argv[i];
     if (flag == "--help" || flag == "-h") {
@@ -73,6 +96,16 @@ int main(int argc, char** argv) {
         return UsageError("--lease-timeout must be seconds in [0.1, 86400]");
       }
       options.lease_timeout = absl::Seconds(seconds);
+    } else if (flag == "--client-token-file") {
+      client_token_file = value;
+    } else if (flag == "--worker-token-file") {
+      worker_token_file = value;
+    } else if (flag == "--tls-cert") {
+      tls_cert = value;
+    } else if (flag == "--tls-key") {
+      tls_key = value;
+    } else if (flag == "--tls-client-ca") {
+      tls_client_ca = value;
     } else if (flag == "--oracle-limit") {
       double limit = 0;
       if (!absl::SimpleAtod(value, &limit) || !(limit >= 0)) return UsageError("--oracle-limit must be >= 0");
@@ -82,12 +115,22 @@ int main(int argc, char** argv) {
     }
   }
 
-  // Signals are taken by one thread with sigwait, so shutdown runs outside a signal handler.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  auto auth = erpo::server::rpc::Authenticator::FromFiles(client_token_file, worker_token_file);
+  if (!auth.ok()) return UsageError(std::string(auth.status().message()));
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (!tls_cert.empty() || !tls_key.empty() || !tls_client_ca.empty()) {
+    auto cert = ReadFile(tls_cert), key = ReadFile(tls_key);
+    if (!cert || !key) return UsageError("--tls-cert and --tls-key must name readable PEM files");
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    if (!tls_client_ca.empty()) {
+      auto ca = ReadFile(tls_client_ca);
+      if (!ca) return UsageError("--tls-client-ca must name a readable PEM file");
+      ssl.pem_root_certs = *ca;
+      ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+    }
+    credentials = grpc::SslServerCredentials(ssl);
+  }
 
   // One coordinator per state directory: two would run the same jobs and both write their
   // results. The lock is released when the process ends, however it ends.
@@ -105,13 +148,13 @@ int main(int argc, char** argv) {
     std::cerr << "erpo-coordinator: state directory '" << state_dir << "': " << manager.status().message() << "\n";
     return 1;
   }
-  erpo::server::rpc::ErpoServiceImpl client_api(manager->get());
-  erpo::server::rpc::WorkerServiceImpl worker_api(manager->get());
+  erpo::server::rpc::ErpoServiceImpl client_api(manager->get(), &*auth);
+  erpo::server::rpc::WorkerServiceImpl worker_api(manager->get(), &*auth);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(listen, credentials, &port);
   builder.SetMaxReceiveMessageSize(64 << 20);  // a submitted base policy may be large
   builder.RegisterService(&client_api);
   builder.RegisterService(&worker_api);
@@ -122,7 +165,8 @@ int main(int argc, char** argv) {
   }
   const std::string host = listen.substr(0, listen.rfind(':'));
   std::cout << "erpo-coordinator listening on " << host << ":" << port << std::endl;
-  spdlog::info("state in {}", state_dir);
+  spdlog::info("state in {}; {}, {}", state_dir, auth->enabled() ? "bearer tokens required" : "no tokens",
+               tls_cert.empty() ? "plaintext" : (tls_client_ca.empty() ? "TLS" : "mutual TLS"));
 
   std::thread waiter([&] {
     int signal = 0;

@@ -18,6 +18,7 @@
 #include "envs/environment_spec.h"
 #include "erpo/v1/worker.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
+#include "proto/channel.h"
 #include "proto/wire.h"
 #include "spdlog/spdlog.h"
 #include "worker/rollout_engine.h"
@@ -86,10 +87,18 @@ int WorkerClient::Run() {
 }
 
 bool WorkerClient::Serve(uint64_t incarnation) {
-  auto channel = grpc::CreateChannel(options_.coordinator, grpc::InsecureChannelCredentials());
+  auto opened = wire::OpenChannel({options_.coordinator, options_.token_file, options_.tls_ca,
+                                   options_.tls_cert, options_.tls_key});
+  if (!opened.ok()) {
+    spdlog::error("{}", std::string(opened.status().message()));
+    stopping_ = true;  // a missing file does not fix itself by retrying
+    return true;
+  }
+  auto channel = opened->channel;
   if (!channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(2))) return false;
   auto stub = v1::WorkerService::NewStub(channel);
   grpc::ClientContext context;
+  opened->Prepare(context);
   auto stream = stub->Connect(&context);
   std::mutex write_mu;  // the slot threads and the drain watcher write
   auto write = [&](const v1::WorkerMessage& message) {

@@ -9,6 +9,10 @@ namespace erpo::worker {
 
 struct WorkerOptions {
   std::string coordinator = "127.0.0.1:7431";
+  std::string token_file;   // bearer token for the worker API
+  std::string tls_ca;       // TLS: the coordinator's CA; with tls_cert/tls_key for mutual TLS
+  std::string tls_cert;
+  std::string tls_key;
   int threads = 1;          // slots: leases sampled at once
   std::string name;         // empty: host:pid
 };

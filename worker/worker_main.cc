@@ -15,7 +15,8 @@
 namespace {
 
 constexpr char kUsage[] =
-    "Usage: erpo-worker [--coordinator HOST:PORT] [--threads N] [--name NAME]\n"
+    "Usage: erpo-worker [--coordinator HOST:PORT] [--threads N] [--name NAME] [--token-file F]\n"
+    "                   [--tls-ca F [--tls-cert F --tls-key F]]\n"
     "\n"
     "Connects to an erpo coordinator (reconnecting with backoff when it is away), samples the\n"
     "episodes of the leases it is given and streams them back. SIGTERM or SIGINT: it stops\n"
@@ -25,6 +26,9 @@ constexpr char kUsage[] =
     "  --coordinator HOST:PORT  coordinator address (default 127.0.0.1:7431)\n"
     "  --threads N              leases sampled at once, in [1, 256] (default: the machine's cores)\n"
     "  --name NAME              worker name in the coordinator's logs (default host:pid)\n"
+    "  --token-file F           bearer token of the worker API (first line of F)\n"
+    "  --tls-ca F               connect with TLS, trusting this CA (PEM)\n"
+    "  --tls-cert F, --tls-key F  client certificate and key for mutual TLS (PEM)\n"
     "  --help                   show this help\n";
 
 erpo::worker::WorkerClient* g_client = nullptr;
@@ -59,6 +63,14 @@ int main(int argc, char** argv) {
       }
     } else if (flag == "--name") {
       options.name = value;
+    } else if (flag == "--token-file") {
+      options.token_file = value;
+    } else if (flag == "--tls-ca") {
+      options.tls_ca = value;
+    } else if (flag == "--tls-cert") {
+      options.tls_cert = value;
+    } else if (flag == "--tls-key") {
+      options.tls_key = value;
     } else {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }

@@ -135,8 +135,9 @@ void JobViewToProto(const JobView& view, v1::Job* out) {
   out->set_params(view.params_text);
 }
 
-grpc::Status ErpoServiceImpl::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* request,
+grpc::Status ErpoServiceImpl::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                         v1::SubmitJobResponse* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   auto job_request = JobRequestFromProto(request->spec());
   if (!job_request.ok()) return ToGrpc(job_request.status());
   auto id = manager_->Submit(*std::move(job_request));
@@ -146,21 +147,24 @@ grpc::Status ErpoServiceImpl::SubmitJob(grpc::ServerContext*, const v1::SubmitJo
   return grpc::Status::OK;
 }
 
-grpc::Status ErpoServiceImpl::GetJob(grpc::ServerContext*, const v1::GetJobRequest* request, v1::Job* response) {
+grpc::Status ErpoServiceImpl::GetJob(grpc::ServerContext* context, const v1::GetJobRequest* request, v1::Job* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   auto view = manager_->GetJob(request->job_id());
   if (!view.ok()) return ToGrpc(view.status());
   JobViewToProto(*view, response);
   return grpc::Status::OK;
 }
 
-grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest*,
+grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest*,
                                        v1::ListJobsResponse* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   for (const JobView& view : manager_->ListJobs()) JobViewToProto(view, response->add_jobs());
   return grpc::Status::OK;
 }
 
-grpc::Status ErpoServiceImpl::CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* request,
+grpc::Status ErpoServiceImpl::CancelJob(grpc::ServerContext* context, const v1::CancelJobRequest* request,
                                         v1::CancelJobResponse* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   auto view = manager_->Cancel(request->job_id());
   if (!view.ok()) return ToGrpc(view.status());
   JobViewToProto(*view, response->mutable_job());
@@ -169,6 +173,7 @@ grpc::Status ErpoServiceImpl::CancelJob(grpc::ServerContext*, const v1::CancelJo
 
 grpc::Status ErpoServiceImpl::WatchJob(grpc::ServerContext* context, const v1::WatchJobRequest* request,
                                        grpc::ServerWriter<v1::JobEvent>* writer) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   if (request->from_iteration() < 0) return Invalid("from_iteration: must be >= 0");
   int64_t next = request->from_iteration();
   while (!context->IsCancelled()) {
@@ -192,6 +197,7 @@ grpc::Status ErpoServiceImpl::WatchJob(grpc::ServerContext* context, const v1::W
 
 grpc::Status ErpoServiceImpl::GetPolicy(grpc::ServerContext* context, const v1::GetPolicyRequest* request,
                                         grpc::ServerWriter<v1::PolicyChunk>* writer) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   PolicyWhich which = PolicyWhich::kTrain;
   switch (request->which()) {
     case v1::POLICY_WHICH_UNSPECIFIED:
@@ -219,8 +225,9 @@ grpc::Status ErpoServiceImpl::GetPolicy(grpc::ServerContext* context, const v1::
   return grpc::Status::OK;
 }
 
-grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext*, const v1::ListEnvironmentsRequest*,
+grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, const v1::ListEnvironmentsRequest*,
                                                v1::ListEnvironmentsResponse* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   std::call_once(catalogue_once_, [this] {
     for (const envs::CatalogueEntry& entry : envs::BuiltinCatalogue()) {
       v1::EnvironmentSummary* s = catalogue_.add_environments();
@@ -241,6 +248,7 @@ grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext*, const v1::L
 
 grpc::Status WorkerServiceImpl::Connect(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kWorker); !st.ok()) return st;
   v1::WorkerMessage first;
   if (!stream->Read(&first) || !first.has_hello()) return Invalid("the first message must be hello");
   const v1::Hello& hello = first.hello();

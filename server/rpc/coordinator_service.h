@@ -11,12 +11,13 @@
 #include "erpo/v1/jobs.grpc.pb.h"
 #include "erpo/v1/worker.grpc.pb.h"
 #include "server/job_manager.h"
+#include "server/rpc/auth.h"
 
 namespace erpo::server::rpc {
 
 class ErpoServiceImpl final : public v1::ErpoService::Service {
  public:
-  explicit ErpoServiceImpl(JobManager* manager) : manager_(manager) {}
+  ErpoServiceImpl(JobManager* manager, const Authenticator* auth) : manager_(manager), auth_(auth) {}
 
   grpc::Status SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                          v1::SubmitJobResponse* response) override;
@@ -36,13 +37,14 @@ class ErpoServiceImpl final : public v1::ErpoService::Service {
 
  private:
   JobManager* manager_;
+  const Authenticator* auth_;
   std::once_flag catalogue_once_;
   v1::ListEnvironmentsResponse catalogue_;  // built once, on first use
 };
 
 class WorkerServiceImpl final : public v1::WorkerService::Service {
  public:
-  explicit WorkerServiceImpl(JobManager* manager) : manager_(manager) {}
+  WorkerServiceImpl(JobManager* manager, const Authenticator* auth) : manager_(manager), auth_(auth) {}
 
   // The protocol of worker.proto: Hello, then leases out and results in until either side
   // ends the stream.
@@ -51,6 +53,7 @@ class WorkerServiceImpl final : public v1::WorkerService::Service {
 
  private:
   JobManager* manager_;
+  const Authenticator* auth_;
 };
 
 // Wire <-> domain, exposed for tests.
