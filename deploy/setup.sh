@@ -4,15 +4,17 @@
 set -euo pipefail
 
 # Why each package is here: the compiler and build tools; gRPC/Protobuf for the wire protocol;
-# Abseil for Status and containers; Eigen for dense math in the replicator; spdlog for logs;
+# Abseil for Status and containers; Eigen (part of the project's dependency set; the tabular code
+# uses no dense linear algebra yet); spdlog for logs;
 # GoogleTest/GoogleMock for tests; Google Benchmark for the benchmarks; nlohmann-json for the
-# JSON the CLI prints and reads (job files, policy files); SQLite for the coordinator's job store.
+# JSON the CLI prints and reads (job files, policy files); SQLite for the coordinator's job store;
+# openssl for the TLS tests, which make their certificates at test time.
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libabsl-dev libeigen3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  nlohmann-json3-dev libsqlite3-dev
+  nlohmann-json3-dev libsqlite3-dev openssl
 )
 
 missing=()

@@ -6,7 +6,8 @@ add_executable(integration_tests
   bad_input_test.cc
   determinism_test.cc
   failure_test.cc
-  policy_test.cc)
+  policy_test.cc
+  security_test.cc)
 target_link_libraries(integration_tests PRIVATE erpo::proto erpo::client gRPC::grpc++ nlohmann_json::nlohmann_json
                       absl::status absl::statusor absl::strings absl::time GTest::gtest_main)
 target_include_directories(integration_tests PRIVATE ${PROJECT_SOURCE_DIR})
