@@ -273,7 +273,15 @@ grpc::Status WorkerServiceImpl::Connect(
             batch = wire::FromProto(r.episodes());
           }
           absl::Status st = manager_->SubmitResult(worker, r.lease_id(), r.policy_version(), std::move(batch));
-          if (!st.ok()) spdlog::warn("worker {}: result of lease {} rejected: {}", name, r.lease_id(), std::string(st.message()));
+          if (!st.ok()) {
+            // A worker that sends malformed data is not trusted with more: it is disconnected
+            // and its leases are offered again.
+            spdlog::warn("worker {}: result of lease {} rejected, disconnecting it: {}", name, r.lease_id(),
+                         std::string(st.message()));
+            context->TryCancel();
+            reading = false;
+            return;
+          }
           break;
         }
         case v1::WorkerMessage::kLeaseFailed:

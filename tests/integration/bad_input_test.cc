@@ -14,6 +14,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
+#include "erpo/v1/worker.grpc.pb.h"
 #include "tests/integration/cluster.h"
 
 namespace erpo::integration {
@@ -232,6 +233,58 @@ TEST(IntegrationBadInput, SecondCoordinatorOnTheSameStateDirIsRefused) {
   grpc::ClientContext context;
   v1::ListJobsResponse list;
   IT_ASSERT_OK(FromGrpc(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list)));
+}
+
+// A worker that sends a malformed batch (a key out of range) is disconnected, its shard goes to
+// another worker, and the job ends with the policy it would have had anyway.
+TEST(IntegrationBadInput, MalformedWorkerIsDisconnectedAndTheJobUnharmed) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  JobParams job;
+  job.env = "frozenlake/level1";
+  job.base = "frozenlake/base";
+  job.params = {{"max_iterations", "4"}, {"batch_size", "40"}, {"shard_size", "10"}};
+  job.seed = 5;
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+
+  auto channel = grpc::CreateChannel(cluster.coordinator().address(), grpc::InsecureChannelCredentials());
+  auto stub = v1::WorkerService::NewStub(channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto stream = stub->Connect(&context);
+  v1::WorkerMessage hello;
+  hello.mutable_hello()->set_worker_id("liar");
+  hello.mutable_hello()->set_slots(1);
+  ASSERT_TRUE(stream->Write(hello));
+  v1::CoordinatorMessage message;
+  while (stream->Read(&message) && !message.has_lease()) {
+  }
+  ASSERT_TRUE(message.has_lease());
+  v1::WorkerMessage bad;
+  v1::Result* result = bad.mutable_result();
+  result->set_lease_id(message.lease().lease_id());
+  result->set_job_id(message.lease().job_id());
+  result->set_policy_version(message.lease().policy_version());
+  v1::BatchStatistics* stats = result->mutable_statistics();
+  stats->set_episodes(message.lease().count());
+  stats->set_steps(message.lease().count());
+  stats->mutable_pairs()->add_keys(1 << 30);  // no MDP here has that many pairs
+  stats->mutable_pairs()->add_counts(1);
+  stats->mutable_pairs()->add_sum_high(0);
+  stats->mutable_pairs()->add_sum_low(0);
+  ASSERT_TRUE(stream->Write(bad));
+  // The coordinator ends the stream.
+  while (stream->Read(&message)) {
+  }
+  const grpc::Status ended = stream->Finish();
+  EXPECT_NE(ended.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << "the coordinator kept the liar";
+
+  IT_ASSERT_OK(cluster.AddWorkers(1));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, absl::Seconds(60)));
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy remote, FetchPolicy(cluster.stub(), id));
+  IT_ASSERT_OK_AND_ASSIGN(const Policy local, RunInProcess(job, cluster.dir()));
+  EXPECT_EQ(DifferingEntries(remote, local), 0);
 }
 
 }  // namespace erpo::integration
