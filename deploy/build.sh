@@ -7,9 +7,8 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build_dir=${ERPO_BUILD_DIR:-$root/build}
 build_type=${ERPO_BUILD_TYPE:-RelWithDebInfo}
 if [ ! -f "$build_dir/build.ninja" ]; then
-  # ERPO_CMAKE_ARGS: extra configure arguments (the sanitizer script uses them).
-  # shellcheck disable=SC2086
-  cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" ${ERPO_CMAKE_ARGS:-} >/dev/null
+  # CXXFLAGS and LDFLAGS from the environment reach the first configure (tests/sanitizers).
+  cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" >/dev/null
 fi
 targets=()
 for t in "$@"; do targets+=(--target "$t"); done
