@@ -182,6 +182,39 @@ int64_t PeakRssKb(pid_t pid) {
   return -1;
 }
 
+// `submit --job FILE` is the same job as the flags it mirrors: the same policy bit for bit.
+TEST(IntegrationPolicyCli, JobFileSubmitsTheSameJobAsFlags) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK(cluster.AddWorkers(1));
+  const std::string address = cluster.coordinator().address();
+  const std::string job_file = cluster.dir() + "/job.json";
+  std::ofstream(job_file) << R"({"env": "cliffwalking/level2", "base": "cliffwalking/base", "seed": 7,
+                                 "set": {"max_iterations": 6, "alpha": "3"}})";
+  auto submit = [&](std::vector<std::string> args) {
+    args.insert(args.begin(), {"--coordinator", address, "submit"});
+    args.insert(args.end(), {"--wait", "--output", "json"});
+    const CommandResult r = RunCli(args, cluster.dir());
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    const std::string last = r.out.substr(r.out.rfind('{'));
+    return nlohmann::json::parse(last, nullptr, false).value("job_id", std::string());
+  };
+  const std::string from_file = submit({"--job", job_file});
+  const std::string from_flags = submit({"--env", "cliffwalking/level2", "--base", "cliffwalking/base", "--seed", "7",
+                                         "--set", "max_iterations=6", "--set", "alpha=3"});
+  ASSERT_FALSE(from_file.empty());
+  ASSERT_FALSE(from_flags.empty());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy a, FetchPolicy(cluster.stub(), from_file));
+  IT_ASSERT_OK_AND_ASSIGN(const Policy b, FetchPolicy(cluster.stub(), from_flags));
+  EXPECT_EQ(a.iteration, 6);
+  EXPECT_EQ(DifferingEntries(a, b), 0);
+  // A key the file does not know is a usage error naming it.
+  std::ofstream(cluster.dir() + "/bad.json") << R"({"env": "cliffwalking/level2", "bas": "x"})";
+  const CommandResult bad = RunCli({"--coordinator", address, "submit", "--job", cluster.dir() + "/bad.json"}, cluster.dir());
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("'bas'"), std::string::npos) << bad.err;
+}
+
 TEST(IntegrationLargePolicy, MillionStatePolicyStreamsInChunks) {
   constexpr int kStates = 1000 * 1000, kActions = 4;
   Cluster cluster;
