@@ -718,6 +718,17 @@ uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
   return id;
 }
 
+void JobManager::OfferAgain(const Lease& lease) {
+  Job& job = *lease.job;
+  if (!job.sampling || job.iteration != lease.iteration) return;  // that iteration is over
+  Job::Shard& shard = job.shards[lease.shard];
+  if (shard.result || shard.pending) return;
+  shard.pending = true;
+  job.pending.push_front(lease.shard);
+  ++counters_.leases_reoffered;
+  work_available_.SignalAll();
+}
+
 void JobManager::UnregisterWorker(uint64_t worker) {
   absl::MutexLock lock(&mu_);
   for (auto it = leases_.begin(); it != leases_.end();) {
@@ -726,13 +737,7 @@ void JobManager::UnregisterWorker(uint64_t worker) {
       ++it;
       continue;
     }
-    Job& job = *lease.job;
-    if (job.sampling && job.iteration == lease.iteration && !job.shards[lease.shard].result &&
-        !job.shards[lease.shard].pending) {
-      job.shards[lease.shard].pending = true;
-      job.pending.push_front(lease.shard);
-      ++counters_.leases_reoffered;
-    }
+    OfferAgain(lease);
     it = leases_.erase(it);
   }
   workers_.erase(worker);
@@ -748,14 +753,7 @@ void JobManager::RequeueExpired() {
       ++it;
       continue;
     }
-    Job& job = *lease.job;
-    if (job.sampling && job.iteration == lease.iteration && !job.shards[lease.shard].result &&
-        !job.shards[lease.shard].pending) {
-      job.shards[lease.shard].pending = true;
-      job.pending.push_front(lease.shard);
-      ++counters_.leases_reoffered;
-      work_available_.SignalAll();
-    }
+    OfferAgain(lease);
     if (auto w = workers_.find(lease.worker); w != workers_.end()) {
       --w->second->outstanding;
       w->second->silent = true;
@@ -904,11 +902,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
                            : CheckBatch(batch, shard.first, shard.count, *job.setup.mdp);
   if (!valid.ok()) {
     ++counters_.results_rejected;
-    if (!shard.pending) {
-      shard.pending = true;
-      job.pending.push_front(lease->shard);
-      ++counters_.leases_reoffered;
-    }
+    OfferAgain(*lease);
     return valid;
   }
   shard.result = std::move(batch);
@@ -924,16 +918,10 @@ void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second->worker != worker_id) return;
   Lease& lease = *it->second;
-  Job& job = *lease.job;
-  if (job.sampling && job.iteration == lease.iteration && !job.shards[lease.shard].result &&
-      !job.shards[lease.shard].pending) {
-    job.shards[lease.shard].pending = true;
-    job.pending.push_front(lease.shard);
-    ++counters_.leases_reoffered;
-  }
+  OfferAgain(lease);
   if (auto w = workers_.find(worker_id); w != workers_.end()) {
     --w->second->outstanding;
-    w->second->known.erase(job.id);  // resend its policies: the worker may have lost them
+    w->second->known.erase(lease.job->id);  // resend its policies: the worker may have lost them
   }
   leases_.erase(it);
   work_available_.SignalAll();

@@ -185,6 +185,8 @@ class JobManager {
   absl::StatusOr<std::shared_ptr<Job>> FindJob(absl::string_view job_id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RequeueExpired() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Puts the lease's shard back at the front of its job's queue if it still needs a result.
+  void OfferAgain(const Lease& lease) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   std::optional<LeaseOffer> TakeLease(uint64_t worker_id, Worker& worker)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   LeaseOffer MakeOffer(uint64_t worker_id, Worker& worker, const std::shared_ptr<Job>& job,
