@@ -5,8 +5,17 @@ add_library(erpo::erpo ALIAS erpo_erpo)
 target_link_libraries(erpo_erpo PUBLIC erpo::envs absl::status absl::statusor absl::strings
                       absl::str_format absl::span)
 
-# Baseline learners the results compare ERPO with, stepping the same environments.
-add_library(erpo_baselines baselines/q_learning.cc)
+# Baseline learners and planners `erpo compare` measures ERPO against, stepping the same
+# environments (server/baselines/vector_env.h). No gRPC, no protobuf.
+add_library(erpo_baselines
+  baselines/a2c.cc
+  baselines/actor_critic.cc
+  baselines/dqn.cc
+  baselines/planners.cc
+  baselines/ppo.cc
+  baselines/q_learning.cc
+  baselines/table_optimizers.cc
+  baselines/vector_env.cc)
 add_library(erpo::baselines ALIAS erpo_baselines)
 target_link_libraries(erpo_baselines PUBLIC erpo::envs absl::status absl::statusor absl::strings)
 
