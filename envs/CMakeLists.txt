@@ -20,6 +20,7 @@ add_custom_command(
 add_library(erpo_envs
   batch.cc
   catalogue.cc
+  domain_randomisation.cc
   environment.cc
   environment_spec.cc
   grid_map.cc

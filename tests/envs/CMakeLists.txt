@@ -1,6 +1,7 @@
 # Unit tests of the envs library: one executable, one file per unit of envs/.
 add_executable(envs_tests
   catalogue_test.cc
+  domain_randomisation_test.cc
   environment_spec_test.cc
   environment_test.cc
   grid_map_test.cc
