@@ -3,11 +3,15 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <regex>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_split.h"
+#include "client/environment_loader.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "envs/environment.h"
@@ -302,13 +306,231 @@ TEST(RenderCommandTest, OracleLimitSkipsTheReturnWithANote) {
   EXPECT_THAT(base.err, AllOf(StartsWith("erpo render: "), HasSubstr("exact oracle skipped")));
 }
 
+// ---- --format svg ----
+
+// Whether `svg` is well-formed as far as tags go: every start tag is closed in order, nothing
+// is left open, and attribute values are quoted. Enough for SVG written without CDATA or
+// comments; on failure `why` says where.
+bool TagsBalance(const std::string& svg, std::string* why) {
+  std::vector<std::string> open;
+  for (size_t i = svg.find('<'); i != std::string::npos; i = svg.find('<', i + 1)) {
+    const size_t end = svg.find('>', i);
+    if (end == std::string::npos) {
+      *why = "unterminated tag at " + std::to_string(i);
+      return false;
+    }
+    const std::string tag = svg.substr(i + 1, end - i - 1);
+    if (std::count(tag.begin(), tag.end(), '"') % 2 != 0) {
+      *why = "odd quotes in <" + tag + ">";
+      return false;
+    }
+    if (tag.empty() || tag.back() == '/') continue;
+    const std::string name = tag.substr(0, tag.find_first_of(" \n"));
+    if (name[0] == '/') {
+      if (open.empty() || open.back() != name.substr(1)) {
+        *why = "</" + name.substr(1) + "> closes " + (open.empty() ? "nothing" : open.back());
+        return false;
+      }
+      open.pop_back();
+    } else {
+      open.push_back(name);
+    }
+  }
+  if (!open.empty()) *why = "unclosed <" + open.back() + ">";
+  return open.empty();
+}
+
+// The elements `<NAME class="CLASS" ...>` of `svg`, each as its attribute text.
+std::vector<std::string> Elements(const std::string& svg, const std::string& name,
+                                  const std::string& css_class) {
+  std::vector<std::string> found;
+  const std::string head = "<" + name + " class=\"" + css_class + "\"";
+  for (size_t i = svg.find(head); i != std::string::npos; i = svg.find(head, i + 1)) {
+    found.push_back(svg.substr(i, svg.find('>', i) - i + 1));
+  }
+  return found;
+}
+
+std::string Attribute(const std::string& element, const std::string& name) {
+  const std::string head = " " + name + "=\"";
+  const size_t at = element.find(head);
+  if (at == std::string::npos) return "";
+  const size_t begin = at + head.size();
+  return element.substr(begin, element.find('"', begin) - begin);
+}
+
+TEST(RenderSvgTest, TinyLakeIsOneBalancedDocumentWithAnArrowPerFreeCell) {
+  const envs::Environment env = Build(kTinyLake);
+  const std::vector<int> actions = {2, 1, 0, 3, 2, 1, 0, 2, 0};  // the text test's policy
+  auto svg = RenderGreedyMapSvg(env, actions, {}, "tiny: greedy actions of hand-made\nreturn 1");
+  ASSERT_TRUE(svg.ok()) << svg.status();
+  EXPECT_THAT(*svg, StartsWith("<svg xmlns=\"http://www.w3.org/2000/svg\""));
+  EXPECT_THAT(*svg, testing::EndsWith("</svg>\n"));
+  EXPECT_TRUE(std::regex_search(*svg, std::regex(R"(viewBox="0 0 [0-9.]+ [0-9.]+")")));
+  std::string why;
+  EXPECT_TRUE(TagsBalance(*svg, &why)) << why;
+  // S and the five F cells; holes and the goal have none.
+  const std::vector<std::string> arrows = Elements(*svg, "use", "arrow");
+  EXPECT_EQ(arrows.size(), 6u);
+  // The first row's arrows: right at (0, 0), down at (1, 0); 3x3 cells are 48 px.
+  EXPECT_THAT(arrows, testing::Contains(AllOf(HasSubstr("#arrow-e"), HasSubstr("x=\"24\""),
+                                              HasSubstr("y=\"24\""))));
+  EXPECT_THAT(arrows, testing::Contains(AllOf(HasSubstr("#arrow-s"), HasSubstr("x=\"72\""),
+                                              HasSubstr("y=\"24\""))));
+  EXPECT_THAT(*svg, AllOf(HasSubstr("id=\"arrow-e\""), HasSubstr("id=\"arrow-n\"")));
+  EXPECT_THAT(*svg, HasSubstr(">tiny: greedy actions of hand-made</text>"));
+  EXPECT_THAT(*svg, HasSubstr(">return 1</text>"));
+  EXPECT_EQ(Elements(*svg, "rect", "start").size(), 1u);
+  EXPECT_EQ(Elements(*svg, "rect", "goal").size(), 1u);
+}
+
+TEST(RenderSvgTest, HolesShareTheHoleColourOfTheLegend) {
+  const envs::Environment env = Build(kTinyLake);
+  auto svg = RenderGreedyMapSvg(env, std::vector<int>(9, 1), {}, "tiny");
+  ASSERT_TRUE(svg.ok()) << svg.status();
+  const std::vector<std::string> holes = Elements(*svg, "rect", "hole");
+  ASSERT_EQ(holes.size(), 2u);
+  const std::string hole_fill = Attribute(holes[0], "fill");
+  EXPECT_EQ(Attribute(holes[1], "fill"), hole_fill);
+  const std::vector<std::string> floors = Elements(*svg, "rect", "floor");
+  ASSERT_EQ(floors.size(), 1u);
+  EXPECT_NE(Attribute(floors[0], "fill"), hole_fill);
+  EXPECT_NE(Attribute(Elements(*svg, "rect", "goal")[0], "fill"), hole_fill);
+  // The legend's hole swatch is drawn just before its label.
+  const size_t label = svg->find(">hole</text>");
+  ASSERT_NE(label, std::string::npos);
+  const size_t swatch = svg->rfind("<rect", label);
+  EXPECT_EQ(Attribute(svg->substr(swatch, svg->find('>', swatch) - swatch), "fill"), hole_fill);
+}
+
+TEST(RenderSvgTest, TitleTextIsEscaped) {
+  const envs::Environment env = Build(kTinyLake);
+  auto svg = RenderGreedyMapSvg(env, std::vector<int>(9, 1), {}, "a<b & \"c\"");
+  ASSERT_TRUE(svg.ok()) << svg.status();
+  EXPECT_THAT(*svg, HasSubstr(">a&lt;b &amp; &quot;c&quot;</text>"));
+  std::string why;
+  EXPECT_TRUE(TagsBalance(*svg, &why)) << why;
+}
+
+TEST(RenderSvgTest, MinigridDrawsADotWhereThePolicyNeverMovesForward) {
+  std::vector<int> actions = CorridorActions();  // (2, 1) turns for ever
+  actions[static_cast<size_t>(CorridorState(1, 0))] = envs::minigrid_action::kForward;
+  const envs::Environment env = Build(kCorridor);
+  auto svg = RenderGreedyMapSvg(env, actions, {}, "corridor");
+  ASSERT_TRUE(svg.ok()) << svg.status();
+  EXPECT_EQ(Elements(*svg, "use", "arrow").size(), 1u);
+  EXPECT_EQ(Elements(*svg, "circle", "stay").size(), 1u);
+  EXPECT_EQ(Elements(*svg, "rect", "wall").size(), 12u);  // the border of a 5 x 3 grid
+  EXPECT_THAT(*svg, AllOf(HasSubstr(">never moves forward</text>"), HasSubstr(">wall</text>")));
+}
+
+TEST(RenderSvgTest, TaxiLabelsItsDepotsAndDrawsItsDividers) {
+  const CommandResult run =
+      Render({"--env", "taxi/base", "--base", "taxi/base", "--format", "svg"});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  std::string why;
+  EXPECT_TRUE(TagsBalance(run.out, &why)) << why;
+  std::set<std::string> labels;
+  for (const std::string& text : Elements(run.out, "text", "depot-label")) {
+    const size_t end = run.out.find("</text>", run.out.find(text));
+    labels.insert(
+        run.out.substr(run.out.find(text) + text.size(), end - run.out.find(text) - text.size()));
+  }
+  EXPECT_EQ(labels, (std::set<std::string>{"R", "G", "Y", "B"}));
+  EXPECT_EQ(Elements(run.out, "rect", "depot").size(), 4u);
+  EXPECT_EQ(Elements(run.out, "path", "divider").size(), 1u);
+  // Gymnasium's map has 6 wall segments between cells, each one "M x y v|h len" move.
+  const std::string dividers = Attribute(Elements(run.out, "path", "divider")[0], "d");
+  EXPECT_EQ(std::count(dividers.begin(), dividers.end(), 'M'), 6);
+  // Default view: passenger at R, bound for G; the optimum picks up at R (the top-left cell).
+  EXPECT_EQ(Elements(run.out, "circle", "passenger").size(), 1u);
+  EXPECT_EQ(Elements(run.out, "rect", "destination").size(), 1u);
+  EXPECT_THAT(run.out, HasSubstr("class=\"action\""));
+  EXPECT_THAT(run.out, HasSubstr(">P</text>"));
+  EXPECT_EQ(Elements(run.out, "use", "arrow").size() + Elements(run.out, "text", "action").size(),
+            25u);
+  EXPECT_THAT(run.out, HasSubstr("passenger at R (row 0, col 0), destination G (row 0, col 4)"));
+  EXPECT_THAT(run.out, HasSubstr("optimality 1.0000</text>"));
+}
+
+TEST(RenderSvgTest, HundredByHundredGridWorldStaysSmallWithArrows) {
+  auto env = LoadEnvironment("gridworld/100x100");
+  ASSERT_TRUE(env.ok()) << env.status();
+  const auto& map = std::get<envs::GridMap>((*env)->layout);
+  const std::vector<int> actions(static_cast<size_t>((*env)->mdp.num_states()), 2);
+  auto svg = RenderGreedyMapSvg(**env, actions, {}, "gridworld/100x100");
+  ASSERT_TRUE(svg.ok()) << svg.status();
+  EXPECT_LT(svg->size(), 2u << 20);
+  EXPECT_EQ(static_cast<int>(Elements(*svg, "use", "arrow").size()),
+            map.CountCells(envs::Cell::kFloor));
+  EXPECT_EQ(Attribute(Elements(*svg, "rect", "wall")[0], "width"), "8");  // 800 px / 100 cells
+  std::string why;
+  EXPECT_TRUE(TagsBalance(*svg, &why)) << why;
+}
+
+TEST(RenderSvgTest, OutFileIsWrittenWholeAndStdoutStaysEmpty) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  const std::filesystem::path dir = std::filesystem::path(env).parent_path() / "svg_out";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string file = (dir / "tiny.svg").string();
+  const CommandResult run =
+      Render({"--env", env, "--policy", policy, "--format", "svg", "-o", file});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  EXPECT_TRUE(run.out.empty());
+  std::ifstream in(file);
+  const std::string written((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(written, StartsWith("<svg"));
+  EXPECT_THAT(written, HasSubstr("return 496.00 of optimal 496.00, optimality 1.0000"));
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir),
+                          std::filesystem::directory_iterator()),
+            1)
+      << "no temporary file left behind";
+
+  // --out works for the text too, and the long spelling is accepted.
+  const std::string text_file = (dir / "tiny.txt").string();
+  ASSERT_EQ(Render({"--env", env, "--policy", policy, "--out", text_file}).code, kExitOk);
+  std::ifstream text_in(text_file);
+  std::string first;
+  std::getline(text_in, first);
+  EXPECT_EQ(first, env + ": greedy actions of " + policy);
+
+  const std::string missing = (dir / "no-such-dir" / "tiny.svg").string();
+  const CommandResult bad =
+      Render({"--env", env, "--policy", policy, "--format", "svg", "-o", missing});
+  EXPECT_EQ(bad.code, kExitFailure);
+  EXPECT_THAT(bad.err, AllOf(StartsWith("erpo render: cannot write "), HasSubstr(missing)));
+  EXPECT_FALSE(std::filesystem::exists(missing));
+}
+
+TEST(RenderSvgTest, BadFormatIsAUsageError) {
+  const std::string env = WriteTempFile("tiny.env", kTinyLake);
+  const std::string policy = WriteTempFile("tiny.json", kTinyLakePolicy);
+  const CommandResult png = Render({"--env", env, "--policy", policy, "--format", "png"});
+  EXPECT_EQ(png.code, kExitUsage);
+  EXPECT_TRUE(png.out.empty());
+  EXPECT_THAT(png.err, AllOf(StartsWith("erpo render: "),
+                             HasSubstr("--format must be text, json or svg; got 'png'"),
+                             HasSubstr("erpo render --help")));
+  const CommandResult clash =
+      Render({"--env", env, "--policy", policy, "--format", "svg", "--output", "json"});
+  EXPECT_EQ(clash.code, kExitUsage);
+  EXPECT_THAT(clash.err, HasSubstr("disagree"));
+  // --output is the other commands' spelling of the same flag.
+  const CommandResult svg = Render({"--env", env, "--policy", policy, "--output", "svg"});
+  ASSERT_EQ(svg.code, kExitOk) << svg.err;
+  EXPECT_THAT(svg.out, StartsWith("<svg"));
+  EXPECT_EQ(Render({"--env", env, "--policy", policy, "-o"}).code, kExitUsage);  // no FILE
+}
+
 TEST(RenderCommandTest, HelpListsEveryFlag) {
   const CommandResult run = Render({"--help"});
   EXPECT_EQ(run.code, kExitOk);
   EXPECT_THAT(run.out, HasSubstr("Usage: erpo render"));
-  for (const char* flag :
-       {"--env", "--policy", "--base", "--color", "--output", "--oracle-limit", "--taxi-passenger",
-        "--taxi-destination", "--minigrid-facing", "--help"}) {
+  for (const char* flag : {"--env", "--policy", "--base", "--color", "--format", "--output",
+                           "--out", "-o FILE", "--oracle-limit", "--taxi-passenger",
+                           "--taxi-destination", "--minigrid-facing", "--help"}) {
     EXPECT_THAT(run.out, HasSubstr(flag));
   }
   EXPECT_TRUE(run.err.empty());
