@@ -10,6 +10,7 @@ import tempfile
 import unittest
 import xml.etree.ElementTree as ET
 
+sys.dont_write_bytecode = True  # importing the script must not leave tools/__pycache__ behind
 SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools",
                       "plot_curves.py")
 _spec = importlib.util.spec_from_file_location("plot_curves", SCRIPT)
