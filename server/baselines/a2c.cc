@@ -1,1 +1,183 @@
-// Placeholder: filled in by the a2c work.
+#include "server/baselines/a2c.h"
+
+#include <limits>
+#include <numeric>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "envs/status_macros.h"
+#include "server/baselines/actor_critic.h"
+#include "server/baselines/table_optimizers.h"
+
+namespace erpo::baselines {
+namespace {
+
+using param_text::RangeError;
+
+constexpr int64_t kMaxBufferSize = 10'000'000;  // a rollout's samples must fit in memory
+
+// One A2C run. Thread-compatible.
+class A2cLearner final : public Learner {
+ public:
+  A2cLearner(const A2cParams& params, ActorCritic actor_critic)
+      : params_(params),
+        ac_(std::move(actor_critic)),
+        rmsprop_(ac_.num_params(),
+                 LazyRmsprop::Options{.learning_rate = params.learning_rate, .alpha = 0.99, .eps = params.rms_prop_eps}),
+        gradient_(ac_.num_params()) {
+    buffer_.Resize(params_.n_steps, params_.n_envs);
+    all_samples_.resize(static_cast<size_t>(buffer_.size()));
+    std::iota(all_samples_.begin(), all_samples_.end(), 0);
+    loss_.clipped_surrogate = false;
+    loss_.normalize_advantage = params_.normalize_advantage;
+    loss_.ent_coef = params_.ent_coef;
+    loss_.vf_coef = params_.vf_coef;
+  }
+
+  void Train(int64_t steps) override {
+    const int64_t now = ac_.env_steps();
+    const int64_t target =
+        steps >= std::numeric_limits<int64_t>::max() - now ? std::numeric_limits<int64_t>::max() : now + steps;
+    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps) RolloutAndUpdate();
+  }
+  int64_t env_steps() const override { return ac_.env_steps(); }
+  envs::PolicyTable CurrentPolicy() const override { return ac_.CurrentPolicy(); }
+  std::vector<int> GreedyActions() const override { return ac_.GreedyActions(); }
+
+ private:
+  void RolloutAndUpdate() {
+    ac_.CollectRollout(params_.gamma, buffer_);
+    ComputeGae(params_.gamma, params_.gae_lambda, buffer_);
+    gradient_.Clear();
+    ac_.AddLossGradient(buffer_, all_samples_, loss_, gradient_);
+    ClipGradientNorm(gradient_, params_.max_grad_norm);
+    rmsprop_.Step(ac_.params(), gradient_);
+  }
+
+  // Constant after construction.
+  const A2cParams params_;
+  LossSettings loss_;
+  std::vector<int> all_samples_;  // 0 .. n_steps * n_envs - 1
+
+  ActorCritic ac_;
+  LazyRmsprop rmsprop_;
+  SparseGradient gradient_;
+  RolloutBuffer buffer_;
+};
+
+// Sets the field in `p`, which may be left half-written on error; SetA2cParam works on a copy.
+absl::Status SetOnCopy(A2cParams& p, const std::string& key, const std::string& value) {
+  using namespace param_text;  // NOLINT(google-build-using-namespace): Parse* helpers only
+  if (key == "n_envs") return ParseInt(key, value, p.n_envs);
+  if (key == "learning_rate") return ParseDouble(key, value, p.learning_rate);
+  if (key == "n_steps") return ParseInt(key, value, p.n_steps);
+  if (key == "gamma") return ParseDouble(key, value, p.gamma);
+  if (key == "gae_lambda") return ParseDouble(key, value, p.gae_lambda);
+  if (key == "ent_coef") return ParseDouble(key, value, p.ent_coef);
+  if (key == "vf_coef") return ParseDouble(key, value, p.vf_coef);
+  if (key == "max_grad_norm") return ParseDouble(key, value, p.max_grad_norm);
+  if (key == "rms_prop_eps") return ParseDouble(key, value, p.rms_prop_eps);
+  if (key == "normalize_advantage") return ParseBool(key, value, p.normalize_advantage);
+  if (key == "total_timesteps") return ParseInt64(key, value, p.total_timesteps);
+  if (key == "seed") return ParseUint64(key, value, p.seed);
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown A2C parameter '", key,
+      "'; parameters: n_envs, learning_rate, n_steps, gamma, gae_lambda, ent_coef, vf_coef, "
+      "max_grad_norm, rms_prop_eps, normalize_advantage, total_timesteps, seed"));
+}
+
+}  // namespace
+
+A2cParams PaperA2cParams(envs::Family family) {
+  A2cParams p;  // the generic settings are the struct's initialisers
+  switch (family) {
+    case envs::Family::kCliffWalking:
+      p.n_steps = 100;
+      break;
+    case envs::Family::kMinigrid:
+      p.n_steps = 500;
+      break;
+    case envs::Family::kFrozenLake:
+      p.n_steps = 250;
+      p.learning_rate = 5e-4;
+      break;
+    case envs::Family::kTaxi:
+    case envs::Family::kGridWorld:
+      break;
+  }
+  return p;
+}
+
+A2cParams DefaultA2cParams(envs::Family family) {
+  // Tuned on catalogue levels (see a2c.h).
+  A2cParams p = PaperA2cParams(family);
+  p.n_steps = 5;
+  if (family == envs::Family::kFrozenLake) {
+    p.learning_rate = 1e-2;  // the slippery lake's noisy returns need the smaller step
+    p.ent_coef = 0.0;
+  } else {
+    p.learning_rate = 3e-2;
+    p.ent_coef = 0.01;
+  }
+  return p;
+}
+
+absl::Status ValidateA2cParams(const A2cParams& p) {
+  if (p.n_envs < 1 || p.n_envs > 1024) return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
+  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0)) return RangeError("learning_rate", p.learning_rate, "(0, 1]");
+  if (p.n_steps < 1 || p.n_steps > 1'000'000) return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
+  const int64_t buffer_size = static_cast<int64_t>(p.n_steps) * p.n_envs;
+  if (buffer_size > kMaxBufferSize) {
+    return absl::InvalidArgumentError(absl::StrCat("n_steps * n_envs = ", buffer_size,
+                                                   " is out of range; allowed: up to 1e7 samples a rollout"));
+  }
+  if (p.normalize_advantage && buffer_size < 2) {
+    return absl::InvalidArgumentError(
+        "n_steps * n_envs = 1 is out of range with normalize_advantage; allowed: at least 2 samples a rollout");
+  }
+  if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
+  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0)) return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
+  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0)) return RangeError("ent_coef", p.ent_coef, "[0, 100]");
+  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0)) return RangeError("vf_coef", p.vf_coef, "[0, 100]");
+  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12)) return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
+  if (!(p.rms_prop_eps > 0.0 && p.rms_prop_eps <= 1.0)) return RangeError("rms_prop_eps", p.rms_prop_eps, "(0, 1]");
+  if (p.total_timesteps < 1 || p.total_timesteps > 1'000'000'000'000) {
+    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps), "integers in [1, 1e12]");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SetA2cParam(A2cParams& params, const std::string& key, const std::string& value) {
+  A2cParams copy = params;
+  ERPO_RETURN_IF_ERROR(SetOnCopy(copy, key, value));
+  params = copy;
+  return absl::OkStatus();
+}
+
+std::vector<std::pair<std::string, std::string>> A2cParamList(const A2cParams& p) {
+  using param_text::FormatDouble;
+  return {
+      {"n_envs", absl::StrCat(p.n_envs)},
+      {"learning_rate", FormatDouble(p.learning_rate)},
+      {"n_steps", absl::StrCat(p.n_steps)},
+      {"gamma", FormatDouble(p.gamma)},
+      {"gae_lambda", FormatDouble(p.gae_lambda)},
+      {"ent_coef", FormatDouble(p.ent_coef)},
+      {"vf_coef", FormatDouble(p.vf_coef)},
+      {"max_grad_norm", FormatDouble(p.max_grad_norm)},
+      {"rms_prop_eps", FormatDouble(p.rms_prop_eps)},
+      {"normalize_advantage", p.normalize_advantage ? "true" : "false"},
+      {"total_timesteps", absl::StrCat(p.total_timesteps)},
+      {"seed", absl::StrCat(p.seed)},
+  };
+}
+
+absl::StatusOr<std::unique_ptr<Learner>> CreateA2c(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
+                                                   const A2cParams& params, std::optional<WarmStart> warm_start) {
+  ERPO_RETURN_IF_ERROR(ValidateA2cParams(params));
+  ERPO_ASSIGN_OR_RETURN(ActorCritic ac,
+                        ActorCritic::Create(std::move(variants), params.n_envs, params.seed, warm_start));
+  return std::make_unique<A2cLearner>(params, std::move(ac));
+}
+
+}  // namespace erpo::baselines

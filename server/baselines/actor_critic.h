@@ -1,0 +1,144 @@
+#ifndef ERPO_SERVER_BASELINES_ACTOR_CRITIC_H_
+#define ERPO_SERVER_BASELINES_ACTOR_CRITIC_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/types/span.h"
+#include "envs/policy_table.h"
+#include "envs/random.h"
+#include "envs/tabular_mdp.h"
+#include "server/baselines/learner.h"
+#include "server/baselines/table_optimizers.h"
+#include "server/baselines/vector_env.h"
+
+namespace erpo::baselines {
+
+// What tabular PPO and A2C share: a logits table and a value table in place of SB3's networks,
+// on-policy rollouts from a VectorEnv, SB3's GAE and the gradient of SB3's actor-critic loss.
+
+// One rollout of n_steps per env, in SB3's layout: sample i = step * n_envs + env.
+struct RolloutBuffer {
+  int n_steps = 0;
+  int n_envs = 0;
+  std::vector<int> states;
+  std::vector<int> actions;
+  // The env's reward, plus gamma * V(next_state) when the step was truncated by the step cap:
+  // SB3's bootstrap with the terminal observation on a TimeLimit truncation.
+  std::vector<double> rewards;
+  std::vector<uint8_t> dones;        // the episode ended with this step (terminal or truncated)
+  std::vector<double> values;        // V(state) when the sample was collected
+  std::vector<double> log_probs;     // log pi(action | state) when the sample was collected
+  std::vector<double> last_values;   // per env: V of its state after the rollout
+  std::vector<double> advantages;    // set by ComputeGae
+  std::vector<double> returns;       // advantages + values, the value target
+
+  // Sizes every array for n_steps x n_envs samples.
+  void Resize(int n_steps_in, int n_envs_in);
+  int size() const { return n_steps * n_envs; }
+};
+
+// SB3's RolloutBuffer.compute_returns_and_advantage: GAE(lambda) per env, backwards in time,
+// cutting at every done; the last step bootstraps with last_values unless it was done. A
+// truncated step is cut too; its bootstrap is already in its reward.
+void ComputeGae(double gamma, double gae_lambda, RolloutBuffer& buffer);
+
+// Which loss the gradient is of (SB3's names and meanings). The loss is a mean over the samples:
+//   policy part: A2C -A * log pi(a|s); PPO -min(A * r, A * clip(r, 1 - c, 1 + c)) with
+//                r = pi(a|s) / pi_collect(a|s);
+//   entropy part: -ent_coef * H(pi(.|s));  value part: vf_coef * (return - V(s))^2.
+// With normalize_advantage, A is standardised over the samples (torch's unbiased std + 1e-8;
+// PPO skips it for a single sample, as SB3 does).
+struct LossSettings {
+  bool clipped_surrogate = false;  // true for PPO, false for A2C's plain policy gradient
+  double clip_range = 0.2;
+  bool normalize_advantage = false;
+  double ent_coef = 0.0;
+  double vf_coef = 0.5;
+};
+
+// The policy's and the critic's tables and the environment they are trained on. Parameters are
+// one flat vector: logits row-major [S x A], then values [S], so that one optimizer step covers
+// both tables as SB3's one optimizer covers the shared network. Thread-compatible.
+class ActorCritic {
+ public:
+  // Logits start at 0 (uniform policy) and values at 0, or from `warm_start`: logits at
+  // log(max(policy, kWarmStartFloor)) and values at warm_start->values. Randomness (action
+  // sampling, the env) comes from `seed`.
+  static absl::StatusOr<ActorCritic> Create(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
+                                            int n_envs, uint64_t seed,
+                                            const std::optional<WarmStart>& warm_start);
+
+  // Probability given to a warm start's zero entries so their logits are finite: small enough
+  // not to change the policy's return visibly, not so small that the learner cannot revive the
+  // action (log(1e-6) = -13.8).
+  static constexpr double kWarmStartFloor = 1e-6;
+
+  int num_states() const { return num_states_; }
+  int num_actions() const { return num_actions_; }
+  int64_t num_params() const { return static_cast<int64_t>(params_.size()); }
+  int64_t logit_index(int state, int action) const {
+    return static_cast<int64_t>(state) * num_actions_ + action;
+  }
+  int64_t value_index(int state) const { return static_cast<int64_t>(num_states_) * num_actions_ + state; }
+  double logit(int state, int action) const { return params_[logit_index(state, action)]; }
+  double value(int state) const { return params_[value_index(state)]; }
+  absl::Span<double> params() { return absl::MakeSpan(params_); }
+  absl::Span<const double> params() const { return params_; }
+
+  // log pi(.|state) into `out` (size A): the log-softmax of the state's logits.
+  void LogProbabilities(int state, absl::Span<double> out) const;
+
+  // Steps every env buffer.n_steps times with actions drawn from the current policy and fills
+  // the buffer (not its advantages and returns: see ComputeGae). `buffer` must be Resized to
+  // this learner's n_envs.
+  void CollectRollout(double gamma, RolloutBuffer& buffer);
+
+  // Adds to `gradient` (size num_params()) the gradient with respect to params() of the loss of
+  // `settings` averaged over the buffer's samples `samples` (not empty). Touches only the
+  // logits rows and values of the samples' states.
+  void AddLossGradient(const RolloutBuffer& buffer, absl::Span<const int> samples,
+                       const LossSettings& settings, SparseGradient& gradient);
+
+  envs::PolicyTable CurrentPolicy() const;  // softmax of the logits
+  std::vector<int> GreedyActions() const;   // argmax of the logits, lowest action on ties
+  int64_t env_steps() const { return env_.env_steps(); }
+  int num_envs() const { return env_.num_envs(); }
+
+ private:
+  ActorCritic(VectorEnv env, uint64_t seed);
+
+  VectorEnv env_;
+  int num_states_ = 0;
+  int num_actions_ = 0;
+  std::vector<double> params_;
+  std::vector<envs::CounterRng> action_rngs_;  // one stream per env
+  // Scratch, allocated once.
+  std::vector<double> log_probs_;   // [A]
+  std::vector<double> probs_;       // [A]
+  std::vector<double> advantages_;  // one per sample of a minibatch
+};
+
+// Parameter text shared by PPO's and A2C's Set*Param and *ParamList, with the errors of
+// server/erpo_params.cc: "<key> must be a number; got 'x'", "<field> = v is out of range;
+// allowed: [a, b]".
+namespace param_text {
+absl::Status RangeError(absl::string_view field, double value, absl::string_view range);
+absl::Status ParseDouble(absl::string_view key, absl::string_view value, double& out);
+absl::Status ParseInt(absl::string_view key, absl::string_view value, int& out);
+absl::Status ParseInt64(absl::string_view key, absl::string_view value, int64_t& out);
+absl::Status ParseUint64(absl::string_view key, absl::string_view value, uint64_t& out);
+absl::Status ParseBool(absl::string_view key, absl::string_view value, bool& out);  // true|false|1|0
+// The shortest decimal text that reads back as exactly `value`.
+std::string FormatDouble(double value);
+}  // namespace param_text
+
+}  // namespace erpo::baselines
+
+#endif  // ERPO_SERVER_BASELINES_ACTOR_CRITIC_H_
