@@ -1,13 +1,13 @@
 #include "client/compare_command.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <map>
 #include <mutex>
-#include <set>
-#include <sstream>
+#include <optional>
 #include <thread>
 
 #include "absl/strings/numbers.h"
@@ -16,15 +16,9 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/command_line.h"
-#include "client/environment_loader.h"
+#include "client/comparison.h"
 #include "client/exit_codes.h"
-#include "client/local_batch_source.h"
-#include "client/run_command.h"
 #include "envs/catalogue.h"
-#include "envs/status_macros.h"
-#include "nlohmann/json.hpp"
-#include "server/adaptation_job.h"
-#include "server/baselines/q_learning.h"
 
 namespace erpo::client {
 namespace {
@@ -32,13 +26,19 @@ namespace {
 const std::vector<FlagSpec>& CompareFlags() {
   static const auto* flags = new std::vector<FlagSpec>{
       {"levels", "L1,L2,...", "catalogue levels (default: level1-3 of the five paper families)"},
-      {"methods", "M1,M2,...", "erpo, qlearning, qlearning-warm (default: all)"},
-      {"seeds", "N", "seeds 1..N per (level, method) (default 5)"},
-      {"budget", "STEPS", "env-step budget of one run (default 2e7)"},
-      {"preset", "NAME", "ERPO preset (default: default; 'paper' picks the paper's per family)"},
-      {"set", "KEY=VALUE", "override an ERPO parameter", true},
+      {"methods", "M1,M2,...",
+       "erpo, ppo, ppo-b, ppo-dr, a2c, a2c-b, dqn, dqn-b, astar, idastar (default: all)"},
+      {"seeds", "N", "seeds 1..N per (level, method) (default 5; planners run once)"},
+      {"budget", "[FAMILY=]STEPS",
+       "env-step budget of a run, for all levels or one family (default 2e6; repeatable)", true},
+      {"preset", "default|paper", "every method's tuned defaults, or the paper's settings (default: default)"},
+      {"set", "KEY=VALUE", "override a parameter: ERPO's as `erpo run --set`, or ppo.KEY, a2c.KEY, dqn.KEY "
+                           "(stable-baselines3 names), dr.density, dr.variants", true},
+      {"eval-growth", "X", "checkpoint when the step count grew by this factor (default 1.05)"},
+      {"eval-every", "STEPS", "and at least this many steps after the last checkpoint (default 1000)"},
+      {"stop-at", "X|none", "end a run once its policy reaches this optimality (default 0.99)"},
       {"jobs", "N", "runs in parallel (default: the machine's cores)"},
-      {"results", "FILE", "JSON-lines file of per-run results; runs already in it are not redone"},
+      {"results", "FILE", "JSON lines, one per finished run; runs already in it are not redone"},
       {"output", "text|markdown|json", "summary format (default text)"},
       {"help", "", "show this help"},
   };
@@ -46,176 +46,163 @@ const std::vector<FlagSpec>& CompareFlags() {
 }
 
 constexpr char kUsage[] =
-    "erpo compare [--levels L1,L2] [--methods erpo,qlearning,qlearning-warm] [--seeds N] "
-    "[--budget STEPS] [--results FILE]";
+    "erpo compare [--levels L1,L2] [--methods M1,M2] [--seeds N] [--budget [FAMILY=]STEPS] "
+    "[--preset default|paper] [--results FILE] [--output text|markdown|json]";
 constexpr char kSummary[] =
-    "Runs each method on each level for each seed, in this process, and reports the env steps\n"
-    "each needs to reach 95% and 99% of the optimum (exact, from the oracle): ERPO's pi_train,\n"
-    "Q-learning's greedy policy. Evaluations happen every 2% growth of the step count.";
+    "Runs each method on each level for each seed in this process, on all cores, from the level's\n"
+    "base: ERPO and the baselines learn on the shifted level (PPO-DR on randomised variants of\n"
+    "the base), A* and IDA* plan on its map. Each run's learning curve (exact optimality from the\n"
+    "oracle of its policy and of its greedy policy) is checkpointed on a log scale of env steps.\n"
+    "The summary gives env steps and training seconds to reach 95% and 99% of the optimum, final\n"
+    "optimality, and ERPO against the best baseline per level. With --results, finished runs are\n"
+    "kept in the file and an interrupted sweep resumes where it stopped.";
 
-constexpr double kThresholds[] = {0.95, 0.99};
-// Evaluation checkpoints: every 2% of growth, at least every 1000 steps.
-constexpr double kCheckpointGrowth = 1.02;
-constexpr int64_t kMinCheckpointGap = 1000;
+std::vector<std::string> DefaultLevels() {
+  std::vector<std::string> levels;
+  for (const char* family : {"frozenlake", "cliffwalking", "taxi", "distshift", "wallslava"}) {
+    for (int i = 1; i <= 3; ++i) levels.push_back(absl::StrCat(family, "/level", i));
+  }
+  return levels;
+}
 
-struct RunKey {
-  std::string level;
-  std::string method;
-  int seed;
-  friend bool operator<(const RunKey& a, const RunKey& b) {
-    return std::tie(a.level, a.method, a.seed) < std::tie(b.level, b.method, b.seed);
+std::string Duration(double seconds) {
+  const int64_t s = static_cast<int64_t>(std::llround(seconds));
+  if (s < 60) return absl::StrCat(s, "s");
+  if (s < 3600) return absl::StrFormat("%dm%02ds", s / 60, s % 60);
+  return absl::StrFormat("%dh%02dm", s / 3600, (s / 60) % 60);
+}
+
+// Budgets: one for all levels, optionally overridden per family.
+struct Budgets {
+  int64_t all = 2'000'000;
+  std::map<std::string, int64_t> by_family;
+  int64_t For(const std::string& level) const {
+    const auto it = by_family.find(level.substr(0, level.find('/')));
+    return it == by_family.end() ? all : it->second;
   }
 };
 
-struct RunResult {
-  RunKey key;
-  std::optional<int64_t> steps_to[2];  // first env step count reaching each threshold
-  double final_optimality = 0.0;
-  int64_t env_steps = 0;
-  double wall_seconds = 0.0;
-  std::string error;
-};
-
-nlohmann::json ToJson(const RunResult& r) {
-  nlohmann::json j = {{"level", r.key.level},         {"method", r.key.method},
-                      {"seed", r.key.seed},           {"final_optimality", r.final_optimality},
-                      {"env_steps", r.env_steps},     {"wall_seconds", r.wall_seconds}};
-  j["steps_to_95"] = r.steps_to[0] ? nlohmann::json(*r.steps_to[0]) : nlohmann::json(nullptr);
-  j["steps_to_99"] = r.steps_to[1] ? nlohmann::json(*r.steps_to[1]) : nlohmann::json(nullptr);
-  if (!r.error.empty()) j["error"] = r.error;
-  return j;
-}
-
-std::optional<RunResult> FromJson(const nlohmann::json& j) {
-  if (!j.is_object() || !j.contains("level") || !j.contains("method") || !j.contains("seed")) return std::nullopt;
-  RunResult r;
-  r.key = {j["level"].get<std::string>(), j["method"].get<std::string>(), j["seed"].get<int>()};
-  for (int i = 0; i < 2; ++i) {
-    const char* field = i == 0 ? "steps_to_95" : "steps_to_99";
-    if (j.contains(field) && j[field].is_number()) r.steps_to[i] = j[field].get<int64_t>();
-  }
-  r.final_optimality = j.value("final_optimality", 0.0);
-  r.env_steps = j.value("env_steps", int64_t{0});
-  r.wall_seconds = j.value("wall_seconds", 0.0);
-  r.error = j.value("error", std::string());
-  return r;
-}
-
-// Records the first step count at which each threshold is reached.
-void Observe(RunResult& r, int64_t steps, double optimality) {
-  for (int i = 0; i < 2; ++i) {
-    if (!r.steps_to[i] && optimality >= kThresholds[i]) r.steps_to[i] = steps;
-  }
-  r.final_optimality = optimality;
-  r.env_steps = steps;
-}
-
-struct LevelContext {
-  std::shared_ptr<const envs::TabularMdp> mdp;
-  double optimal_return = 0.0;
-  envs::PolicyTable pi_old;
-  std::vector<double> base_q;  // the base's Q*_0, for warm starts
-  server::ErpoParams params;
-};
-
-absl::StatusOr<LevelContext> PrepareLevel(const std::string& level, const std::string& preset,
-                                          const std::vector<std::string>& settings) {
-  ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry* entry, envs::FindCatalogueEntry(level));
-  if (entry->spec.base.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(level, " is a base map; compare needs a shifted level"));
-  }
-  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup, PrepareAdaptation(level, entry->spec.base, std::nullopt,
-                                                                 preset, std::nullopt, settings, {}));
-  if (!setup.optimal_return) {
-    return absl::FailedPreconditionError(absl::StrCat(level, ": ", setup.oracle_note));
-  }
-  LevelContext context;
-  context.mdp = setup.mdp;
-  context.optimal_return = *setup.optimal_return;
-  context.pi_old = setup.pi_old;
-  context.params = setup.params;
-  context.base_q = std::move(setup.base_q_values);
-  return context;
-}
-
-RunResult RunErpo(const LevelContext& level, const RunKey& key, int64_t budget) {
-  RunResult result;
-  result.key = key;
-  server::AdaptationJob::Options options;
-  options.params = level.params;
-  options.params.seed = static_cast<uint64_t>(key.seed);
-  options.params.max_iterations = 1'000'000;  // the step budget ends the run
-  options.mdp = level.mdp;
-  options.pi_old = level.pi_old;
-  auto job = server::AdaptationJob::Create(std::move(options));
-  auto source = LocalBatchSource::Create(level.mdp, {level.params.fitness_mode, level.params.gamma}, 1);
-  if (!job.ok() || !source.ok()) {
-    result.error = std::string(job.ok() ? source.status().message() : job.status().message());
-    return result;
-  }
-  int64_t next_check = 0;
-  while (!(*job)->done() && (*job)->total_env_steps() < budget) {
-    auto record = (*job)->RunIteration(**source);
-    if (!record.ok()) {
-      result.error = std::string(record.status().message());
-      return result;
+absl::StatusOr<Budgets> ParseBudgets(const std::vector<std::string>& values) {
+  Budgets budgets;
+  for (const std::string& v : values) {
+    const size_t eq = v.find('=');
+    const std::string number = eq == std::string::npos ? v : v.substr(eq + 1);
+    double steps = 0;
+    if (!absl::SimpleAtod(number, &steps) || steps < 1000 || steps > 1e12) {
+      return absl::InvalidArgumentError(absl::StrCat("--budget ", v, ": the steps must be a number in [1000, 1e12]"));
     }
-    const int64_t steps = (*job)->total_env_steps();
-    if (steps < next_check && !(*job)->done()) continue;
-    next_check = std::max(steps + kMinCheckpointGap, static_cast<int64_t>(static_cast<double>(steps) * kCheckpointGrowth));
-    auto eta = envs::ExpectedReturn(*level.mdp, (*job)->TrainingPolicy());
-    if (eta.ok()) Observe(result, steps, envs::Optimality(*eta, level.optimal_return));
+    if (eq == std::string::npos) {
+      budgets.all = static_cast<int64_t>(steps);
+    } else {
+      budgets.by_family[v.substr(0, eq)] = static_cast<int64_t>(steps);
+    }
   }
-  return result;
+  return budgets;
 }
 
-RunResult RunQLearning(const LevelContext& level, const RunKey& key, int64_t budget, bool warm) {
-  RunResult result;
-  result.key = key;
-  server::QLearningParams params;
-  params.total_timesteps = budget;
-  params.seed = static_cast<uint64_t>(key.seed);
-  if (warm) params.exploration_initial_eps = params.exploration_final_eps;  // keep what it knows
-  auto learner = server::QLearner::Create(level.mdp, params,
-                                          warm ? std::optional<std::vector<double>>(level.base_q) : std::nullopt);
-  if (!learner.ok()) {
-    result.error = std::string(learner.status().message());
-    return result;
-  }
-  while (!(*learner)->finished()) {
-    const int64_t steps = (*learner)->env_steps();
-    const int64_t gap = std::max(kMinCheckpointGap,
-                                 static_cast<int64_t>(static_cast<double>(steps) * (kCheckpointGrowth - 1.0)));
-    (*learner)->Train(gap);
-    auto eta = envs::ExpectedReturn(*level.mdp, (*learner)->GreedyActions());
-    if (eta.ok()) Observe(result, (*learner)->env_steps(), envs::Optimality(*eta, level.optimal_return));
-    if (result.steps_to[1]) break;  // nothing more to learn about this run
-  }
-  return result;
-}
-
-struct Summary {
-  int runs = 0;
-  std::vector<double> steps[2];
-  std::vector<double> final_optimality;
+// The runs in flight, for the progress line.
+struct RunningSlot {
+  std::atomic<int64_t> steps{0};
+  int64_t budget = 0;
+  std::string label;
 };
 
-std::string MeanSpread(const std::vector<double>& v, int runs) {
-  if (v.empty()) return "not reached";
-  double mean = 0;
-  for (double x : v) mean += x;
-  mean /= static_cast<double>(v.size());
-  double var = 0;
-  for (double x : v) var += (x - mean) * (x - mean);
-  const double sd = v.size() > 1 ? std::sqrt(var / static_cast<double>(v.size() - 1)) : 0.0;
-  std::string text = absl::StrFormat("%.3g ± %.2g", mean, sd);
-  if (static_cast<int>(v.size()) < runs) absl::StrAppend(&text, absl::StrFormat(" (%d/%d)", v.size(), runs));
-  return text;
+void PrintSummary(const std::vector<std::string>& levels, const std::vector<std::string>& methods,
+                  const std::map<RunKey, RunResult>& done, int seeds, bool markdown, std::ostream& out) {
+  std::map<std::pair<std::string, std::string>, MethodSummary> summaries;
+  for (const std::string& level : levels) {
+    for (const std::string& method : methods) {
+      std::vector<RunResult> runs;
+      const int last_seed = IsPlanner(method) ? 1 : seeds;
+      for (int seed = 1; seed <= last_seed; ++seed) {
+        const auto it = done.find(RunKey{level, method, seed});
+        if (it != done.end() && it->second.error.empty()) runs.push_back(it->second);
+      }
+      summaries[{level, method}] = Summarise(level, method, runs);
+    }
+  }
+  auto seconds = [](const std::vector<double>& v, int runs) {
+    return v.empty() ? std::string("-") : MeanSpread(v, runs);
+  };
+  if (markdown) {
+    out << "| level | method | env steps to 0.95 | env steps to 0.99 | seconds to 0.95 | seconds to 0.99 | final optimality |\n"
+           "|---|---|---|---|---|---|---|\n";
+  } else {
+    out << absl::StrFormat("%-20s %-8s %-24s %-24s %-18s %-18s %s\n", "level", "method", "steps to 0.95",
+                           "steps to 0.99", "seconds to 0.95", "seconds to 0.99", "final optimality");
+  }
+  for (const std::string& level : levels) {
+    for (const std::string& method : methods) {
+      const MethodSummary& s = summaries.at({level, method});
+      if (s.runs == 0) continue;
+      const bool planner = IsPlanner(method);
+      const std::string f95 = planner ? "(plans)" : MeanSpread(s.steps_to[0], s.runs);
+      const std::string f99 = planner ? "(plans)" : MeanSpread(s.steps_to[1], s.runs);
+      const std::string t95 = planner ? "-" : seconds(s.seconds_to[0], s.runs);
+      const std::string t99 = planner ? "-" : seconds(s.seconds_to[1], s.runs);
+      std::string final_text = MeanSpread(s.final_optimality, s.runs);
+      if (!s.path_length.empty()) absl::StrAppend(&final_text, ", path ", MeanSpread(s.path_length, s.runs));
+      if (markdown) {
+        out << "| " << level << " | " << method << " | " << f95 << " | " << f99 << " | " << t95 << " | " << t99
+            << " | " << final_text << " |\n";
+      } else {
+        out << absl::StrFormat("%-20s %-8s %-24s %-24s %-18s %-18s %s\n", level, method, f95, f99, t95, t99,
+                               final_text);
+      }
+    }
+  }
+  out << (markdown ? "\n" : "")
+      << "Mean ± standard deviation over the seeds that reached the threshold; (k/n) when only k of n did.\n";
+
+  // ERPO against the best learner that is not ERPO, by median env steps to 0.95.
+  if (std::find(methods.begin(), methods.end(), "erpo") == methods.end()) return;
+  out << "\n";
+  if (markdown) {
+    out << "| level | ERPO median steps to 0.95 | best baseline | its median steps to 0.95 | baseline / ERPO |\n"
+           "|---|---|---|---|---|\n";
+  } else {
+    out << absl::StrFormat("%-20s %-14s %-10s %-14s %s\n", "level", "erpo to 0.95", "best", "its steps",
+                           "baseline / erpo");
+  }
+  for (const std::string& level : levels) {
+    const MethodSummary& erpo = summaries.at({level, "erpo"});
+    if (erpo.runs == 0) continue;
+    std::optional<double> best;
+    std::string best_method = "none reached";
+    for (const std::string& method : methods) {
+      if (method == "erpo" || IsPlanner(method)) continue;
+      const MethodSummary& s = summaries.at({level, method});
+      if (s.median_steps_to_95 && (!best || *s.median_steps_to_95 < *best)) {
+        best = s.median_steps_to_95;
+        best_method = method;
+      }
+    }
+    auto text = [](const std::optional<double>& v) { return v ? absl::StrFormat("%.3g", *v) : std::string("not reached"); };
+    std::string ratio = "-";
+    if (erpo.median_steps_to_95 && best) {
+      ratio = absl::StrFormat("%.2f (%s)", *best / *erpo.median_steps_to_95,
+                              *best > *erpo.median_steps_to_95 ? "ERPO fewer" : "baseline fewer");
+    } else if (erpo.median_steps_to_95) {
+      ratio = "ERPO only";
+    } else if (best) {
+      ratio = "baseline only";
+    }
+    if (markdown) {
+      out << "| " << level << " | " << text(erpo.median_steps_to_95) << " | " << best_method << " | " << text(best)
+          << " | " << ratio << " |\n";
+    } else {
+      out << absl::StrFormat("%-20s %-14s %-10s %-14s %s\n", level, text(erpo.median_steps_to_95), best_method,
+                             text(best), ratio);
+    }
+  }
+  out << (markdown ? "\n" : "")
+      << "Medians over all seeds, a seed that never reached counting as infinitely many steps.\n";
 }
 
 }  // namespace
 
-int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
+                      bool err_is_terminal) {
   auto line = CommandLine::Parse("compare", args, CompareFlags());
   if (!line.ok()) {
     err << "erpo compare: " << line.status().message() << "\n";
@@ -229,30 +216,18 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     err << "erpo compare: " << message << "\n";
     return kExitUsage;
   };
-  std::vector<std::string> levels;
-  if (auto l = line->Get("levels")) {
-    levels = absl::StrSplit(*l, ',', absl::SkipEmpty());
-  } else {
-    for (const char* family : {"frozenlake", "cliffwalking", "taxi", "distshift", "wallslava"}) {
-      for (int i = 1; i <= 3; ++i) levels.push_back(absl::StrCat(family, "/level", i));
-    }
-  }
-  std::vector<std::string> methods = {"erpo", "qlearning", "qlearning-warm"};
+  std::vector<std::string> levels = DefaultLevels();
+  if (auto l = line->Get("levels")) levels = absl::StrSplit(*l, ',', absl::SkipEmpty());
+  std::vector<std::string> methods = LearnerMethods();
+  methods.insert(methods.end(), PlannerMethods().begin(), PlannerMethods().end());
   if (auto m = line->Get("methods")) methods = absl::StrSplit(*m, ',', absl::SkipEmpty());
-  for (const std::string& m : methods) {
-    if (m != "erpo" && m != "qlearning" && m != "qlearning-warm") {
-      return usage_error("unknown method '" + m + "'; methods: erpo, qlearning, qlearning-warm");
-    }
-  }
+  if (levels.empty() || methods.empty()) return usage_error("--levels and --methods need at least one name");
   int seeds = 5;
   if (auto s = line->Get("seeds"); s && (!absl::SimpleAtoi(*s, &seeds) || seeds < 1 || seeds > 1000)) {
     return usage_error("--seeds must be an integer in [1, 1000]");
   }
-  double budget_value = 2e7;
-  if (auto b = line->Get("budget"); b && (!absl::SimpleAtod(*b, &budget_value) || budget_value < 1000 || budget_value > 1e12)) {
-    return usage_error("--budget must be a number of env steps in [1000, 1e12]");
-  }
-  const int64_t budget = static_cast<int64_t>(budget_value);
+  auto budgets = ParseBudgets(line->GetAll("budget"));
+  if (!budgets.ok()) return usage_error(std::string(budgets.status().message()));
   int jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (auto j = line->Get("jobs"); j && (!absl::SimpleAtoi(*j, &jobs) || jobs < 1 || jobs > 256)) {
     return usage_error("--jobs must be an integer in [1, 256]");
@@ -261,113 +236,186 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   if (output != "text" && output != "markdown" && output != "json") {
     return usage_error("--output must be text, markdown or json");
   }
+  ComparisonSettings settings;
+  settings.preset = line->Get("preset").value_or("default");
+  settings.settings = line->GetAll("set");
+  if (auto g = line->Get("eval-growth");
+      g && (!absl::SimpleAtod(*g, &settings.eval_growth) || settings.eval_growth < 1.0 || settings.eval_growth > 10)) {
+    return usage_error("--eval-growth must be a number in [1, 10]");
+  }
+  if (auto e = line->Get("eval-every");
+      e && (!absl::SimpleAtoi(*e, &settings.eval_min_gap) || settings.eval_min_gap < 1)) {
+    return usage_error("--eval-every must be a positive number of env steps");
+  }
+  if (auto s = line->Get("stop-at")) {
+    double stop = 0;
+    if (*s == "none") {
+      settings.stop_at.reset();
+    } else if (absl::SimpleAtod(*s, &stop) && stop > 0 && stop <= 1) {
+      settings.stop_at = stop;
+    } else {
+      return usage_error("--stop-at must be an optimality in (0, 1] or 'none'");
+    }
+  }
 
-  std::map<std::string, LevelContext> contexts;
+  // Every level and override is checked before the first run starts.
+  std::map<std::string, ComparisonLevel> contexts;
   for (const std::string& level : levels) {
-    auto context = PrepareLevel(level, line->Get("preset").value_or("default"), line->GetAll("set"));
+    if (contexts.count(level)) continue;
+    auto context = PrepareComparisonLevel(level, settings);
+    if (context.ok()) {
+      if (absl::Status st = ValidateComparison(methods, *context, settings); !st.ok()) context = st;
+    }
     if (!context.ok()) {
       err << "erpo compare: " << context.status().message() << "\n";
-      return context.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+      return context.status().code() == absl::StatusCode::kInvalidArgument ||
+                     context.status().code() == absl::StatusCode::kNotFound
+                 ? kExitUsage
+                 : kExitFailure;
     }
     contexts.emplace(level, *std::move(context));
   }
 
+  // Finished runs of the results file count when they were made with the same budget and
+  // preset; a later line for a run replaces an earlier one.
   std::map<RunKey, RunResult> done;
   const std::optional<std::string> results_file = line->Get("results");
+  int kept = 0;
   if (results_file) {
     std::ifstream in(*results_file);
     std::string text;
+    int line_number = 0;
     while (std::getline(in, text)) {
-      auto j = nlohmann::json::parse(text, nullptr, false);
-      if (auto r = FromJson(j); r && r->error.empty()) done[r->key] = *r;
+      ++line_number;
+      if (text.empty()) continue;
+      auto result = RunResultFromJson(nlohmann::json::parse(text, nullptr, false));
+      if (!result.ok()) {
+        err << "erpo compare: " << *results_file << " line " << line_number << ": " << result.status().message()
+            << "; fix or remove the line\n";
+        return kExitFailure;
+      }
+      done[result->key] = *std::move(result);
     }
   }
   std::vector<RunKey> todo;
   for (const std::string& level : levels) {
     for (const std::string& method : methods) {
-      for (int seed = 1; seed <= seeds; ++seed) {
+      const int last_seed = IsPlanner(method) ? 1 : seeds;
+      for (int seed = 1; seed <= last_seed; ++seed) {
         RunKey key{level, method, seed};
-        if (!done.count(key)) todo.push_back(key);
+        const auto it = done.find(key);
+        if (it != done.end() && it->second.error.empty() && it->second.budget == budgets->For(level) &&
+            it->second.preset == settings.preset) {
+          ++kept;
+          continue;
+        }
+        todo.push_back(key);
       }
     }
   }
+  // Longest first: big budgets and slow levels do not end up alone at the end.
+  std::stable_sort(todo.begin(), todo.end(), [&](const RunKey& a, const RunKey& b) {
+    return budgets->For(a.level) > budgets->For(b.level);
+  });
   const size_t total = todo.size();
-  err << "erpo compare: " << total << " runs to do (" << done.size() << " already in the results file), "
-      << jobs << " at a time, budget " << budget << " env steps each\n";
+  err << "erpo compare: " << total << " runs to do, " << kept << " already in the results file, " << jobs
+      << " at a time\n";
   std::ofstream results_out;
-  if (results_file) results_out.open(*results_file, std::ios::app);
+  if (results_file) {
+    results_out.open(*results_file, std::ios::app);
+    if (!results_out) {
+      err << "erpo compare: cannot write " << *results_file << "\n";
+      return kExitFailure;
+    }
+  }
+
   std::mutex mu;
   std::atomic<size_t> next{0};
   size_t finished = 0;
+  std::vector<RunningSlot> slots(static_cast<size_t>(jobs));
   const auto start = std::chrono::steady_clock::now();
-  auto work = [&] {
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+  auto eta = [&](size_t completed) {
+    return completed == 0 ? std::string("?")
+                          : Duration(elapsed() / static_cast<double>(completed) * static_cast<double>(total - completed));
+  };
+  auto work = [&](int slot_index) {
+    RunningSlot& slot = slots[slot_index];
     for (size_t i = next++; i < total; i = next++) {
       const RunKey& key = todo[i];
-      const auto run_start = std::chrono::steady_clock::now();
-      const LevelContext& context = contexts.at(key.level);
-      RunResult result = key.method == "erpo" ? RunErpo(context, key, budget)
-                                              : RunQLearning(context, key, budget, key.method == "qlearning-warm");
-      result.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        slot.budget = budgets->For(key.level);
+        slot.label = absl::StrCat(key.level, " ", key.method, " seed ", key.seed);
+        slot.steps = 0;
+      }
+      RunResult result = RunMethod(contexts.at(key.level), key, budgets->For(key.level), settings, &slot.steps);
       std::lock_guard<std::mutex> lock(mu);
+      slot.label.clear();
+      if (results_out.is_open()) results_out << RunResultToJson(result).dump() << "\n" << std::flush;
       done[key] = result;
-      if (results_out.is_open()) results_out << ToJson(result).dump() << "\n" << std::flush;
       ++finished;
-      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      err << absl::StrFormat("[%d/%d %.0fs] %s %s seed %d: 0.95 at %s, 0.99 at %s, final %.4f%s\n", finished, total,
-                             elapsed, key.level, key.method, key.seed,
+      if (err_is_terminal) err << "\r\033[K";
+      err << absl::StrFormat("[%d/%d %s, ETA %s] %s %s seed %d: 0.95 at %s, 0.99 at %s, final %.4f, %.1fs%s\n",
+                             finished, total, Duration(elapsed()), eta(finished), key.level, key.method, key.seed,
                              result.steps_to[0] ? absl::StrCat(*result.steps_to[0]) : "-",
-                             result.steps_to[1] ? absl::StrCat(*result.steps_to[1]) : "-",
-                             result.final_optimality, result.error.empty() ? "" : " error: " + result.error);
+                             result.steps_to[1] ? absl::StrCat(*result.steps_to[1]) : "-", result.final_optimality,
+                             result.wall_seconds, result.error.empty() ? "" : " error: " + result.error);
     }
   };
   std::vector<std::thread> threads;
-  for (int t = 0; t < jobs; ++t) threads.emplace_back(work);
+  for (int t = 0; t < jobs; ++t) threads.emplace_back(work, t);
+  // On a terminal, a progress bar with the runs in flight, redrawn twice a second.
+  std::atomic<bool> all_done{false};
+  std::thread progress;
+  if (err_is_terminal && total > 0) {
+    progress = std::thread([&] {
+      while (!all_done) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(500));
+        std::lock_guard<std::mutex> lock(mu);
+        if (all_done) break;
+        constexpr int kWidth = 30;
+        const int filled = static_cast<int>(kWidth * finished / total);
+        std::string running;
+        for (const RunningSlot& s : slots) {
+          if (s.label.empty()) continue;
+          absl::StrAppend(&running, running.empty() ? "" : "; ", s.label, " ",
+                          absl::StrFormat("%.0f%%", 100.0 * static_cast<double>(s.steps) / static_cast<double>(s.budget)));
+        }
+        err << "\r\033[K[" << std::string(filled, '#') << std::string(kWidth - filled, '.') << "] " << finished << "/"
+            << total << " " << Duration(elapsed()) << ", ETA " << eta(finished) << "  " << running << std::flush;
+      }
+    });
+  }
   for (std::thread& t : threads) t.join();
+  all_done = true;
+  if (progress.joinable()) progress.join();
+  if (err_is_terminal && total > 0) err << "\r\033[K";
 
-  // Summary over seeds.
+  int failed = 0;
+  for (const RunKey& key : todo) failed += done.at(key).error.empty() ? 0 : 1;
   if (output == "json") {
     nlohmann::json list = nlohmann::json::array();
-    for (const auto& [key, r] : done) {
-      if (contexts.count(key.level) && std::find(methods.begin(), methods.end(), key.method) != methods.end() &&
-          key.seed <= seeds) {
-        list.push_back(ToJson(r));
+    for (const std::string& level : levels) {
+      for (const std::string& method : methods) {
+        const int last_seed = IsPlanner(method) ? 1 : seeds;
+        for (int seed = 1; seed <= last_seed; ++seed) {
+          const auto it = done.find(RunKey{level, method, seed});
+          if (it == done.end()) continue;
+          nlohmann::json j = RunResultToJson(it->second);
+          j.erase("curve");  // the results file has the curves
+          list.push_back(std::move(j));
+        }
       }
     }
     out << list.dump(2) << "\n";
-    return kExitOk;
-  }
-  const bool markdown = output == "markdown";
-  if (markdown) {
-    out << "| level | method | env steps to 0.95 | env steps to 0.99 | final optimality |\n"
-           "|---|---|---|---|---|\n";
   } else {
-    out << absl::StrFormat("%-22s %-15s %-28s %-28s %s\n", "level", "method", "steps to 0.95", "steps to 0.99",
-                           "final optimality");
+    PrintSummary(levels, methods, done, seeds, output == "markdown", out);
   }
-  for (const std::string& level : levels) {
-    for (const std::string& method : methods) {
-      Summary s;
-      for (int seed = 1; seed <= seeds; ++seed) {
-        const auto it = done.find(RunKey{level, method, seed});
-        if (it == done.end()) continue;
-        ++s.runs;
-        for (int i = 0; i < 2; ++i) {
-          if (it->second.steps_to[i]) s.steps[i].push_back(static_cast<double>(*it->second.steps_to[i]));
-        }
-        s.final_optimality.push_back(it->second.final_optimality);
-      }
-      const std::string f95 = MeanSpread(s.steps[0], s.runs);
-      const std::string f99 = MeanSpread(s.steps[1], s.runs);
-      std::string final_text = MeanSpread(s.final_optimality, s.runs);
-      if (markdown) {
-        out << "| " << level << " | " << method << " | " << f95 << " | " << f99 << " | " << final_text << " |\n";
-      } else {
-        out << absl::StrFormat("%-22s %-15s %-28s %-28s %s\n", level, method, f95, f99, final_text);
-      }
-    }
+  if (failed > 0) {
+    err << "erpo compare: " << failed << " run(s) failed; see the error lines above\n";
+    return kExitFailure;
   }
-  out << (markdown ? "\n" : "") << "Mean ± standard deviation over the seeds that reached the threshold; (k/n) when only k of n did within "
-      << budget << " env steps.\n";
   return kExitOk;
 }
 

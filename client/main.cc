@@ -24,7 +24,7 @@ constexpr char kHelp[] =
     "Commands:\n"
     "  envs     list the built-in environment catalogue with exact optima (offline)\n"
     "  run      adapt a policy to a shifted environment with ERPO, in this process\n"
-    "  compare  ERPO against baselines on catalogue levels over seeds (env steps to 95%/99%)\n"
+    "  compare  ERPO against PPO, A2C, DQN (also warm-started), PPO-DR, A* and IDA* over seeds\n"
     "  render   draw a map with a policy's greedy action in each cell, and its exact return\n"
     "\n"
     "Commands that talk to a coordinator (--coordinator, or $ERPO_COORDINATOR; default\n"
@@ -102,7 +102,7 @@ int main(int argc, char** argv) {
   }
   if (command == "envs") return erpo::client::RunEnvsCommand(args, std::cout, std::cerr);
   if (command == "run") return erpo::client::RunRunCommand(args, std::cout, std::cerr);
-  if (command == "compare") return erpo::client::RunCompareCommand(args, std::cout, std::cerr);
+  if (command == "compare") return erpo::client::RunCompareCommand(args, std::cout, std::cerr, isatty(STDERR_FILENO) != 0);
   if (command == "render") {
     return erpo::client::RunRenderCommand(args, std::cout, std::cerr, isatty(STDOUT_FILENO) != 0);
   }

@@ -13,7 +13,6 @@ add_library(erpo_baselines
   baselines/dqn.cc
   baselines/planners.cc
   baselines/ppo.cc
-  baselines/q_learning.cc
   baselines/table_optimizers.cc
   baselines/vector_env.cc)
 add_library(erpo::baselines ALIAS erpo_baselines)

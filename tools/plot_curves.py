@@ -58,8 +58,18 @@ METHOD_ORDER = ["erpo", "ppo", "ppo-b", "ppo-dr", "a2c", "a2c-b", "dqn", "dqn-b"
 Y_TOP = 1.05
 Y_FLOOR = -0.5
 GRID_POINTS = 200  # per figure: smooth at any budget, small files
-METRICS = {"optimality": 2, "greedy_optimality": 3}  # column in a curve checkpoint
-FINAL_FIELDS = {"optimality": "final_optimality", "greedy_optimality": "final_greedy_optimality"}
+# Column of a curve checkpoint; "returned" takes each run's own: the policy its thresholds use
+# ("current" -> optimality for ERPO's pi_train, "greedy" -> greedy_optimality for baselines).
+METRICS = {"returned": None, "optimality": 2, "greedy_optimality": 3}
+FINAL_FIELDS = {"returned": "final_optimality", "optimality": "final_optimality",
+                "greedy_optimality": "final_greedy_optimality"}
+
+
+def run_column(run, metric):
+    """The curve column `metric` reads in `run`."""
+    if METRICS[metric] is not None:
+        return METRICS[metric]
+    return 3 if run.get("returned") == "greedy" else 2
 
 
 class ResultsError(Exception):
@@ -189,11 +199,11 @@ class MethodCurves:
     def __init__(self, method, runs, metric):
         self.method = method
         self.seeds = len(runs)
-        column = METRICS[metric]
         self.curves = []  # (points, end) of the runs that have a curve
         finals = []
         for run in runs:
             curve = run.get("curve") or []
+            column = run_column(run, metric)
             points = [(p[0], p[column]) for p in curve if p[0] > 0]  # log axis: no step 0
             if points:
                 self.curves.append((points, run_end(run)))
@@ -279,7 +289,8 @@ def draw_level(level, methods, metric, path, image_format):
         ax.set_xlim(grid[0], grid[-1])
     ax.set_ylim(bottom, top)
     ax.set_xlabel("env steps")
-    metric_name = "optimality" if metric == "optimality" else "greedy optimality"
+    metric_name = {"returned": "optimality of the returned policy", "optimality": "optimality",
+                   "greedy_optimality": "greedy optimality"}[metric]
     ylabel = f"{metric_name} (return / optimum)"
     if clipped:
         ylabel += f"\nvalues below {bottom:g} drawn at {bottom:g}"
@@ -337,9 +348,10 @@ def parse_args(argv):
     parser.add_argument("results", help="JSON-lines results file written by erpo compare")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="directory for the figures (created if missing)")
-    parser.add_argument("--metric", choices=sorted(METRICS), default="optimality",
-                        help="curve column to plot: the returned policy's optimality (default) "
-                        "or its greedy policy's")
+    parser.add_argument("--metric", choices=sorted(METRICS), default="returned",
+                        help="curve column to plot: 'returned' (default) the policy each run's "
+                        "thresholds use (ERPO's pi_train, the baselines' greedy policy), "
+                        "'optimality' the policy it acts with, 'greedy_optimality' its greedy policy")
     parser.add_argument("--levels", action="append", metavar="LEVEL[,LEVEL...]",
                         help="only these levels (default: every level in the file)")
     parser.add_argument("--methods", action="append", metavar="METHOD[,METHOD...]",
@@ -350,7 +362,7 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
-def plot(runs, out_dir, metric="optimality", levels=None, methods=None, image_format="svg"):
+def plot(runs, out_dir, metric="returned", levels=None, methods=None, image_format="svg"):
     """Writes one figure per level of `runs` (as read_results returns) into out_dir; returns
     the paths written, in level order."""
     by_level = {}

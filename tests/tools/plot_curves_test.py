@@ -78,6 +78,17 @@ class CurveArithmeticTest(unittest.TestCase):
         self.assertEqual(astar.curves, [])
         self.assertEqual(astar.planner_value, 0.8)
 
+    def test_returned_metric_reads_each_runs_own_column(self):
+        curve = [[10, 0, 0.3, 0.8], [100, 0, 0.5, 1.0]]
+        current = json.loads(run_line("l", "erpo", 1, curve, returned="current"))
+        greedy = json.loads(run_line("l", "ppo", 1, curve, returned="greedy"))
+        self.assertEqual(plot_curves.MethodCurves("erpo", [current], "returned").curves[0][0],
+                         [(10, 0.3), (100, 0.5)])
+        self.assertEqual(plot_curves.MethodCurves("ppo", [greedy], "returned").curves[0][0],
+                         [(10, 0.8), (100, 1.0)])
+        self.assertEqual(plot_curves.MethodCurves("ppo", [greedy], "optimality").curves[0][0],
+                         [(10, 0.3), (100, 0.5)])
+
     def test_log_grid_hits_both_ends(self):
         grid = plot_curves.log_grid(10, 10000, 4)
         self.assertEqual(grid[0], 10)
