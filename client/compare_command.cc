@@ -276,8 +276,8 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     contexts.emplace(level, *std::move(context));
   }
 
-  // Finished runs of the results file count when they were made with the same budget and
-  // preset; a later line for a run replaces an earlier one.
+  // Finished runs of the results file count when they were made with the same budget, preset
+  // and stopping threshold; a later line for a run replaces an earlier one.
   std::map<RunKey, RunResult> done;
   const std::optional<std::string> results_file = line->Get("results");
   int kept = 0;
@@ -305,7 +305,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
         RunKey key{level, method, seed};
         const auto it = done.find(key);
         if (it != done.end() && it->second.error.empty() && it->second.budget == budgets->For(level) &&
-            it->second.preset == settings.preset) {
+            it->second.preset == settings.preset && it->second.stop_at == settings.stop_at) {
           ++kept;
           continue;
         }

@@ -240,7 +240,7 @@ absl::Status RunLearner(const ComparisonLevel& level, const RunKey& key, int64_t
                         const ComparisonSettings& settings, std::atomic<int64_t>* progress, RunResult& result) {
   ERPO_ASSIGN_OR_RETURN(std::unique_ptr<baselines::Learner> learner,
                         CreateLearner(level, key, budget, settings, result));
-  CurveRecorder recorder(level, result, /*returned_is_current=*/false);
+  CurveRecorder recorder(level, result, /*returned_is_current=*/result.returned == "current");
   double seconds = 0.0;
   ERPO_ASSIGN_OR_RETURN(double returned, recorder.Record(0, 0.0, learner->CurrentPolicy(), learner->GreedyActions()));
   while (learner->env_steps() < budget && !ReachedStop(settings, returned)) {
@@ -357,8 +357,10 @@ RunResult RunMethod(const ComparisonLevel& level, const RunKey& key, int64_t bud
   result.key = key;
   result.budget = budget;
   result.preset = settings.preset;
+  result.stop_at = settings.stop_at;
   result.optimal_return = level.optimal_return;
-  result.returned = key.method == "erpo" ? "current" : "greedy";
+  const bool greedy = absl::StartsWith(key.method, "dqn") || IsPlanner(key.method);
+  result.returned = greedy ? "greedy" : "current";
   absl::Status status;
   if (key.method == "erpo") {
     status = RunErpo(level, key, budget, settings, progress, result);
@@ -381,6 +383,7 @@ nlohmann::json RunResultToJson(const RunResult& r) {
                       {"seed", r.key.seed},
                       {"budget", r.budget},
                       {"preset", r.preset},
+                      {"stop_at", Optional(r.stop_at)},
                       {"optimal_return", r.optimal_return},
                       {"returned", r.returned},
                       {"steps_to_95", Optional(r.steps_to[0])},
@@ -407,6 +410,7 @@ absl::StatusOr<RunResult> RunResultFromJson(const nlohmann::json& j) {
     r.key = {j.at("level").get<std::string>(), j.at("method").get<std::string>(), j.at("seed").get<int>()};
     r.budget = j.at("budget").get<int64_t>();
     r.preset = j.at("preset").get<std::string>();
+    if (!j.at("stop_at").is_null()) r.stop_at = j.at("stop_at").get<double>();
     r.optimal_return = j.at("optimal_return").get<double>();
     r.returned = j.at("returned").get<std::string>();
     const char* steps_fields[2] = {"steps_to_95", "steps_to_99"};

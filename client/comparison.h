@@ -99,10 +99,12 @@ struct RunResult {
   RunKey key;
   int64_t budget = 0;
   std::string preset;
+  std::optional<double> stop_at;  // ComparisonSettings::stop_at of the run
   double optimal_return = 0.0;
-  // Which curve column the thresholds and final figures use: "current" for ERPO (pi_train, what
-  // Algorithm 1 returns), "greedy" for the baselines (stable-baselines3's deterministic
-  // predict, what their users deploy) and planners.
+  // Which curve column the thresholds and final figures use: the policy the method learns, with
+  // no exploration added: "current" for ERPO (pi_train, what Algorithm 1 returns), PPO and A2C
+  // (their softmax policy); "greedy" for DQN (argmax Q; its epsilon-greedy policy only
+  // explores) and the planners.
   std::string returned;
   std::vector<CurvePoint> curve;
   std::optional<int64_t> steps_to[2];  // first checkpoint at or above 0.95 / 0.99

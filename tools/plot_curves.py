@@ -59,7 +59,8 @@ Y_TOP = 1.05
 Y_FLOOR = -0.5
 GRID_POINTS = 200  # per figure: smooth at any budget, small files
 # Column of a curve checkpoint; "returned" takes each run's own: the policy its thresholds use
-# ("current" -> optimality for ERPO's pi_train, "greedy" -> greedy_optimality for baselines).
+# ("current" -> optimality: ERPO's pi_train, PPO's and A2C's softmax; "greedy" ->
+# greedy_optimality: DQN's argmax Q, the planners).
 METRICS = {"returned": None, "optimality": 2, "greedy_optimality": 3}
 FINAL_FIELDS = {"returned": "final_optimality", "optimality": "final_optimality",
                 "greedy_optimality": "final_greedy_optimality"}
@@ -350,7 +351,7 @@ def parse_args(argv):
                         help="directory for the figures (created if missing)")
     parser.add_argument("--metric", choices=sorted(METRICS), default="returned",
                         help="curve column to plot: 'returned' (default) the policy each run's "
-                        "thresholds use (ERPO's pi_train, the baselines' greedy policy), "
+                        "thresholds use (ERPO's pi_train, PPO/A2C softmax, DQN greedy), "
                         "'optimality' the policy it acts with, 'greedy_optimality' its greedy policy")
     parser.add_argument("--levels", action="append", metavar="LEVEL[,LEVEL...]",
                         help="only these levels (default: every level in the file)")

@@ -56,6 +56,7 @@ RunResult SampleResult() {
   r.key = {"taxi/level2", "ppo-b", 3};
   r.budget = 2'000'000;
   r.preset = "paper";
+  r.stop_at = 0.99;
   r.optimal_return = 2485.6;
   r.returned = "greedy";
   r.curve = {{0, 0.0, -0.5, -0.4}, {1000, 0.25, 0.5, 0.96}, {5000, 1.5, 0.97, 0.995}};
@@ -86,6 +87,7 @@ TEST(ComparisonTest, ResultsLineRoundTrips) {
   unreached.seconds_to[1].reset();
   unreached.plan_length.reset();
   unreached.error = "boom";
+  unreached.stop_at.reset();
   auto back2 = RunResultFromJson(RunResultToJson(unreached));
   ASSERT_TRUE(back2.ok()) << back2.status();
   EXPECT_EQ(*back2, unreached);
@@ -195,6 +197,10 @@ TEST(ComparisonTest, SweepResumesWithoutRedoingFinishedRuns) {
   std::vector<std::string> bigger = args;
   bigger[7] = "2e5";
   EXPECT_THAT(Compare(bigger).err, HasSubstr("3 runs to do, 0 already"));
+  // So does another stopping threshold.
+  std::vector<std::string> no_stop = args;
+  no_stop.insert(no_stop.end(), {"--stop-at", "none"});
+  EXPECT_THAT(Compare(no_stop).err, HasSubstr("3 runs to do, 0 already"));
 }
 
 TEST(ComparisonTest, ACorruptResultsLineIsReportedWithItsNumber) {
