@@ -13,53 +13,17 @@
 #include "envs/policy_table.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/baselines/learner_test_helpers.h"
 
 namespace erpo::baselines {
 namespace {
 
 using ::testing::HasSubstr;
 
-std::shared_ptr<const envs::TabularMdp> BuildFromText(const std::string& text) {
-  auto spec = envs::ParseEnvironmentSpec(text);
-  EXPECT_TRUE(spec.ok()) << spec.status();
-  auto env = envs::BuildEnvironment(*spec);
-  EXPECT_TRUE(env.ok()) << env.status();
-  return std::make_shared<const envs::TabularMdp>(std::move(env->mdp));
-}
-
-std::shared_ptr<const envs::TabularMdp> Catalogue(const std::string& name) {
-  auto entry = envs::FindCatalogueEntry(name);
-  EXPECT_TRUE(entry.ok()) << entry.status();
-  auto env = envs::BuildEnvironment((*entry)->spec);
-  EXPECT_TRUE(env.ok()) << env.status();
-  return std::make_shared<const envs::TabularMdp>(std::move(env->mdp));
-}
-
-// A 4x4 non-slippery FrozenLake with the paper's rewards (500 - t at the goal).
-std::shared_ptr<const envs::TabularMdp> SmallLake() {
-  return BuildFromText("family: frozenlake\nslippery: false\nmap:\nSFFF\nFHFH\nFFFH\nHFFG\n");
-}
-
-double Optimality(const envs::TabularMdp& mdp, const envs::PolicyTable& policy) {
-  auto optimum = envs::SolveOptimal(mdp);
-  EXPECT_TRUE(optimum.ok()) << optimum.status();
-  auto eta = envs::ExpectedReturn(mdp, policy);
-  EXPECT_TRUE(eta.ok()) << eta.status();
-  return *eta / optimum->optimal_return;
-}
-
-// The base's optimum softened as ERPO's pi_old, with V*_0 of the base.
-WarmStart BaseWarmStart(const envs::TabularMdp& base) {
-  auto optimum = envs::SolveOptimal(base);
-  EXPECT_TRUE(optimum.ok()) << optimum.status();
-  constexpr double kEpsSoft = 0.01;
-  WarmStart warm;
-  warm.policy = envs::PolicyTable(base.num_states(), base.num_actions(), kEpsSoft / base.num_actions());
-  for (int s = 0; s < base.num_states(); ++s) warm.policy(s, optimum->greedy_actions[s]) += 1.0 - kEpsSoft;
-  warm.values = optimum->values;
-  warm.q_values = optimum->q_values;
-  return warm;
-}
+using testing_helpers::BaseWarmStart;
+using testing_helpers::Catalogue;
+using testing_helpers::Optimality;
+using testing_helpers::SmallLake;
 
 TEST(A2cTest, LearnsASmallLakeToNearItsOptimum) {
   const auto mdp = SmallLake();
@@ -83,7 +47,7 @@ TEST(A2cTest, LearnsWithDomainRandomisationOverTwoVariants) {
   // The second lake has a hole where the first's bottom row is free, so a policy good in both
   // must take the route through the third row that both share.
   const auto a = SmallLake();
-  const auto b = BuildFromText("family: frozenlake\nslippery: false\nmap:\nSFFF\nFHFH\nFFFF\nHHFG\n");
+  const auto b = testing_helpers::BuildMdpFromText("family: frozenlake\nslippery: false\nmap:\nSFFF\nFHFH\nFFFF\nHHFG\n");
   auto learner = CreateA2c({a, b}, DefaultA2cParams(envs::Family::kFrozenLake), std::nullopt);
   ASSERT_TRUE(learner.ok()) << learner.status();
   (*learner)->Train(200'000);
