@@ -206,6 +206,21 @@ absl::StatusOr<envs::PolicyTable> DecodeJson(const std::string& text) {
   return policy;
 }
 
+// Every format can spell a number that is not finite (.npy bits, CSV "nan", JSON 1e999), so the
+// header's promise is kept here, once for all three.
+absl::StatusOr<envs::PolicyTable> RefuseNonFinite(absl::StatusOr<envs::PolicyTable> policy) {
+  if (!policy.ok()) return policy;
+  for (int s = 0; s < policy->num_states(); ++s) {
+    for (int a = 0; a < policy->num_actions(); ++a) {
+      if (!std::isfinite((*policy)(s, a))) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("policy entry of state ", s, ", action ", a, " is not a finite number"));
+      }
+    }
+  }
+  return policy;
+}
+
 }  // namespace
 
 absl::StatusOr<std::string> PolicyFormatOf(const std::string& path) {
@@ -224,9 +239,9 @@ absl::StatusOr<std::string> EncodePolicy(const envs::PolicyTable& policy, const 
 }
 
 absl::StatusOr<envs::PolicyTable> DecodePolicy(const std::string& bytes, const std::string& format) {
-  if (format == "json") return DecodeJson(bytes);
-  if (format == "csv") return DecodeCsv(bytes);
-  if (format == "npy") return DecodeNpy(bytes);
+  if (format == "json") return RefuseNonFinite(DecodeJson(bytes));
+  if (format == "csv") return RefuseNonFinite(DecodeCsv(bytes));
+  if (format == "npy") return RefuseNonFinite(DecodeNpy(bytes));
   return absl::InvalidArgumentError(absl::StrCat("unknown policy format '", format, "'; formats: json, csv, npy"));
 }
 

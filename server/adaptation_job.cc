@@ -1,5 +1,6 @@
 #include "server/adaptation_job.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <utility>
@@ -182,7 +183,12 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(BatchSource& source)
     const double mean = n > 0 ? sum.Mean(n) : 0.0;
     envs::FixedSum squares;
     for (const auto& shard : shards) {
-      for (const double g : shard.returns) squares.Add((g - mean) * (g - mean));
+      // FixedSum takes |x| < 2^30, so a square is capped below that: a return more than 2^15
+      // from the mean (within the MDP's return bounds, say Gymnasium CliffWalking's falls)
+      // overflowed its rounding, undefined behaviour. Smaller squares are summed as before,
+      // bit for bit.
+      constexpr double kMaxSquare = envs::FixedSum::kMaxMagnitude / 2;
+      for (const double g : shard.returns) squares.Add(std::min((g - mean) * (g - mean), kMaxSquare));
     }
     const double stddev = n > 1 ? std::sqrt(squares.Mean(n)) : 0.0;
     envs::FirstVisitAccumulator accumulator(options_.mdp->num_states(), options_.mdp->num_actions(),

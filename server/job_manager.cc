@@ -1,6 +1,7 @@
 #include "server/job_manager.h"
 
 #include <algorithm>
+#include <cmath>
 #include <deque>
 #include <random>
 #include <utility>
@@ -70,11 +71,36 @@ absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
   return report;
 }
 
-// Checks a worker's batch against its shard, so nothing a worker sends can corrupt a job.
+PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64_t version) {
+  PolicyRowsUpdate update;
+  update.old_policy = old_policy;
+  update.version = version;
+  update.from_version = -1;
+  update.num_states = table.num_states();
+  update.num_actions = table.num_actions();
+  update.rows.resize(static_cast<size_t>(table.num_states()));
+  for (int s = 0; s < table.num_states(); ++s) update.rows[static_cast<size_t>(s)] = s;
+  update.probabilities.assign(table.data().begin(), table.data().end());
+  return update;
+}
+
+}  // namespace
+
 absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
                         const envs::TabularMdp& mdp) {
   const int64_t pairs = mdp.num_pairs();
   const int64_t max_steps = count * mdp.max_steps();
+  // Every reward, return and fitness input of an honest batch lies within the MDP's return
+  // bounds (rewards too: each is between the worst and best reward), and within FixedSum's
+  // range (|x| < 2^30), as the worker summed them. Outside, or not finite, a value would
+  // overflow the coordinator's fixed-point sums or turn pi_new into NaN. The slack covers
+  // rounding in a worker's summed returns.
+  const double slack = 1e-9 * (std::abs(mdp.return_lower_bound()) + std::abs(mdp.return_upper_bound()) + 1.0);
+  const double lowest = mdp.return_lower_bound() - slack;
+  const double highest = mdp.return_upper_bound() + slack;
+  auto in_bounds = [&](double x) {  // false for NaN
+    return x >= lowest && x <= highest && std::abs(x) < envs::FixedSum::kMaxMagnitude;
+  };
   if (const auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
     if (stats->episodes != count) {
       return absl::InvalidArgumentError(absl::StrCat("batch has ", stats->episodes, " episodes; the lease has ", count));
@@ -93,6 +119,9 @@ absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
       return absl::InvalidArgumentError("batch statistics keys or counts out of range");
     }
     if (!(stats->min_value <= stats->max_value)) return absl::InvalidArgumentError("batch min/max out of order");
+    if (!in_bounds(stats->min_value) || !in_bounds(stats->max_value)) {
+      return absl::InvalidArgumentError("batch min/max outside the environment's return bounds");
+    }
     return absl::OkStatus();
   }
   const auto& episodes = std::get<envs::EpisodeBatch>(batch);
@@ -114,24 +143,15 @@ absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
         episodes.actions[j] >= mdp.num_actions()) {
       return absl::InvalidArgumentError("episode batch has a state or action out of range");
     }
+    if (!in_bounds(episodes.rewards[j])) {
+      return absl::InvalidArgumentError("episode batch has a reward outside the environment's bounds");
+    }
+  }
+  for (const double g : episodes.returns) {
+    if (!in_bounds(g)) return absl::InvalidArgumentError("episode batch has a return outside the environment's bounds");
   }
   return absl::OkStatus();
 }
-
-PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64_t version) {
-  PolicyRowsUpdate update;
-  update.old_policy = old_policy;
-  update.version = version;
-  update.from_version = -1;
-  update.num_states = table.num_states();
-  update.num_actions = table.num_actions();
-  update.rows.resize(static_cast<size_t>(table.num_states()));
-  for (int s = 0; s < table.num_states(); ++s) update.rows[static_cast<size_t>(s)] = s;
-  update.probabilities.assign(table.data().begin(), table.data().end());
-  return update;
-}
-
-}  // namespace
 
 std::string EncodeJobRequest(const JobRequest& request) {
   json j = {{"env", SourceJson(request.env)},
@@ -154,28 +174,34 @@ absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text) {
   if (j.is_discarded() || !j.is_object() || !j.contains("env")) {
     return absl::DataLossError("a stored job spec is not a job request");
   }
-  JobRequest request;
-  request.env = SourceFromJson(j["env"]);
-  if (j.contains("base_env")) request.base_env = SourceFromJson(j["base_env"]);
-  if (j.contains("base_policy")) {
-    const json& p = j["base_policy"];
-    const int states = p.value("states", 0);
-    const int actions = p.value("actions", 0);
-    const auto values = p.value("probabilities", std::vector<double>());
-    if (states < 1 || actions < 1 || values.size() != static_cast<size_t>(states) * actions) {
-      return absl::DataLossError("a stored base policy has the wrong size");
+  // json's typed reads throw on a field of the wrong type; a damaged record must fail its job
+  // (JobManager::Open), not terminate the coordinator.
+  try {
+    JobRequest request;
+    request.env = SourceFromJson(j["env"]);
+    if (j.contains("base_env")) request.base_env = SourceFromJson(j["base_env"]);
+    if (j.contains("base_policy")) {
+      const json& p = j["base_policy"];
+      const int states = p.value("states", 0);
+      const int actions = p.value("actions", 0);
+      const auto values = p.value("probabilities", std::vector<double>());
+      if (states < 1 || actions < 1 || values.size() != static_cast<size_t>(states) * actions) {
+        return absl::DataLossError("a stored base policy has the wrong size");
+      }
+      envs::PolicyTable table(states, actions);
+      for (int s = 0; s < states; ++s) {
+        std::copy_n(values.begin() + static_cast<std::ptrdiff_t>(s) * actions, actions, table.row(s).begin());
+      }
+      request.base_policy = std::move(table);
     }
-    envs::PolicyTable table(states, actions);
-    for (int s = 0; s < states; ++s) {
-      std::copy_n(values.begin() + static_cast<std::ptrdiff_t>(s) * actions, actions, table.row(s).begin());
-    }
-    request.base_policy = std::move(table);
+    request.preset = j.value("preset", std::string());
+    request.params = j.value("params", std::map<std::string, std::string>());
+    request.seed = j.value("seed", uint64_t{0});
+    request.evaluate = j.value("evaluate", false);
+    return request;
+  } catch (const json::exception& e) {
+    return absl::DataLossError(absl::StrCat("a stored job spec is not a job request: ", e.what()));
   }
-  request.preset = j.value("preset", std::string());
-  request.params = j.value("params", std::map<std::string, std::string>());
-  request.seed = j.value("seed", uint64_t{0});
-  request.evaluate = j.value("evaluate", false);
-  return request;
 }
 
 bool IsFinal(JobState state) {
@@ -368,8 +394,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
   return manager;
 }
 
-absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::string job_id,
-                                                                       JobRequest request) {
+absl::StatusOr<AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle) {
   AdaptationRequest adaptation;
   const bool named = !request.env.catalogue_name.empty();
   adaptation.env_name = named ? request.env.catalogue_name : "environment spec";
@@ -395,8 +420,13 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   adaptation.preset = request.preset.empty() ? "default" : request.preset;
   if (request.seed != 0) adaptation.seed = absl::StrCat(request.seed);
   for (const auto& [key, value] : request.params) adaptation.settings.push_back(absl::StrCat(key, "=", value));
-  adaptation.oracle = options_.oracle;
-  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup, PrepareAdaptation(std::move(adaptation)));
+  adaptation.oracle = oracle;
+  return PrepareAdaptation(std::move(adaptation));
+}
+
+absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::string job_id,
+                                                                       JobRequest request) {
+  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup, PrepareJob(request, options_.oracle));
 
   auto job = std::make_shared<Job>();
   job->id = std::move(job_id);

@@ -16,7 +16,9 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "envs/batch.h"
+#include "envs/oracle.h"
 #include "envs/policy_table.h"
+#include "envs/tabular_mdp.h"
 #include "server/adaptation_job.h"
 #include "server/job_setup.h"
 #include "server/job_store.h"
@@ -95,6 +97,19 @@ struct LeaseOffer {
 };
 
 using ShardBatch = std::variant<envs::BatchStatistics, envs::EpisodeBatch>;
+
+// Checks a worker's batch for episodes [first, first + count) against the job's MDP (episode
+// count, steps, keys sorted and in range, counts, arrays consistent, states and actions in
+// range), so nothing a worker sends can corrupt a job. SubmitResult's check; a free function
+// so tests/fuzz drives it without a manager.
+absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
+                        const envs::TabularMdp& mdp);
+
+// What Submit checks before anything is stored: builds the request's environments, applies
+// the preset, seed and overrides, resolves pi_old and the optimum (PrepareAdaptation).
+// INVALID_ARGUMENT naming the field for what the request got wrong. A free function so
+// tests/fuzz drives it without a store.
+absl::StatusOr<AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle);
 
 struct ManagerOptions {
   absl::Duration lease_timeout = absl::Seconds(60);

@@ -384,6 +384,49 @@ TEST(AdaptationJobTest, ExponentialTransformAsksForWholeEpisodes) {
   EXPECT_GT(job->pi_new()(0, 1), job->pi_new()(0, 0));
 }
 
+// Regression (found by tests/fuzz worker_message): with the exponential transform, returns
+// more than 2^15 from the batch mean (within the MDP's bounds, so the coordinator accepts them)
+// overflowed the fixed-point sum of squares: undefined behaviour, a NaN deviation and a NaN
+// pi_new.
+TEST(AdaptationJobTest, ExponentialTransformWithReturnsFarApartKeepsPiNewAPolicy) {
+  // One decision in state 0: action 0 ends the episode with 1e5, action 1 with 0.
+  envs::MdpBuilder b(2, 2, 10);
+  b.AddOutcome(0, 0, 1.0, 1, envs::RewardTerm{1e5, 0.0}, true);
+  b.AddOutcome(0, 1, 1.0, 1, envs::RewardTerm{0.0, 0.0}, true);
+  b.AddDeadState(1);
+  b.AddStart(0, 1.0);
+  auto mdp = std::move(b).Build();
+  ASSERT_TRUE(mdp.ok()) << mdp.status();
+  AdaptationJob::Options options;
+  options.params = SmallParams();
+  options.params.transform = FitnessTransformKind::kExponential;
+  options.params.shard_size = 4;
+  options.mdp = std::make_shared<const envs::TabularMdp>(*std::move(mdp));
+  options.pi_old = envs::PolicyTable::Uniform(2, 2);
+  auto job = MakeJob(options);
+  ASSERT_NE(job, nullptr);
+
+  class FarApartSource final : public BatchSource {
+   public:
+    absl::StatusOr<envs::BatchStatistics> SampleStatistics(const SampleRequest&) override {
+      return absl::InternalError("episodes only");
+    }
+    absl::StatusOr<std::vector<envs::EpisodeBatch>> SampleEpisodes(const SampleRequest&) override {
+      envs::EpisodeBatch batch;  // 3 episodes returning 0, one returning 1e5: 75000 off the mean
+      batch.states = {0, 0, 0, 0};
+      batch.actions = {1, 1, 1, 0};
+      batch.rewards = {0.0, 0.0, 0.0, 1e5};
+      batch.episode_offsets = {0, 1, 2, 3, 4};
+      batch.returns = {0.0, 0.0, 0.0, 1e5};
+      return std::vector<envs::EpisodeBatch>{batch};
+    }
+  } source;
+  auto record = job->RunIteration(source);
+  ASSERT_TRUE(record.ok()) << record.status();
+  EXPECT_TRUE(job->pi_new().Validate(2, 2).ok()) << job->pi_new().Validate(2, 2);
+  EXPECT_GT(job->pi_new()(0, 0), job->pi_new()(0, 1));
+}
+
 // With evaluation on, each record holds the oracle's return of pi_train after the update (the
 // policy the next iteration samples) and of its greedy policy, and their optimality.
 TEST(AdaptationJobTest, RecordsExactReturnsWhenEvaluationIsOn) {

@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -335,6 +336,70 @@ TEST(JobManagerTest, ResumeReplaysIterationsCommittedWithoutASnapshot) {
   EXPECT_EQ(done.iterations, 30);
   auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
   ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
+// Regression (found by tests/fuzz worker_message): a worker's reward or return outside the
+// environment's return bounds (1e300, infinite, NaN) passed CheckBatch and overflowed the
+// coordinator's fixed-point sums (undefined behaviour; a NaN pi_new served to every worker).
+TEST(CheckBatchTest, RewardsAndReturnsOutsideTheReturnBoundsAreRejected) {
+  // Paper FrozenLake 8x8: returns in [0, 249500] (500 - t at the goal, cap 500).
+  auto env = BuildEnvironmentFrom(EnvironmentSource{"frozenlake/base", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  envs::EpisodeBatch good;
+  good.states = {0, 1};
+  good.actions = {2, 2};
+  good.rewards = {0.0, 0.0};
+  good.episode_offsets = {0, 1, 2};
+  good.returns = {0.0, 0.0};
+  ASSERT_TRUE(CheckBatch(good, 0, 2, mdp).ok());
+  for (const double bad : {1e300, -1e300, -1.0, 3e5, std::numeric_limits<double>::infinity(),
+                           std::numeric_limits<double>::quiet_NaN()}) {
+    envs::EpisodeBatch batch = good;
+    batch.rewards[1] = bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "reward " << bad;
+    batch = good;
+    batch.returns[1] = bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "return " << bad;
+  }
+}
+
+// The same for sufficient statistics: an infinite min or max made the min-max fitness NaN.
+TEST(CheckBatchTest, StatisticsMinMaxOutsideTheReturnBoundsAreRejected) {
+  auto env = BuildEnvironmentFrom(EnvironmentSource{"frozenlake/base", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  envs::BatchStatistics good;
+  good.pairs = {envs::VisitStat{0, 1, {}}};
+  good.states = {envs::VisitStat{0, 1, {}}};
+  good.episodes = 1;
+  good.steps = 1;
+  good.min_value = 0.0;
+  good.max_value = 1.0;
+  ASSERT_TRUE(CheckBatch(good, 0, 1, mdp).ok());
+  envs::BatchStatistics batch = good;
+  batch.max_value = std::numeric_limits<double>::infinity();
+  EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok());
+  batch = good;
+  batch.min_value = -std::numeric_limits<double>::infinity();
+  EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok());
+}
+
+// Regression (found by tests/fuzz job_spec): a stored job request with a field of the wrong
+// type ("preset": 5) made DecodeJobRequest throw json's type_error, which terminated the
+// coordinator in JobManager::Open instead of failing that one job.
+TEST(JobRequestCodingTest, StoredRequestWithAFieldOfTheWrongTypeIsDataLoss) {
+  const char* const texts[] = {
+      R"({"env": {"catalogue_name": "frozenlake/level1"}, "preset": 5})",
+      R"({"env": 5})",
+      R"({"env": {"catalogue_name": "x"}, "base_policy": {"states": "two"}})",
+      R"({"env": {"catalogue_name": "x"}, "params": {"alpha": 1.5}})",
+      R"({"env": {"catalogue_name": "x"}, "seed": "one"})",
+  };
+  for (const char* text : texts) {
+    auto request = DecodeJobRequest(text);
+    EXPECT_EQ(request.status().code(), absl::StatusCode::kDataLoss) << text;
+  }
 }
 
 }  // namespace
