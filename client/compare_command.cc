@@ -180,7 +180,7 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
     auto text = [](const std::optional<double>& v) { return v ? absl::StrFormat("%.3g", *v) : std::string("not reached"); };
     std::string ratio = "-";
     if (erpo.median_steps_to_95 && best) {
-      ratio = absl::StrFormat("%.2f (%s)", *best / *erpo.median_steps_to_95,
+      ratio = absl::StrFormat("%.2g (%s)", *best / *erpo.median_steps_to_95,
                               *best > *erpo.median_steps_to_95 ? "ERPO fewer" : "baseline fewer");
     } else if (erpo.median_steps_to_95) {
       ratio = "ERPO only";

@@ -54,20 +54,25 @@ std::string EncodeReport(const IterationReport& report) {
 absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
   const json j = json::parse(text.begin(), text.end(), nullptr, false);
   if (j.is_discarded() || !j.is_object()) return absl::DataLossError("an iteration record is not JSON");
+  // As in DecodeJobRequest: a field of the wrong type throws; a damaged record is DATA_LOSS.
   IterationReport report;
   IterationRecord& r = report.record;
-  r.iteration = j.value("iteration", int64_t{0});
-  r.w = j.value("w", 0.0);
-  r.mean_return = j.value("mean_return", 0.0);
-  r.episodes = j.value("episodes", int64_t{0});
-  r.env_steps = j.value("env_steps", int64_t{0});
-  r.total_env_steps = j.value("total_env_steps", int64_t{0});
-  r.states_updated = j.value("states_updated", int64_t{0});
-  r.train_return = OptionalFromJson(j, "train_return");
-  r.greedy_return = OptionalFromJson(j, "greedy_return");
-  r.train_optimality = OptionalFromJson(j, "train_optimality");
-  r.greedy_optimality = OptionalFromJson(j, "greedy_optimality");
-  report.wall_seconds = j.value("wall_seconds", 0.0);
+  try {
+    r.iteration = j.value("iteration", int64_t{0});
+    r.w = j.value("w", 0.0);
+    r.mean_return = j.value("mean_return", 0.0);
+    r.episodes = j.value("episodes", int64_t{0});
+    r.env_steps = j.value("env_steps", int64_t{0});
+    r.total_env_steps = j.value("total_env_steps", int64_t{0});
+    r.states_updated = j.value("states_updated", int64_t{0});
+    r.train_return = OptionalFromJson(j, "train_return");
+    r.greedy_return = OptionalFromJson(j, "greedy_return");
+    r.train_optimality = OptionalFromJson(j, "train_optimality");
+    r.greedy_optimality = OptionalFromJson(j, "greedy_optimality");
+    report.wall_seconds = j.value("wall_seconds", 0.0);
+  } catch (const json::exception& e) {
+    return absl::DataLossError(absl::StrCat("an iteration record is damaged: ", e.what()));
+  }
   return report;
 }
 

@@ -2,6 +2,7 @@
 // sample them with the real rollout engine, as erpo-worker does over its stream.
 #include "server/job_manager.h"
 
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -309,6 +310,32 @@ TEST(JobManagerTest, ReopenedManagerResumesTheJobAndEndsWithTheSamePolicy) {
   EXPECT_EQ(done.iterations, 30);
   auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
   ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
+// Regression: a stored iteration record with a field of the wrong type made the JSON reader throw
+// inside JobManager::Open, terminating the coordinator. Now the record is skipped.
+TEST(JobManagerTest, ReopenedManagerSurvivesADamagedIterationRecord) {
+  const std::string dir = FreshDir("damaged-record");
+  std::string id;
+  {
+    auto manager = *JobManager::Open(dir, {});
+    id = *manager->Submit(FrozenLakeRequest(30));
+    ThreadWorker worker(manager.get());
+    ASSERT_TRUE(manager->Watch(id, 3, absl::Seconds(20)).ok());
+    worker.Stop();
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((std::filesystem::path(dir) / "erpo.db").c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  ASSERT_EQ(sqlite3_exec(db, "UPDATE iterations SET record = '{\"iteration\": \"two\", \"w\": []}' WHERE iteration = 1",
+                         nullptr, nullptr, &error),
+            SQLITE_OK)
+      << (error ? error : "");
+  EXPECT_EQ(sqlite3_changes(db), 1);
+  sqlite3_close(db);
+  auto manager = JobManager::Open(dir, {});
+  ASSERT_TRUE(manager.ok()) << manager.status();
+  EXPECT_TRUE((*manager)->GetJob(id).ok());
 }
 
 // With snapshots only at the end, a restart replays every committed iteration from the start:
