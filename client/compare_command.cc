@@ -31,11 +31,15 @@ const std::vector<FlagSpec>& CompareFlags() {
       {"seeds", "N", "seeds 1..N per (level, method) (default 5; planners run once)"},
       {"budget", "[FAMILY=]STEPS",
        "env-step budget of a run, for all levels or one family (default 2e6; repeatable)", true},
-      {"preset", "default|paper", "every method's tuned defaults, or the paper's settings (default: default)"},
-      {"set", "KEY=VALUE", "override a parameter: ERPO's as `erpo run --set`, or ppo.KEY, a2c.KEY, dqn.KEY "
-                           "(stable-baselines3 names), dr.density, dr.variants", true},
+      {"preset", "default|paper",
+       "every method's tuned defaults, or the paper's settings (default: default)"},
+      {"set", "KEY=VALUE",
+       "override a parameter: ERPO's as `erpo run --set`, or ppo.KEY, a2c.KEY, dqn.KEY "
+       "(stable-baselines3 names), dr.density, dr.variants",
+       true},
       {"eval-growth", "X", "checkpoint when the step count grew by this factor (default 1.05)"},
-      {"eval-every", "STEPS", "and at least this many steps after the last checkpoint (default 1000)"},
+      {"eval-every", "STEPS",
+       "and at least this many steps after the last checkpoint (default 1000)"},
       {"stop-at", "X|none", "end a run once its policy reaches this optimality (default 0.99)"},
       {"jobs", "N", "runs in parallel (default: the machine's cores)"},
       {"results", "FILE", "JSON lines, one per finished run; runs already in it are not redone"},
@@ -89,7 +93,8 @@ absl::StatusOr<Budgets> ParseBudgets(const std::vector<std::string>& values) {
     const std::string number = eq == std::string::npos ? v : v.substr(eq + 1);
     double steps = 0;
     if (!absl::SimpleAtod(number, &steps) || steps < 1000 || steps > 1e12) {
-      return absl::InvalidArgumentError(absl::StrCat("--budget ", v, ": the steps must be a number in [1000, 1e12]"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--budget ", v, ": the steps must be a number in [1000, 1e12]"));
     }
     if (eq == std::string::npos) {
       budgets.all = static_cast<int64_t>(steps);
@@ -108,7 +113,8 @@ struct RunningSlot {
 };
 
 void PrintSummary(const std::vector<std::string>& levels, const std::vector<std::string>& methods,
-                  const std::map<RunKey, RunResult>& done, int seeds, bool markdown, std::ostream& out) {
+                  const std::map<RunKey, RunResult>& done, int seeds, bool markdown,
+                  std::ostream& out) {
   std::map<std::pair<std::string, std::string>, MethodSummary> summaries;
   for (const std::string& level : levels) {
     for (const std::string& method : methods) {
@@ -125,11 +131,13 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
     return v.empty() ? std::string("-") : MeanSpread(v, runs);
   };
   if (markdown) {
-    out << "| level | method | env steps to 0.95 | env steps to 0.99 | seconds to 0.95 | seconds to 0.99 | final optimality |\n"
+    out << "| level | method | env steps to 0.95 | env steps to 0.99 | seconds to 0.95 | seconds "
+           "to 0.99 | final optimality |\n"
            "|---|---|---|---|---|---|---|\n";
   } else {
-    out << absl::StrFormat("%-20s %-8s %-24s %-24s %-18s %-18s %s\n", "level", "method", "steps to 0.95",
-                           "steps to 0.99", "seconds to 0.95", "seconds to 0.99", "final optimality");
+    out << absl::StrFormat("%-20s %-8s %-24s %-24s %-18s %-18s %s\n", "level", "method",
+                           "steps to 0.95", "steps to 0.99", "seconds to 0.95", "seconds to 0.99",
+                           "final optimality");
   }
   for (const std::string& level : levels) {
     for (const std::string& method : methods) {
@@ -141,28 +149,31 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
       const std::string t95 = planner ? "-" : seconds(s.seconds_to[0], s.runs);
       const std::string t99 = planner ? "-" : seconds(s.seconds_to[1], s.runs);
       std::string final_text = MeanSpread(s.final_optimality, s.runs);
-      if (!s.path_length.empty()) absl::StrAppend(&final_text, ", path ", MeanSpread(s.path_length, s.runs));
+      if (!s.path_length.empty())
+        absl::StrAppend(&final_text, ", path ", MeanSpread(s.path_length, s.runs));
       if (markdown) {
-        out << "| " << level << " | " << method << " | " << f95 << " | " << f99 << " | " << t95 << " | " << t99
-            << " | " << final_text << " |\n";
+        out << "| " << level << " | " << method << " | " << f95 << " | " << f99 << " | " << t95
+            << " | " << t99 << " | " << final_text << " |\n";
       } else {
-        out << absl::StrFormat("%-20s %-8s %-24s %-24s %-18s %-18s %s\n", level, method, f95, f99, t95, t99,
-                               final_text);
+        out << absl::StrFormat("%-20s %-8s %-24s %-24s %-18s %-18s %s\n", level, method, f95, f99,
+                               t95, t99, final_text);
       }
     }
   }
   out << (markdown ? "\n" : "")
-      << "Mean ± standard deviation over the seeds that reached the threshold; (k/n) when only k of n did.\n";
+      << "Mean ± standard deviation over the seeds that reached the threshold; (k/n) when only k "
+         "of n did.\n";
 
   // ERPO against the best learner that is not ERPO, by median env steps to 0.95.
   if (std::find(methods.begin(), methods.end(), "erpo") == methods.end()) return;
   out << "\n";
   if (markdown) {
-    out << "| level | ERPO median steps to 0.95 | best baseline | its median steps to 0.95 | baseline / ERPO |\n"
+    out << "| level | ERPO median steps to 0.95 | best baseline | its median steps to 0.95 | "
+           "baseline / ERPO |\n"
            "|---|---|---|---|---|\n";
   } else {
-    out << absl::StrFormat("%-20s %-14s %-10s %-14s %s\n", "level", "erpo to 0.95", "best", "its steps",
-                           "baseline / erpo");
+    out << absl::StrFormat("%-20s %-14s %-10s %-14s %s\n", "level", "erpo to 0.95", "best",
+                           "its steps", "baseline / erpo");
   }
   for (const std::string& level : levels) {
     const MethodSummary& erpo = summaries.at({level, "erpo"});
@@ -177,7 +188,9 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
         best_method = method;
       }
     }
-    auto text = [](const std::optional<double>& v) { return v ? absl::StrFormat("%.3g", *v) : std::string("not reached"); };
+    auto text = [](const std::optional<double>& v) {
+      return v ? absl::StrFormat("%.3g", *v) : std::string("not reached");
+    };
     std::string ratio = "-";
     if (erpo.median_steps_to_95 && best) {
       ratio = absl::StrFormat("%.2g (%s)", *best / *erpo.median_steps_to_95,
@@ -188,11 +201,11 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
       ratio = "baseline only";
     }
     if (markdown) {
-      out << "| " << level << " | " << text(erpo.median_steps_to_95) << " | " << best_method << " | " << text(best)
-          << " | " << ratio << " |\n";
+      out << "| " << level << " | " << text(erpo.median_steps_to_95) << " | " << best_method
+          << " | " << text(best) << " | " << ratio << " |\n";
     } else {
-      out << absl::StrFormat("%-20s %-14s %-10s %-14s %s\n", level, text(erpo.median_steps_to_95), best_method,
-                             text(best), ratio);
+      out << absl::StrFormat("%-20s %-14s %-10s %-14s %s\n", level, text(erpo.median_steps_to_95),
+                             best_method, text(best), ratio);
     }
   }
   out << (markdown ? "\n" : "")
@@ -221,9 +234,11 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   std::vector<std::string> methods = LearnerMethods();
   methods.insert(methods.end(), PlannerMethods().begin(), PlannerMethods().end());
   if (auto m = line->Get("methods")) methods = absl::StrSplit(*m, ',', absl::SkipEmpty());
-  if (levels.empty() || methods.empty()) return usage_error("--levels and --methods need at least one name");
+  if (levels.empty() || methods.empty())
+    return usage_error("--levels and --methods need at least one name");
   int seeds = 5;
-  if (auto s = line->Get("seeds"); s && (!absl::SimpleAtoi(*s, &seeds) || seeds < 1 || seeds > 1000)) {
+  if (auto s = line->Get("seeds");
+      s && (!absl::SimpleAtoi(*s, &seeds) || seeds < 1 || seeds > 1000)) {
     return usage_error("--seeds must be an integer in [1, 1000]");
   }
   auto budgets = ParseBudgets(line->GetAll("budget"));
@@ -240,7 +255,8 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   settings.preset = line->Get("preset").value_or("default");
   settings.settings = line->GetAll("set");
   if (auto g = line->Get("eval-growth");
-      g && (!absl::SimpleAtod(*g, &settings.eval_growth) || settings.eval_growth < 1.0 || settings.eval_growth > 10)) {
+      g && (!absl::SimpleAtod(*g, &settings.eval_growth) || settings.eval_growth < 1.0 ||
+            settings.eval_growth > 10)) {
     return usage_error("--eval-growth must be a number in [1, 10]");
   }
   if (auto e = line->Get("eval-every");
@@ -290,8 +306,8 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
       if (text.empty()) continue;
       auto result = RunResultFromJson(nlohmann::json::parse(text, nullptr, false));
       if (!result.ok()) {
-        err << "erpo compare: " << *results_file << " line " << line_number << ": " << result.status().message()
-            << "; fix or remove the line\n";
+        err << "erpo compare: " << *results_file << " line " << line_number << ": "
+            << result.status().message() << "; fix or remove the line\n";
         return kExitFailure;
       }
       done[result->key] = *std::move(result);
@@ -304,8 +320,9 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
       for (int seed = 1; seed <= last_seed; ++seed) {
         RunKey key{level, method, seed};
         const auto it = done.find(key);
-        if (it != done.end() && it->second.error.empty() && it->second.budget == budgets->For(level) &&
-            it->second.preset == settings.preset && it->second.stop_at == settings.stop_at) {
+        if (it != done.end() && it->second.error.empty() &&
+            it->second.budget == budgets->For(level) && it->second.preset == settings.preset &&
+            it->second.stop_at == settings.stop_at) {
           ++kept;
           continue;
         }
@@ -318,8 +335,8 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     return budgets->For(a.level) > budgets->For(b.level);
   });
   const size_t total = todo.size();
-  err << "erpo compare: " << total << " runs to do, " << kept << " already in the results file, " << jobs
-      << " at a time\n";
+  err << "erpo compare: " << total << " runs to do, " << kept << " already in the results file, "
+      << jobs << " at a time\n";
   std::ofstream results_out;
   if (results_file) {
     results_out.open(*results_file, std::ios::app);
@@ -334,10 +351,13 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   size_t finished = 0;
   std::vector<RunningSlot> slots(static_cast<size_t>(jobs));
   const auto start = std::chrono::steady_clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+  auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
   auto eta = [&](size_t completed) {
     return completed == 0 ? std::string("?")
-                          : Duration(elapsed() / static_cast<double>(completed) * static_cast<double>(total - completed));
+                          : Duration(elapsed() / static_cast<double>(completed) *
+                                     static_cast<double>(total - completed));
   };
   auto work = [&](int slot_index) {
     RunningSlot& slot = slots[slot_index];
@@ -349,18 +369,21 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
         slot.label = absl::StrCat(key.level, " ", key.method, " seed ", key.seed);
         slot.steps = 0;
       }
-      RunResult result = RunMethod(contexts.at(key.level), key, budgets->For(key.level), settings, &slot.steps);
+      RunResult result =
+          RunMethod(contexts.at(key.level), key, budgets->For(key.level), settings, &slot.steps);
       std::lock_guard<std::mutex> lock(mu);
       slot.label.clear();
-      if (results_out.is_open()) results_out << RunResultToJson(result).dump() << "\n" << std::flush;
+      if (results_out.is_open())
+        results_out << RunResultToJson(result).dump() << "\n" << std::flush;
       done[key] = result;
       ++finished;
       if (err_is_terminal) err << "\r\033[K";
-      err << absl::StrFormat("[%d/%d %s, ETA %s] %s %s seed %d: 0.95 at %s, 0.99 at %s, final %.4f, %.1fs%s\n",
-                             finished, total, Duration(elapsed()), eta(finished), key.level, key.method, key.seed,
-                             result.steps_to[0] ? absl::StrCat(*result.steps_to[0]) : "-",
-                             result.steps_to[1] ? absl::StrCat(*result.steps_to[1]) : "-", result.final_optimality,
-                             result.wall_seconds, result.error.empty() ? "" : " error: " + result.error);
+      err << absl::StrFormat(
+          "[%d/%d %s, ETA %s] %s %s seed %d: 0.95 at %s, 0.99 at %s, final %.4f, %.1fs%s\n",
+          finished, total, Duration(elapsed()), eta(finished), key.level, key.method, key.seed,
+          result.steps_to[0] ? absl::StrCat(*result.steps_to[0]) : "-",
+          result.steps_to[1] ? absl::StrCat(*result.steps_to[1]) : "-", result.final_optimality,
+          result.wall_seconds, result.error.empty() ? "" : " error: " + result.error);
     }
   };
   std::vector<std::thread> threads;
@@ -380,10 +403,12 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
         for (const RunningSlot& s : slots) {
           if (s.label.empty()) continue;
           absl::StrAppend(&running, running.empty() ? "" : "; ", s.label, " ",
-                          absl::StrFormat("%.0f%%", 100.0 * static_cast<double>(s.steps) / static_cast<double>(s.budget)));
+                          absl::StrFormat("%.0f%%", 100.0 * static_cast<double>(s.steps) /
+                                                        static_cast<double>(s.budget)));
         }
-        err << "\r\033[K[" << std::string(filled, '#') << std::string(kWidth - filled, '.') << "] " << finished << "/"
-            << total << " " << Duration(elapsed()) << ", ETA " << eta(finished) << "  " << running << std::flush;
+        err << "\r\033[K[" << std::string(filled, '#') << std::string(kWidth - filled, '.') << "] "
+            << finished << "/" << total << " " << Duration(elapsed()) << ", ETA " << eta(finished)
+            << "  " << running << std::flush;
       }
     });
   }

@@ -49,55 +49,64 @@ std::vector<std::pair<std::string, std::string>> Overrides(const ComparisonSetti
 
 std::vector<std::string> ErpoSettings(const ComparisonSettings& settings) {
   std::vector<std::string> out;
-  for (const auto& [key, value] : Overrides(settings, "")) out.push_back(absl::StrCat(key, "=", value));
+  for (const auto& [key, value] : Overrides(settings, ""))
+    out.push_back(absl::StrCat(key, "=", value));
   return out;
 }
 
 // A baseline's parameters for a level: the preset's (`paper` or `defaults`), then the
 // overrides of `prefix`.
 template <typename Params>
-absl::StatusOr<Params> ResolveParams(const ComparisonSettings& settings, const std::string& prefix, Params paper,
-                                     Params defaults,
-                                     absl::Status (*set)(Params&, const std::string&, const std::string&)) {
+absl::StatusOr<Params> ResolveParams(const ComparisonSettings& settings, const std::string& prefix,
+                                     Params paper, Params defaults,
+                                     absl::Status (*set)(Params&, const std::string&,
+                                                         const std::string&)) {
   Params params = settings.preset == "paper" ? paper : defaults;
   for (const auto& [key, value] : Overrides(settings, prefix)) {
     if (absl::Status st = set(params, key, value); !st.ok()) {
-      return absl::InvalidArgumentError(absl::StrCat("--set ", prefix, ".", key, ": ", st.message()));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--set ", prefix, ".", key, ": ", st.message()));
     }
   }
   return params;
 }
 
-absl::StatusOr<baselines::PpoParams> PpoParamsFor(const ComparisonLevel& level, const ComparisonSettings& settings) {
+absl::StatusOr<baselines::PpoParams> PpoParamsFor(const ComparisonLevel& level,
+                                                  const ComparisonSettings& settings) {
   const envs::Family family = level.env->spec.family;
-  return ResolveParams(settings, "ppo", baselines::PaperPpoParams(family), baselines::DefaultPpoParams(family),
-                       baselines::SetPpoParam);
+  return ResolveParams(settings, "ppo", baselines::PaperPpoParams(family),
+                       baselines::DefaultPpoParams(family), baselines::SetPpoParam);
 }
-absl::StatusOr<baselines::A2cParams> A2cParamsFor(const ComparisonLevel& level, const ComparisonSettings& settings) {
+absl::StatusOr<baselines::A2cParams> A2cParamsFor(const ComparisonLevel& level,
+                                                  const ComparisonSettings& settings) {
   const envs::Family family = level.env->spec.family;
-  return ResolveParams(settings, "a2c", baselines::PaperA2cParams(family), baselines::DefaultA2cParams(family),
-                       baselines::SetA2cParam);
+  return ResolveParams(settings, "a2c", baselines::PaperA2cParams(family),
+                       baselines::DefaultA2cParams(family), baselines::SetA2cParam);
 }
-absl::StatusOr<baselines::DqnParams> DqnParamsFor(const ComparisonLevel& level, const ComparisonSettings& settings) {
+absl::StatusOr<baselines::DqnParams> DqnParamsFor(const ComparisonLevel& level,
+                                                  const ComparisonSettings& settings) {
   const envs::Family family = level.env->spec.family;
   return ResolveParams(settings, "dqn", baselines::PaperDqnParams(family, level.name),
                        baselines::DefaultDqnParams(family), baselines::SetDqnParam);
 }
 
-absl::StatusOr<envs::RandomisationOptions> ResolveRandomisation(const ComparisonSettings& settings) {
+absl::StatusOr<envs::RandomisationOptions> ResolveRandomisation(
+    const ComparisonSettings& settings) {
   envs::RandomisationOptions options;
   for (const auto& [key, value] : Overrides(settings, "dr")) {
     char* end = nullptr;
     const double number = std::strtod(value.c_str(), &end);
     if (value.empty() || end != value.c_str() + value.size()) {
-      return absl::InvalidArgumentError(absl::StrCat("--set dr.", key, ": '", value, "' is not a number"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--set dr.", key, ": '", value, "' is not a number"));
     }
     if (key == "density") {
       options.density = number;
     } else if (key == "variants") {
       options.variants = static_cast<int>(number);
     } else {
-      return absl::InvalidArgumentError(absl::StrCat("--set dr.", key, ": unknown key; allowed: density, variants"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--set dr.", key, ": unknown key; allowed: density, variants"));
     }
   }
   ERPO_RETURN_IF_ERROR(envs::ValidateRandomisationOptions(options));
@@ -105,8 +114,7 @@ absl::StatusOr<envs::RandomisationOptions> ResolveRandomisation(const Comparison
 }
 
 std::vector<std::pair<std::string, std::string>> ErpoParamList(const server::ErpoParams& p) {
-  return {
-{"batch_size", absl::StrCat(p.batch_size)},
+  return {{"batch_size", absl::StrCat(p.batch_size)},
           {"w0", absl::StrCat(p.w0)},
           {"nu", absl::StrCat(p.nu)},
           {"w_floor", absl::StrCat(p.w_floor)},
@@ -156,16 +164,18 @@ class CurveRecorder {
 };
 
 int64_t NextCheckpoint(int64_t steps, const ComparisonSettings& settings) {
-  return std::max(steps + settings.eval_min_gap,
-                  static_cast<int64_t>(std::ceil(static_cast<double>(steps) * settings.eval_growth)));
+  return std::max(
+      steps + settings.eval_min_gap,
+      static_cast<int64_t>(std::ceil(static_cast<double>(steps) * settings.eval_growth)));
 }
 
 bool ReachedStop(const ComparisonSettings& settings, double optimality) {
   return settings.stop_at && optimality >= *settings.stop_at;
 }
 
-absl::Status RunErpo(const ComparisonLevel& level, const RunKey& key, int64_t budget, const ComparisonSettings& settings,
-                     std::atomic<int64_t>* progress, RunResult& result) {
+absl::Status RunErpo(const ComparisonLevel& level, const RunKey& key, int64_t budget,
+                     const ComparisonSettings& settings, std::atomic<int64_t>* progress,
+                     RunResult& result) {
   server::AdaptationJob::Options options;
   options.params = level.erpo_params;
   options.params.seed = static_cast<uint64_t>(key.seed);
@@ -174,11 +184,13 @@ absl::Status RunErpo(const ComparisonLevel& level, const RunKey& key, int64_t bu
   options.pi_old = level.pi_old;
   result.parameters = ErpoParamList(options.params);
   ERPO_ASSIGN_OR_RETURN(auto job, server::AdaptationJob::Create(std::move(options)));
-  ERPO_ASSIGN_OR_RETURN(auto source,
-                        LocalBatchSource::Create(level.mdp, {level.erpo_params.fitness_mode, level.erpo_params.gamma}, 1));
+  ERPO_ASSIGN_OR_RETURN(
+      auto source, LocalBatchSource::Create(
+                       level.mdp, {level.erpo_params.fitness_mode, level.erpo_params.gamma}, 1));
   CurveRecorder recorder(level, result, /*returned_is_current=*/true);
   double seconds = 0.0;
-  ERPO_ASSIGN_OR_RETURN(double returned, recorder.Record(0, 0.0, job->TrainingPolicy(), job->TrainingPolicy().GreedyActions()));
+  ERPO_ASSIGN_OR_RETURN(double returned, recorder.Record(0, 0.0, job->TrainingPolicy(),
+                                                         job->TrainingPolicy().GreedyActions()));
   int64_t next_check = NextCheckpoint(0, settings);
   while (!job->done() && job->total_env_steps() < budget && !ReachedStop(settings, returned)) {
     const auto start = Clock::now();
@@ -189,21 +201,21 @@ absl::Status RunErpo(const ComparisonLevel& level, const RunKey& key, int64_t bu
     if (steps < next_check && !job->done() && steps < budget) continue;
     next_check = NextCheckpoint(steps, settings);
     const envs::PolicyTable pi_train = job->TrainingPolicy();
-    ERPO_ASSIGN_OR_RETURN(returned, recorder.Record(steps, seconds, pi_train, pi_train.GreedyActions()));
+    ERPO_ASSIGN_OR_RETURN(returned,
+                          recorder.Record(steps, seconds, pi_train, pi_train.GreedyActions()));
   }
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::unique_ptr<baselines::Learner>> CreateLearner(const ComparisonLevel& level, const RunKey& key,
-                                                                  int64_t budget, const ComparisonSettings& settings,
-                                                                  RunResult& result) {
+absl::StatusOr<std::unique_ptr<baselines::Learner>> CreateLearner(
+    const ComparisonLevel& level, const RunKey& key, int64_t budget,
+    const ComparisonSettings& settings, RunResult& result) {
   const std::string& m = key.method;
   const bool warm = absl::EndsWith(m, "-b");
   std::optional<baselines::WarmStart> warm_start;
   if (warm) warm_start = WarmStartOf(level);
   if (absl::StartsWith(m, "ppo")) {
-    ERPO_ASSIGN_OR_RETURN(baselines::PpoParams params,
-                          PpoParamsFor(level, settings));
+    ERPO_ASSIGN_OR_RETURN(baselines::PpoParams params, PpoParamsFor(level, settings));
     params.seed = static_cast<uint64_t>(key.seed);
     params.total_timesteps = budget;
     result.parameters = baselines::PpoParamList(params);
@@ -218,16 +230,14 @@ absl::StatusOr<std::unique_ptr<baselines::Learner>> CreateLearner(const Comparis
     return baselines::CreatePpo(std::move(variants), params, std::move(warm_start));
   }
   if (absl::StartsWith(m, "a2c")) {
-    ERPO_ASSIGN_OR_RETURN(baselines::A2cParams params,
-                          A2cParamsFor(level, settings));
+    ERPO_ASSIGN_OR_RETURN(baselines::A2cParams params, A2cParamsFor(level, settings));
     params.seed = static_cast<uint64_t>(key.seed);
     params.total_timesteps = budget;
     result.parameters = baselines::A2cParamList(params);
     return baselines::CreateA2c({level.mdp}, params, std::move(warm_start));
   }
   if (absl::StartsWith(m, "dqn")) {
-    ERPO_ASSIGN_OR_RETURN(baselines::DqnParams params,
-                          DqnParamsFor(level, settings));
+    ERPO_ASSIGN_OR_RETURN(baselines::DqnParams params, DqnParamsFor(level, settings));
     params.seed = static_cast<uint64_t>(key.seed);
     params.total_timesteps = budget;
     result.parameters = baselines::DqnParamList(params);
@@ -237,12 +247,14 @@ absl::StatusOr<std::unique_ptr<baselines::Learner>> CreateLearner(const Comparis
 }
 
 absl::Status RunLearner(const ComparisonLevel& level, const RunKey& key, int64_t budget,
-                        const ComparisonSettings& settings, std::atomic<int64_t>* progress, RunResult& result) {
+                        const ComparisonSettings& settings, std::atomic<int64_t>* progress,
+                        RunResult& result) {
   ERPO_ASSIGN_OR_RETURN(std::unique_ptr<baselines::Learner> learner,
                         CreateLearner(level, key, budget, settings, result));
   CurveRecorder recorder(level, result, /*returned_is_current=*/result.returned == "current");
   double seconds = 0.0;
-  ERPO_ASSIGN_OR_RETURN(double returned, recorder.Record(0, 0.0, learner->CurrentPolicy(), learner->GreedyActions()));
+  ERPO_ASSIGN_OR_RETURN(
+      double returned, recorder.Record(0, 0.0, learner->CurrentPolicy(), learner->GreedyActions()));
   while (learner->env_steps() < budget && !ReachedStop(settings, returned)) {
     const int64_t steps = learner->env_steps();
     const int64_t target = std::min(budget, NextCheckpoint(steps, settings));
@@ -251,20 +263,25 @@ absl::Status RunLearner(const ComparisonLevel& level, const RunKey& key, int64_t
     seconds += SecondsSince(start);
     if (learner->env_steps() == steps) break;  // the learner reached its own total_timesteps
     if (progress != nullptr) progress->store(learner->env_steps());
-    ERPO_ASSIGN_OR_RETURN(returned, recorder.Record(learner->env_steps(), seconds, learner->CurrentPolicy(),
-                                                    learner->GreedyActions()));
+    ERPO_ASSIGN_OR_RETURN(returned,
+                          recorder.Record(learner->env_steps(), seconds, learner->CurrentPolicy(),
+                                          learner->GreedyActions()));
   }
   return absl::OkStatus();
 }
 
 absl::Status RunPlanner(const ComparisonLevel& level, const RunKey& key, RunResult& result) {
-  const baselines::Planner planner = key.method == "astar" ? baselines::Planner::kAStar : baselines::Planner::kIdaStar;
+  const baselines::Planner planner =
+      key.method == "astar" ? baselines::Planner::kAStar : baselines::Planner::kIdaStar;
   const auto start = Clock::now();
   ERPO_ASSIGN_OR_RETURN(baselines::PlanResult plan, baselines::PlanPolicy(*level.env, planner));
   const double seconds = SecondsSince(start);
   CurveRecorder recorder(level, result, /*returned_is_current=*/false);
   ERPO_RETURN_IF_ERROR(
-      recorder.Record(0, seconds, envs::PolicyTable::Deterministic(level.mdp->num_actions(), plan.actions), plan.actions)
+      recorder
+          .Record(0, seconds,
+                  envs::PolicyTable::Deterministic(level.mdp->num_actions(), plan.actions),
+                  plan.actions)
           .status());
   result.curve.clear();  // a planner has no learning curve, only its result
   result.steps_to[0] = result.steps_to[1] = std::nullopt;
@@ -283,18 +300,24 @@ nlohmann::json Optional(const std::optional<T>& v) {
 }  // namespace
 
 bool IsPlanner(const std::string& method) {
-  return std::find(PlannerMethods().begin(), PlannerMethods().end(), method) != PlannerMethods().end();
+  return std::find(PlannerMethods().begin(), PlannerMethods().end(), method) !=
+         PlannerMethods().end();
 }
 
-absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level, const ComparisonSettings& settings) {
+absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
+                                                       const ComparisonSettings& settings) {
   ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry* entry, envs::FindCatalogueEntry(level));
   if (entry->spec.base.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(level, " is a base map; compare needs a shifted level"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(level, " is a base map; compare needs a shifted level"));
   }
-  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup, PrepareAdaptation(level, entry->spec.base, std::nullopt, settings.preset,
-                                                                 std::nullopt, ErpoSettings(settings), {}));
-  if (!setup.optimal_return) return absl::FailedPreconditionError(absl::StrCat(level, ": ", setup.oracle_note));
-  ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry* base_entry, envs::FindCatalogueEntry(entry->spec.base));
+  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup,
+                        PrepareAdaptation(level, entry->spec.base, std::nullopt, settings.preset,
+                                          std::nullopt, ErpoSettings(settings), {}));
+  if (!setup.optimal_return)
+    return absl::FailedPreconditionError(absl::StrCat(level, ": ", setup.oracle_note));
+  ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry* base_entry,
+                        envs::FindCatalogueEntry(entry->spec.base));
   ERPO_ASSIGN_OR_RETURN(envs::Environment base_env, envs::BuildEnvironment(base_entry->spec));
   ComparisonLevel out;
   out.name = level;
@@ -314,21 +337,22 @@ absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
   return out;
 }
 
-absl::Status ValidateComparison(const std::vector<std::string>& methods, const ComparisonLevel& level,
-                                const ComparisonSettings& settings) {
+absl::Status ValidateComparison(const std::vector<std::string>& methods,
+                                const ComparisonLevel& level, const ComparisonSettings& settings) {
   for (const std::string& m : methods) {
-    if (std::find(LearnerMethods().begin(), LearnerMethods().end(), m) == LearnerMethods().end() && !IsPlanner(m)) {
-      return absl::InvalidArgumentError(absl::StrCat("unknown method '", m, "'; methods: ",
-                                                     absl::StrJoin(LearnerMethods(), ", "), ", ",
-                                                     absl::StrJoin(PlannerMethods(), ", ")));
+    if (std::find(LearnerMethods().begin(), LearnerMethods().end(), m) == LearnerMethods().end() &&
+        !IsPlanner(m)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("unknown method '", m, "'; methods: ", absl::StrJoin(LearnerMethods(), ", "),
+                       ", ", absl::StrJoin(PlannerMethods(), ", ")));
     }
   }
   if (settings.preset != "default" && settings.preset != "paper") {
     // ERPO accepts its other presets; the baselines only these two.
     for (const std::string& m : methods) {
       if (m != "erpo" && !IsPlanner(m)) {
-        return absl::InvalidArgumentError(absl::StrCat("--preset ", settings.preset,
-                                                       " is ERPO's; with baselines use default or paper"));
+        return absl::InvalidArgumentError(absl::StrCat(
+            "--preset ", settings.preset, " is ERPO's; with baselines use default or paper"));
       }
     }
   }
@@ -339,7 +363,8 @@ absl::Status ValidateComparison(const std::vector<std::string>& methods, const C
     const std::string prefix = key.substr(0, dot);
     if (prefix != "ppo" && prefix != "a2c" && prefix != "dqn" && prefix != "dr") {
       return absl::InvalidArgumentError(
-          absl::StrCat("--set ", s, ": unknown prefix '", prefix, "'; allowed: ppo., a2c., dqn., dr. or none (ERPO)"));
+          absl::StrCat("--set ", s, ": unknown prefix '", prefix,
+                       "'; allowed: ppo., a2c., dqn., dr. or none (ERPO)"));
     }
   }
   ERPO_ASSIGN_OR_RETURN(auto ppo, PpoParamsFor(level, settings));
@@ -351,8 +376,8 @@ absl::Status ValidateComparison(const std::vector<std::string>& methods, const C
   return ResolveRandomisation(settings).status();
 }
 
-RunResult RunMethod(const ComparisonLevel& level, const RunKey& key, int64_t budget, const ComparisonSettings& settings,
-                    std::atomic<int64_t>* progress) {
+RunResult RunMethod(const ComparisonLevel& level, const RunKey& key, int64_t budget,
+                    const ComparisonSettings& settings, std::atomic<int64_t>* progress) {
   RunResult result;
   result.key = key;
   result.budget = budget;
@@ -375,7 +400,8 @@ RunResult RunMethod(const ComparisonLevel& level, const RunKey& key, int64_t bud
 
 nlohmann::json RunResultToJson(const RunResult& r) {
   nlohmann::json curve = nlohmann::json::array();
-  for (const CurvePoint& p : r.curve) curve.push_back({p.env_steps, p.seconds, p.optimality, p.greedy_optimality});
+  for (const CurvePoint& p : r.curve)
+    curve.push_back({p.env_steps, p.seconds, p.optimality, p.greedy_optimality});
   nlohmann::json parameters = nlohmann::json::object();
   for (const auto& [k, v] : r.parameters) parameters[k] = v;
   nlohmann::json j = {{"level", r.key.level},
@@ -407,7 +433,8 @@ absl::StatusOr<RunResult> RunResultFromJson(const nlohmann::json& j) {
   if (!j.is_object()) return absl::InvalidArgumentError("a results line must be a JSON object");
   RunResult r;
   try {
-    r.key = {j.at("level").get<std::string>(), j.at("method").get<std::string>(), j.at("seed").get<int>()};
+    r.key = {j.at("level").get<std::string>(), j.at("method").get<std::string>(),
+             j.at("seed").get<int>()};
     r.budget = j.at("budget").get<int64_t>();
     r.preset = j.at("preset").get<std::string>();
     if (!j.at("stop_at").is_null()) r.stop_at = j.at("stop_at").get<double>();
@@ -417,30 +444,37 @@ absl::StatusOr<RunResult> RunResultFromJson(const nlohmann::json& j) {
     const char* seconds_fields[2] = {"seconds_to_95", "seconds_to_99"};
     for (int i = 0; i < 2; ++i) {
       if (!j.at(steps_fields[i]).is_null()) r.steps_to[i] = j.at(steps_fields[i]).get<int64_t>();
-      if (!j.at(seconds_fields[i]).is_null()) r.seconds_to[i] = j.at(seconds_fields[i]).get<double>();
+      if (!j.at(seconds_fields[i]).is_null())
+        r.seconds_to[i] = j.at(seconds_fields[i]).get<double>();
     }
     r.final_optimality = j.at("final_optimality").get<double>();
     r.final_greedy_optimality = j.at("final_greedy_optimality").get<double>();
     r.env_steps = j.at("env_steps").get<int64_t>();
     r.wall_seconds = j.at("wall_seconds").get<double>();
-    for (const auto& [k, v] : j.at("settings").items()) r.parameters.emplace_back(k, v.get<std::string>());
+    for (const auto& [k, v] : j.at("settings").items())
+      r.parameters.emplace_back(k, v.get<std::string>());
     for (const auto& p : j.at("curve")) {
-      if (!p.is_array() || p.size() != 4) return absl::InvalidArgumentError("a curve point must be [steps, seconds, optimality, greedy_optimality]");
-      r.curve.push_back({p[0].get<int64_t>(), p[1].get<double>(), p[2].get<double>(), p[3].get<double>()});
+      if (!p.is_array() || p.size() != 4)
+        return absl::InvalidArgumentError(
+            "a curve point must be [steps, seconds, optimality, greedy_optimality]");
+      r.curve.push_back(
+          {p[0].get<int64_t>(), p[1].get<double>(), p[2].get<double>(), p[3].get<double>()});
     }
     if (j.contains("plan_length")) r.plan_length = j["plan_length"].get<int64_t>();
     if (j.contains("nodes_expanded")) r.nodes_expanded = j["nodes_expanded"].get<int64_t>();
     if (j.contains("path_length")) r.path_length = j["path_length"].get<double>();
     if (j.contains("error")) r.error = j["error"].get<std::string>();
   } catch (const nlohmann::json::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat("not a results line of erpo compare: ", e.what()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("not a results line of erpo compare: ", e.what()));
   }
   // Parameters come back in the JSON object's (sorted) key order.
   std::sort(r.parameters.begin(), r.parameters.end());
   return r;
 }
 
-MethodSummary Summarise(const std::string& level, const std::string& method, const std::vector<RunResult>& runs) {
+MethodSummary Summarise(const std::string& level, const std::string& method,
+                        const std::vector<RunResult>& runs) {
   MethodSummary s;
   s.level = level;
   s.method = method;
@@ -473,7 +507,8 @@ std::string MeanSpread(const std::vector<double>& v, int runs) {
   for (double x : v) var += (x - mean) * (x - mean);
   const double sd = v.size() > 1 ? std::sqrt(var / static_cast<double>(v.size() - 1)) : 0.0;
   std::string text = absl::StrFormat("%.3g ± %.2g", mean, sd);
-  if (static_cast<int>(v.size()) < runs) absl::StrAppend(&text, absl::StrFormat(" (%d/%d)", v.size(), runs));
+  if (static_cast<int>(v.size()) < runs)
+    absl::StrAppend(&text, absl::StrFormat(" (%d/%d)", v.size(), runs));
   return text;
 }
 

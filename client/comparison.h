@@ -25,7 +25,8 @@ namespace erpo::client {
 // Learners, in the order tables and figures list them; "-b" methods warm-start from the base
 // level's exact solution, "ppo-dr" trains PPO on randomised variants of the base.
 inline const std::vector<std::string>& LearnerMethods() {
-  static const auto* m = new std::vector<std::string>{"erpo", "ppo", "ppo-b", "ppo-dr", "a2c", "a2c-b", "dqn", "dqn-b"};
+  static const auto* m = new std::vector<std::string>{"erpo", "ppo",   "ppo-b", "ppo-dr",
+                                                      "a2c",  "a2c-b", "dqn",   "dqn-b"};
   return *m;
 }
 // Planners: computed once per level (they are deterministic), no learning curve.
@@ -67,12 +68,13 @@ struct ComparisonLevel {
 };
 
 // Builds the level and its base from the catalogue, their optima, and ERPO's parameters.
-absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level, const ComparisonSettings& settings);
+absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
+                                                       const ComparisonSettings& settings);
 
 // Checks every override and method name before any run starts. Errors are InvalidArgument
 // and say what is allowed.
-absl::Status ValidateComparison(const std::vector<std::string>& methods, const ComparisonLevel& level,
-                                const ComparisonSettings& settings);
+absl::Status ValidateComparison(const std::vector<std::string>& methods,
+                                const ComparisonLevel& level, const ComparisonSettings& settings);
 
 struct RunKey {
   std::string level;
@@ -139,7 +141,7 @@ struct MethodSummary {
   std::string level;
   std::string method;
   int runs = 0;
-  std::vector<double> steps_to[2];    // of the runs that reached each threshold
+  std::vector<double> steps_to[2];  // of the runs that reached each threshold
   std::vector<double> seconds_to[2];
   std::vector<double> final_optimality;
   std::vector<double> path_length;
@@ -147,7 +149,8 @@ struct MethodSummary {
   // (unset when at least half did not reach): the figure the ERPO-vs-best comparison uses.
   std::optional<double> median_steps_to_95;
 };
-MethodSummary Summarise(const std::string& level, const std::string& method, const std::vector<RunResult>& runs);
+MethodSummary Summarise(const std::string& level, const std::string& method,
+                        const std::vector<RunResult>& runs);
 
 // "mean ± sd" of `values` with "(k/n)" when only k of n runs are in it; "not reached" if none.
 std::string MeanSpread(const std::vector<double>& values, int runs);

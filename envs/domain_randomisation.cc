@@ -14,8 +14,10 @@ std::string DrawLayout(const Environment& base, double density, CounterRng& rng)
     for (int r = 0; r < map.rows; ++r) {
       for (int c = 0; c < map.cols; ++c) {
         const int i = r * map.cols + c;
-        if (c + 1 < map.cols && !map.wall_east[i] && rng.NextDouble() < density) map.wall_east[i] = 1;
-        if (r + 1 < map.rows && !map.wall_south[i] && rng.NextDouble() < density) map.wall_south[i] = 1;
+        if (c + 1 < map.cols && !map.wall_east[i] && rng.NextDouble() < density)
+          map.wall_east[i] = 1;
+        if (r + 1 < map.rows && !map.wall_south[i] && rng.NextDouble() < density)
+          map.wall_south[i] = 1;
       }
     }
     return PrintTaxiMap(map);
@@ -26,11 +28,20 @@ std::string DrawLayout(const Environment& base, double density, CounterRng& rng)
   for (size_t i = 0; i < map.cells.size(); ++i) {
     if (map.cells[i] != Cell::kFloor || is_start[i] || rng.NextDouble() >= density) continue;
     switch (base.spec.family) {
-      case Family::kFrozenLake: map.cells[i] = Cell::kHole; break;
-      case Family::kCliffWalking: map.cells[i] = Cell::kCliff; break;
-      case Family::kGridWorld: map.cells[i] = Cell::kWall; break;
-      case Family::kMinigrid: map.cells[i] = rng.NextDouble() < 0.5 ? Cell::kHole : Cell::kWall; break;
-      case Family::kTaxi: break;
+      case Family::kFrozenLake:
+        map.cells[i] = Cell::kHole;
+        break;
+      case Family::kCliffWalking:
+        map.cells[i] = Cell::kCliff;
+        break;
+      case Family::kGridWorld:
+        map.cells[i] = Cell::kWall;
+        break;
+      case Family::kMinigrid:
+        map.cells[i] = rng.NextDouble() < 0.5 ? Cell::kHole : Cell::kWall;
+        break;
+      case Family::kTaxi:
+        break;
     }
   }
   return PrintGridMap(map, MapRulesFor(base.spec.family));
@@ -40,10 +51,12 @@ std::string DrawLayout(const Environment& base, double density, CounterRng& rng)
 
 absl::Status ValidateRandomisationOptions(const RandomisationOptions& options) {
   if (!(options.density >= 0.0 && options.density <= 0.5)) {
-    return absl::InvalidArgumentError(absl::StrCat("dr_density = ", options.density, " is out of range; allowed: [0, 0.5]"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("dr_density = ", options.density, " is out of range; allowed: [0, 0.5]"));
   }
   if (options.variants < 1 || options.variants > 4096) {
-    return absl::InvalidArgumentError(absl::StrCat("dr_variants = ", options.variants, " is out of range; allowed: [1, 4096]"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("dr_variants = ", options.variants, " is out of range; allowed: [1, 4096]"));
   }
   if (options.max_attempts_per_variant < 1) {
     return absl::InvalidArgumentError("max_attempts_per_variant must be at least 1");
@@ -73,8 +86,9 @@ absl::StatusOr<std::vector<std::shared_ptr<const TabularMdp>>> RandomisedVariant
     }
     if (static_cast<int>(variants.size()) <= v) {
       return absl::FailedPreconditionError(
-          absl::StrCat("no randomised variant with a reachable goal in ", options.max_attempts_per_variant,
-                       " draws at density ", options.density, "; the last draw failed with: ", last_error.message()));
+          absl::StrCat("no randomised variant with a reachable goal in ",
+                       options.max_attempts_per_variant, " draws at density ", options.density,
+                       "; the last draw failed with: ", last_error.message()));
     }
   }
   return variants;

@@ -22,8 +22,9 @@ class A2cLearner final : public Learner {
   A2cLearner(const A2cParams& params, ActorCritic actor_critic)
       : params_(params),
         ac_(std::move(actor_critic)),
-        rmsprop_(ac_.num_params(),
-                 LazyRmsprop::Options{.learning_rate = params.learning_rate, .alpha = 0.99, .eps = params.rms_prop_eps}),
+        rmsprop_(ac_.num_params(), LazyRmsprop::Options{.learning_rate = params.learning_rate,
+                                                        .alpha = 0.99,
+                                                        .eps = params.rms_prop_eps}),
         gradient_(ac_.num_params()) {
     buffer_.Resize(params_.n_steps, params_.n_envs);
     all_samples_.resize(static_cast<size_t>(buffer_.size()));
@@ -36,9 +37,11 @@ class A2cLearner final : public Learner {
 
   void Train(int64_t steps) override {
     const int64_t now = ac_.env_steps();
-    const int64_t target =
-        steps >= std::numeric_limits<int64_t>::max() - now ? std::numeric_limits<int64_t>::max() : now + steps;
-    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps) RolloutAndUpdate();
+    const int64_t target = steps >= std::numeric_limits<int64_t>::max() - now
+                               ? std::numeric_limits<int64_t>::max()
+                               : now + steps;
+    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps)
+      RolloutAndUpdate();
   }
   int64_t env_steps() const override { return ac_.env_steps(); }
   envs::PolicyTable CurrentPolicy() const override { return ac_.CurrentPolicy(); }
@@ -123,26 +126,37 @@ A2cParams DefaultA2cParams(envs::Family family) {
 }
 
 absl::Status ValidateA2cParams(const A2cParams& p) {
-  if (p.n_envs < 1 || p.n_envs > 1024) return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
-  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0)) return RangeError("learning_rate", p.learning_rate, "(0, 1]");
-  if (p.n_steps < 1 || p.n_steps > 1'000'000) return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
+  if (p.n_envs < 1 || p.n_envs > 1024)
+    return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
+  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0))
+    return RangeError("learning_rate", p.learning_rate, "(0, 1]");
+  if (p.n_steps < 1 || p.n_steps > 1'000'000)
+    return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
   const int64_t buffer_size = static_cast<int64_t>(p.n_steps) * p.n_envs;
   if (buffer_size > kMaxBufferSize) {
-    return absl::InvalidArgumentError(absl::StrCat("n_steps * n_envs = ", buffer_size,
-                                                   " is out of range; allowed: up to 1e7 samples a rollout"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("n_steps * n_envs = ", buffer_size,
+                     " is out of range; allowed: up to 1e7 samples a rollout"));
   }
   if (p.normalize_advantage && buffer_size < 2) {
     return absl::InvalidArgumentError(
-        "n_steps * n_envs = 1 is out of range with normalize_advantage; allowed: at least 2 samples a rollout");
+        "n_steps * n_envs = 1 is out of range with normalize_advantage; allowed: at least 2 "
+        "samples a rollout");
   }
   if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
-  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0)) return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
-  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0)) return RangeError("ent_coef", p.ent_coef, "[0, 100]");
-  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0)) return RangeError("vf_coef", p.vf_coef, "[0, 100]");
-  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12)) return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
-  if (!(p.rms_prop_eps > 0.0 && p.rms_prop_eps <= 1.0)) return RangeError("rms_prop_eps", p.rms_prop_eps, "(0, 1]");
+  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0))
+    return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
+  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0))
+    return RangeError("ent_coef", p.ent_coef, "[0, 100]");
+  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0))
+    return RangeError("vf_coef", p.vf_coef, "[0, 100]");
+  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12))
+    return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
+  if (!(p.rms_prop_eps > 0.0 && p.rms_prop_eps <= 1.0))
+    return RangeError("rms_prop_eps", p.rms_prop_eps, "(0, 1]");
   if (p.total_timesteps < 1 || p.total_timesteps > 1'000'000'000'000) {
-    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps), "integers in [1, 1e12]");
+    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps),
+                      "integers in [1, 1e12]");
   }
   return absl::OkStatus();
 }
@@ -172,11 +186,12 @@ std::vector<std::pair<std::string, std::string>> A2cParamList(const A2cParams& p
   };
 }
 
-absl::StatusOr<std::unique_ptr<Learner>> CreateA2c(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                                   const A2cParams& params, std::optional<WarmStart> warm_start) {
+absl::StatusOr<std::unique_ptr<Learner>> CreateA2c(
+    std::vector<std::shared_ptr<const envs::TabularMdp>> variants, const A2cParams& params,
+    std::optional<WarmStart> warm_start) {
   ERPO_RETURN_IF_ERROR(ValidateA2cParams(params));
-  ERPO_ASSIGN_OR_RETURN(ActorCritic ac,
-                        ActorCritic::Create(std::move(variants), params.n_envs, params.seed, warm_start));
+  ERPO_ASSIGN_OR_RETURN(ActorCritic ac, ActorCritic::Create(std::move(variants), params.n_envs,
+                                                            params.seed, warm_start));
   return std::make_unique<A2cLearner>(params, std::move(ac));
 }
 

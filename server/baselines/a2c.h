@@ -75,8 +75,9 @@ std::vector<std::pair<std::string, std::string>> A2cParamList(const A2cParams& p
 // An A2C learner on `variants` (one: the level; several: domain randomisation), optionally
 // warm started (logits = log policy, values = warm_start->values). Fails on invalid parameters
 // or a warm start of the wrong shape.
-absl::StatusOr<std::unique_ptr<Learner>> CreateA2c(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                                   const A2cParams& params, std::optional<WarmStart> warm_start);
+absl::StatusOr<std::unique_ptr<Learner>> CreateA2c(
+    std::vector<std::shared_ptr<const envs::TabularMdp>> variants, const A2cParams& params,
+    std::optional<WarmStart> warm_start);
 
 }  // namespace erpo::baselines
 

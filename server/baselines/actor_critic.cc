@@ -41,8 +41,10 @@ void ComputeGae(double gamma, double gae_lambda, RolloutBuffer& buffer) {
     for (int step = buffer.n_steps - 1; step >= 0; --step) {
       const int i = step * n_envs + env;
       const double next_non_terminal = buffer.dones[i] != 0 ? 0.0 : 1.0;
-      const double next_value = step == buffer.n_steps - 1 ? buffer.last_values[env] : buffer.values[i + n_envs];
-      const double delta = buffer.rewards[i] + gamma * next_value * next_non_terminal - buffer.values[i];
+      const double next_value =
+          step == buffer.n_steps - 1 ? buffer.last_values[env] : buffer.values[i + n_envs];
+      const double delta =
+          buffer.rewards[i] + gamma * next_value * next_non_terminal - buffer.values[i];
       last_gae = delta + gamma * gae_lambda * next_non_terminal * last_gae;
       buffer.advantages[i] = last_gae;
       buffer.returns[i] = last_gae + buffer.values[i];
@@ -63,9 +65,9 @@ ActorCritic::ActorCritic(VectorEnv env, uint64_t seed)
   }
 }
 
-absl::StatusOr<ActorCritic> ActorCritic::Create(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                                int n_envs, uint64_t seed,
-                                                const std::optional<WarmStart>& warm_start) {
+absl::StatusOr<ActorCritic> ActorCritic::Create(
+    std::vector<std::shared_ptr<const envs::TabularMdp>> variants, int n_envs, uint64_t seed,
+    const std::optional<WarmStart>& warm_start) {
   ERPO_ASSIGN_OR_RETURN(VectorEnv env, VectorEnv::Create(std::move(variants), n_envs, seed));
   ActorCritic ac(std::move(env), seed);
   if (!warm_start.has_value()) return ac;
@@ -77,15 +79,18 @@ absl::StatusOr<ActorCritic> ActorCritic::Create(std::vector<std::shared_ptr<cons
   }
   if (warm_start->values.size() != static_cast<size_t>(S)) {
     return absl::InvalidArgumentError(absl::StrCat("warm start values: ", warm_start->values.size(),
-                                                   " entries for an environment of ", S, " states"));
+                                                   " entries for an environment of ", S,
+                                                   " states"));
   }
   for (int s = 0; s < S; ++s) {
     if (!std::isfinite(warm_start->values[s])) {
-      return absl::InvalidArgumentError(absl::StrCat("warm start values: state ", s, "'s value is not finite"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("warm start values: state ", s, "'s value is not finite"));
     }
     ac.params_[ac.value_index(s)] = warm_start->values[s];
     for (int a = 0; a < A; ++a) {
-      ac.params_[ac.logit_index(s, a)] = std::log(std::max(warm_start->policy(s, a), kWarmStartFloor));
+      ac.params_[ac.logit_index(s, a)] =
+          std::log(std::max(warm_start->policy(s, a), kWarmStartFloor));
     }
   }
   return ac;
@@ -108,8 +113,9 @@ void ActorCritic::CollectRollout(double gamma, RolloutBuffer& buffer) {
     for (int e = 0; e < n_envs; ++e) {
       const int s = env_.state(e);
       LogProbabilities(s, log_probs);
-      const int a = SampleIndex(num_actions_, [&](int b) { return std::exp(log_probs[b]); },
-                                action_rngs_[e].NextDouble());
+      const int a = SampleIndex(
+          num_actions_, [&](int b) { return std::exp(log_probs[b]); },
+          action_rngs_[e].NextDouble());
       const VectorEnv::Transition t = env_.Step(e, a);
       const int i = step * n_envs + e;
       buffer.states[i] = s;
@@ -166,7 +172,8 @@ void ActorCritic::AddLossGradient(const RolloutBuffer& buffer, absl::Span<const 
     for (int b = 0; b < num_actions_; ++b) {
       const double p = probs_[b];
       // d log pi(a) / d z_b = [a == b] - pi_b;  d H / d z_b = -pi_b (log pi_b + H).
-      const double g = policy_weight * ((b == a ? 1.0 : 0.0) - p) + entropy_weight * p * (log_probs[b] + entropy);
+      const double g = policy_weight * ((b == a ? 1.0 : 0.0) - p) +
+                       entropy_weight * p * (log_probs[b] + entropy);
       gradient.Add(logit_index(s, b), g);
     }
     gradient.Add(value_index(s), settings.vf_coef * 2.0 * (value(s) - buffer.returns[i]) * inv_n);
@@ -198,8 +205,8 @@ std::vector<int> ActorCritic::GreedyActions() const {
 namespace param_text {
 
 absl::Status RangeError(absl::string_view field, double value, absl::string_view range) {
-  return absl::InvalidArgumentError(
-      absl::StrCat(field, " = ", absl::StrFormat("%g", value), " is out of range; allowed: ", range));
+  return absl::InvalidArgumentError(absl::StrCat(field, " = ", absl::StrFormat("%g", value),
+                                                 " is out of range; allowed: ", range));
 }
 
 absl::Status ParseDouble(absl::string_view key, absl::string_view value, double& out) {
@@ -217,7 +224,8 @@ absl::Status ParseInt64(absl::string_view key, absl::string_view value, int64_t&
     // Accept integral numbers written like 1e6, as SB3 configs often are.
     double d = 0.0;
     if (!absl::SimpleAtod(value, &d) || !(std::abs(d) < 9.2e18) || d != std::floor(d)) {
-      return absl::InvalidArgumentError(absl::StrCat(key, " must be an integer; got '", value, "'"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(key, " must be an integer; got '", value, "'"));
     }
     x = static_cast<int64_t>(d);
   }
@@ -238,7 +246,8 @@ absl::Status ParseInt(absl::string_view key, absl::string_view value, int& out) 
 absl::Status ParseUint64(absl::string_view key, absl::string_view value, uint64_t& out) {
   uint64_t x = 0;
   if (!absl::SimpleAtoi(value, &x)) {
-    return absl::InvalidArgumentError(absl::StrCat(key, " must be an integer in [0, 2^64); got '", value, "'"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(key, " must be an integer in [0, 2^64); got '", value, "'"));
   }
   out = x;
   return absl::OkStatus();
@@ -250,7 +259,8 @@ absl::Status ParseBool(absl::string_view key, absl::string_view value, bool& out
   } else if (value == "false" || value == "0") {
     out = false;
   } else {
-    return absl::InvalidArgumentError(absl::StrCat(key, " must be true or false; got '", value, "'"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(key, " must be true or false; got '", value, "'"));
   }
   return absl::OkStatus();
 }

@@ -32,12 +32,12 @@ struct RolloutBuffer {
   // The env's reward, plus gamma * V(next_state) when the step was truncated by the step cap:
   // SB3's bootstrap with the terminal observation on a TimeLimit truncation.
   std::vector<double> rewards;
-  std::vector<uint8_t> dones;        // the episode ended with this step (terminal or truncated)
-  std::vector<double> values;        // V(state) when the sample was collected
-  std::vector<double> log_probs;     // log pi(action | state) when the sample was collected
-  std::vector<double> last_values;   // per env: V of its state after the rollout
-  std::vector<double> advantages;    // set by ComputeGae
-  std::vector<double> returns;       // advantages + values, the value target
+  std::vector<uint8_t> dones;       // the episode ended with this step (terminal or truncated)
+  std::vector<double> values;       // V(state) when the sample was collected
+  std::vector<double> log_probs;    // log pi(action | state) when the sample was collected
+  std::vector<double> last_values;  // per env: V of its state after the rollout
+  std::vector<double> advantages;   // set by ComputeGae
+  std::vector<double> returns;      // advantages + values, the value target
 
   // Sizes every array for n_steps x n_envs samples.
   void Resize(int n_steps_in, int n_envs_in);
@@ -71,9 +71,9 @@ class ActorCritic {
   // Logits start at 0 (uniform policy) and values at 0, or from `warm_start`: logits at
   // log(max(policy, kWarmStartFloor)) and values at warm_start->values. Randomness (action
   // sampling, the env) comes from `seed`.
-  static absl::StatusOr<ActorCritic> Create(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                            int n_envs, uint64_t seed,
-                                            const std::optional<WarmStart>& warm_start);
+  static absl::StatusOr<ActorCritic> Create(
+      std::vector<std::shared_ptr<const envs::TabularMdp>> variants, int n_envs, uint64_t seed,
+      const std::optional<WarmStart>& warm_start);
 
   // Probability given to a warm start's zero entries so their logits are finite: small enough
   // not to change the policy's return visibly, not so small that the learner cannot revive the
@@ -86,7 +86,9 @@ class ActorCritic {
   int64_t logit_index(int state, int action) const {
     return static_cast<int64_t>(state) * num_actions_ + action;
   }
-  int64_t value_index(int state) const { return static_cast<int64_t>(num_states_) * num_actions_ + state; }
+  int64_t value_index(int state) const {
+    return static_cast<int64_t>(num_states_) * num_actions_ + state;
+  }
   double logit(int state, int action) const { return params_[logit_index(state, action)]; }
   double value(int state) const { return params_[value_index(state)]; }
   absl::Span<double> params() { return absl::MakeSpan(params_); }
@@ -134,7 +136,8 @@ absl::Status ParseDouble(absl::string_view key, absl::string_view value, double&
 absl::Status ParseInt(absl::string_view key, absl::string_view value, int& out);
 absl::Status ParseInt64(absl::string_view key, absl::string_view value, int64_t& out);
 absl::Status ParseUint64(absl::string_view key, absl::string_view value, uint64_t& out);
-absl::Status ParseBool(absl::string_view key, absl::string_view value, bool& out);  // true|false|1|0
+absl::Status ParseBool(absl::string_view key, absl::string_view value,
+                       bool& out);  // true|false|1|0
 // The shortest decimal text that reads back as exactly `value`.
 std::string FormatDouble(double value);
 }  // namespace param_text

@@ -31,9 +31,9 @@ class Learner {
 // The base level's solution, for the "-B" warm starts: PPO and A2C start their logits at
 // log(policy) and their value table at `values`; DQN starts its Q table at `q_values`.
 struct WarmStart {
-  envs::PolicyTable policy;       // [S x A], e.g. the softened base optimum (ERPO's pi_old)
-  std::vector<double> values;     // V*_0 of the base per state, size S
-  std::vector<double> q_values;   // Q*_0 of the base, row-major [S x A]
+  envs::PolicyTable policy;      // [S x A], e.g. the softened base optimum (ERPO's pi_old)
+  std::vector<double> values;    // V*_0 of the base per state, size S
+  std::vector<double> q_values;  // Q*_0 of the base, row-major [S x A]
 };
 
 }  // namespace erpo::baselines

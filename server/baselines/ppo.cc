@@ -18,7 +18,7 @@ namespace {
 using param_text::RangeError;
 
 constexpr uint64_t kShuffleStream = 0x73687566;  // "shuf"
-constexpr int64_t kMaxBufferSize = 10'000'000;  // a rollout's samples must fit in memory
+constexpr int64_t kMaxBufferSize = 10'000'000;   // a rollout's samples must fit in memory
 
 // One PPO run. Thread-compatible.
 class PpoLearner final : public Learner {
@@ -26,7 +26,8 @@ class PpoLearner final : public Learner {
   PpoLearner(const PpoParams& params, ActorCritic actor_critic)
       : params_(params),
         ac_(std::move(actor_critic)),
-        adam_(ac_.num_params(), SparseAdam::Options{.learning_rate = params.learning_rate, .eps = params.adam_eps}),
+        adam_(ac_.num_params(),
+              SparseAdam::Options{.learning_rate = params.learning_rate, .eps = params.adam_eps}),
         gradient_(ac_.num_params()),
         shuffle_rng_(envs::StreamKey(params.seed, kShuffleStream)) {
     buffer_.Resize(params_.n_steps, params_.n_envs);
@@ -41,9 +42,11 @@ class PpoLearner final : public Learner {
 
   void Train(int64_t steps) override {
     const int64_t now = ac_.env_steps();
-    const int64_t target =
-        steps >= std::numeric_limits<int64_t>::max() - now ? std::numeric_limits<int64_t>::max() : now + steps;
-    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps) RolloutAndUpdate();
+    const int64_t target = steps >= std::numeric_limits<int64_t>::max() - now
+                               ? std::numeric_limits<int64_t>::max()
+                               : now + steps;
+    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps)
+      RolloutAndUpdate();
   }
   int64_t env_steps() const override { return ac_.env_steps(); }
   envs::PolicyTable CurrentPolicy() const override { return ac_.CurrentPolicy(); }
@@ -62,7 +65,8 @@ class PpoLearner final : public Learner {
       for (int start = 0; start < n; start += params_.batch_size) {
         const int count = std::min(params_.batch_size, n - start);
         gradient_.Clear();
-        ac_.AddLossGradient(buffer_, absl::MakeConstSpan(order_).subspan(start, count), loss_, gradient_);
+        ac_.AddLossGradient(buffer_, absl::MakeConstSpan(order_).subspan(start, count), loss_,
+                            gradient_);
         ClipGradientNorm(gradient_, params_.max_grad_norm);
         adam_.Step(ac_.params(), gradient_);
       }
@@ -102,7 +106,8 @@ absl::Status SetOnCopy(PpoParams& p, const std::string& key, const std::string& 
   return absl::InvalidArgumentError(absl::StrCat(
       "unknown PPO parameter '", key,
       "'; parameters: n_envs, learning_rate, n_steps, batch_size, n_epochs, gamma, gae_lambda, "
-      "clip_range, normalize_advantage, ent_coef, vf_coef, max_grad_norm, adam_eps, total_timesteps, seed"));
+      "clip_range, normalize_advantage, ent_coef, vf_coef, max_grad_norm, adam_eps, "
+      "total_timesteps, seed"));
 }
 
 }  // namespace
@@ -135,30 +140,43 @@ PpoParams DefaultPpoParams(envs::Family family) {
 }
 
 absl::Status ValidatePpoParams(const PpoParams& p) {
-  if (p.n_envs < 1 || p.n_envs > 1024) return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
-  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0)) return RangeError("learning_rate", p.learning_rate, "(0, 1]");
-  if (p.n_steps < 1 || p.n_steps > 1'000'000) return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
+  if (p.n_envs < 1 || p.n_envs > 1024)
+    return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
+  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0))
+    return RangeError("learning_rate", p.learning_rate, "(0, 1]");
+  if (p.n_steps < 1 || p.n_steps > 1'000'000)
+    return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
   const int64_t buffer_size = static_cast<int64_t>(p.n_steps) * p.n_envs;
   if (buffer_size > kMaxBufferSize) {
-    return absl::InvalidArgumentError(absl::StrCat("n_steps * n_envs = ", buffer_size,
-                                                   " is out of range; allowed: up to 1e7 samples a rollout"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("n_steps * n_envs = ", buffer_size,
+                     " is out of range; allowed: up to 1e7 samples a rollout"));
   }
-  const int min_batch = p.normalize_advantage ? 2 : 1;  // SB3: one sample has no std to normalise by
+  const int min_batch =
+      p.normalize_advantage ? 2 : 1;  // SB3: one sample has no std to normalise by
   if (p.batch_size < min_batch || p.batch_size > buffer_size) {
-    return RangeError("batch_size", p.batch_size,
-                      absl::StrCat("integers in [", min_batch, ", n_steps * n_envs = ", buffer_size, "]",
-                                   p.normalize_advantage ? " (at least 2 with normalize_advantage)" : ""));
+    return RangeError(
+        "batch_size", p.batch_size,
+        absl::StrCat("integers in [", min_batch, ", n_steps * n_envs = ", buffer_size, "]",
+                     p.normalize_advantage ? " (at least 2 with normalize_advantage)" : ""));
   }
-  if (p.n_epochs < 1 || p.n_epochs > 1000) return RangeError("n_epochs", p.n_epochs, "integers in [1, 1000]");
+  if (p.n_epochs < 1 || p.n_epochs > 1000)
+    return RangeError("n_epochs", p.n_epochs, "integers in [1, 1000]");
   if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
-  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0)) return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
-  if (!(p.clip_range > 0.0 && p.clip_range <= 10.0)) return RangeError("clip_range", p.clip_range, "(0, 10]");
-  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0)) return RangeError("ent_coef", p.ent_coef, "[0, 100]");
-  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0)) return RangeError("vf_coef", p.vf_coef, "[0, 100]");
-  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12)) return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
+  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0))
+    return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
+  if (!(p.clip_range > 0.0 && p.clip_range <= 10.0))
+    return RangeError("clip_range", p.clip_range, "(0, 10]");
+  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0))
+    return RangeError("ent_coef", p.ent_coef, "[0, 100]");
+  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0))
+    return RangeError("vf_coef", p.vf_coef, "[0, 100]");
+  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12))
+    return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
   if (!(p.adam_eps > 0.0 && p.adam_eps <= 1.0)) return RangeError("adam_eps", p.adam_eps, "(0, 1]");
   if (p.total_timesteps < 1 || p.total_timesteps > 1'000'000'000'000) {
-    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps), "integers in [1, 1e12]");
+    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps),
+                      "integers in [1, 1e12]");
   }
   return absl::OkStatus();
 }
@@ -191,11 +209,12 @@ std::vector<std::pair<std::string, std::string>> PpoParamList(const PpoParams& p
   };
 }
 
-absl::StatusOr<std::unique_ptr<Learner>> CreatePpo(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                                   const PpoParams& params, std::optional<WarmStart> warm_start) {
+absl::StatusOr<std::unique_ptr<Learner>> CreatePpo(
+    std::vector<std::shared_ptr<const envs::TabularMdp>> variants, const PpoParams& params,
+    std::optional<WarmStart> warm_start) {
   ERPO_RETURN_IF_ERROR(ValidatePpoParams(params));
-  ERPO_ASSIGN_OR_RETURN(ActorCritic ac,
-                        ActorCritic::Create(std::move(variants), params.n_envs, params.seed, warm_start));
+  ERPO_ASSIGN_OR_RETURN(ActorCritic ac, ActorCritic::Create(std::move(variants), params.n_envs,
+                                                            params.seed, warm_start));
   return std::make_unique<PpoLearner>(params, std::move(ac));
 }
 

@@ -83,8 +83,9 @@ std::vector<std::pair<std::string, std::string>> PpoParamList(const PpoParams& p
 // A PPO learner on `variants` (one: the level; several: domain randomisation), optionally warm
 // started (logits = log policy, values = warm_start->values). Fails on invalid parameters or a
 // warm start of the wrong shape.
-absl::StatusOr<std::unique_ptr<Learner>> CreatePpo(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                                   const PpoParams& params, std::optional<WarmStart> warm_start);
+absl::StatusOr<std::unique_ptr<Learner>> CreatePpo(
+    std::vector<std::shared_ptr<const envs::TabularMdp>> variants, const PpoParams& params,
+    std::optional<WarmStart> warm_start);
 
 }  // namespace erpo::baselines
 

@@ -49,7 +49,9 @@ void SparseAdam::Step(absl::Span<double> params, const SparseGradient& gradient)
 }
 
 LazyRmsprop::LazyRmsprop(int64_t size, const Options& options)
-    : options_(options), square_avg_(static_cast<size_t>(size), 0.0), last_step_(static_cast<size_t>(size), 0) {}
+    : options_(options),
+      square_avg_(static_cast<size_t>(size), 0.0),
+      last_step_(static_cast<size_t>(size), 0) {}
 
 void LazyRmsprop::Step(absl::Span<double> params, const SparseGradient& gradient) {
   ++step_;

@@ -20,7 +20,8 @@ namespace erpo::baselines {
 // sparse gradients of an embedding row behave the same). Thread-compatible.
 class SparseGradient {
  public:
-  explicit SparseGradient(int64_t size) : values_(static_cast<size_t>(size), 0.0), touched_(values_.size(), 0) {}
+  explicit SparseGradient(int64_t size)
+      : values_(static_cast<size_t>(size), 0.0), touched_(values_.size(), 0) {}
 
   int64_t size() const { return static_cast<int64_t>(values_.size()); }
   void Add(int64_t index, double g) {

@@ -29,8 +29,8 @@ class VectorEnv {
     bool truncated = false;  // it hit the step cap (and was not terminal): bootstrap
   };
 
-  static absl::StatusOr<VectorEnv> Create(std::vector<std::shared_ptr<const envs::TabularMdp>> variants,
-                                          int n_envs, uint64_t seed);
+  static absl::StatusOr<VectorEnv> Create(
+      std::vector<std::shared_ptr<const envs::TabularMdp>> variants, int n_envs, uint64_t seed);
 
   int num_envs() const { return static_cast<int>(envs_.size()); }
   int num_states() const { return variants_.front()->num_states(); }

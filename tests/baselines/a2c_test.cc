@@ -47,7 +47,8 @@ TEST(A2cTest, LearnsWithDomainRandomisationOverTwoVariants) {
   // The second lake has a hole where the first's bottom row is free, so a policy good in both
   // must take the route through the third row that both share.
   const auto a = SmallLake();
-  const auto b = testing_helpers::BuildMdpFromText("family: frozenlake\nslippery: false\nmap:\nSFFF\nFHFH\nFFFF\nHHFG\n");
+  const auto b = testing_helpers::BuildMdpFromText(
+      "family: frozenlake\nslippery: false\nmap:\nSFFF\nFHFH\nFFFF\nHHFG\n");
   auto learner = CreateA2c({a, b}, DefaultA2cParams(envs::Family::kFrozenLake), std::nullopt);
   ASSERT_TRUE(learner.ok()) << learner.status();
   (*learner)->Train(200'000);
@@ -153,7 +154,8 @@ TEST(A2cTest, SetA2cParamParsesByNameAndRefusesUnknownKeysAndBadNumbers) {
   EXPECT_EQ(p.n_steps, 250);
   const absl::Status unknown = SetA2cParam(p, "batch_size", "64");  // PPO's, not A2C's
   EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
-  for (const char* key : {"n_envs", "learning_rate", "n_steps", "gae_lambda", "rms_prop_eps", "seed"}) {
+  for (const char* key :
+       {"n_envs", "learning_rate", "n_steps", "gae_lambda", "rms_prop_eps", "seed"}) {
     EXPECT_THAT(unknown.message(), HasSubstr(key));
   }
   const A2cParams before = p;
@@ -172,7 +174,8 @@ TEST(A2cTest, ParamListReadsBackToTheSameParams) {
   p.normalize_advantage = true;
   p.seed = 42;
   A2cParams q = PaperA2cParams(envs::Family::kGridWorld);
-  for (const auto& [key, value] : A2cParamList(p)) ASSERT_TRUE(SetA2cParam(q, key, value).ok()) << key;
+  for (const auto& [key, value] : A2cParamList(p))
+    ASSERT_TRUE(SetA2cParam(q, key, value).ok()) << key;
   EXPECT_EQ(A2cParamList(q), A2cParamList(p));
   EXPECT_EQ(q.gae_lambda, p.gae_lambda);
   EXPECT_TRUE(q.normalize_advantage);

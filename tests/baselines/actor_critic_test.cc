@@ -90,7 +90,8 @@ TEST(ActorCriticTest, RolloutBootstrapsTruncatedStepsWithTheNextStatesValue) {
 }
 
 // A one-sample buffer in the corridor's state 0 with the given advantage and collection log-prob.
-RolloutBuffer OneSample(int action, double advantage, double collection_log_prob, double value_target) {
+RolloutBuffer OneSample(int action, double advantage, double collection_log_prob,
+                        double value_target) {
   RolloutBuffer buffer;
   buffer.Resize(1, 1);
   buffer.states[0] = 0;
@@ -158,7 +159,8 @@ TEST(ActorCriticTest, LossGradientMatchesFiniteDifferencesOfTheA2cLoss) {
       const double p[2] = {p0, 1.0 - p0};
       const double entropy = -(p[0] * std::log(p[0]) + p[1] * std::log(p[1]));
       const double r = buffer.returns[i] - ac->value(s);
-      total += -buffer.advantages[i] * std::log(p[buffer.actions[i]]) - a2c.ent_coef * entropy + a2c.vf_coef * r * r;
+      total += -buffer.advantages[i] * std::log(p[buffer.actions[i]]) - a2c.ent_coef * entropy +
+               a2c.vf_coef * r * r;
     }
     return total / 3.0;
   };

@@ -53,8 +53,10 @@ inline WarmStart BaseWarmStart(const envs::TabularMdp& base) {
   EXPECT_TRUE(optimum.ok()) << optimum.status();
   constexpr double kEpsSoft = 0.01;
   WarmStart warm;
-  warm.policy = envs::PolicyTable(base.num_states(), base.num_actions(), kEpsSoft / base.num_actions());
-  for (int s = 0; s < base.num_states(); ++s) warm.policy(s, optimum->greedy_actions[s]) += 1.0 - kEpsSoft;
+  warm.policy =
+      envs::PolicyTable(base.num_states(), base.num_actions(), kEpsSoft / base.num_actions());
+  for (int s = 0; s < base.num_states(); ++s)
+    warm.policy(s, optimum->greedy_actions[s]) += 1.0 - kEpsSoft;
   warm.values = optimum->values;
   warm.q_values = optimum->q_values;
   return warm;

@@ -151,7 +151,8 @@ TEST(PpoTest, SetPpoParamParsesByNameAndRefusesUnknownKeysAndBadNumbers) {
   const absl::Status unknown = SetPpoParam(p, "lr", "0.1");
   EXPECT_EQ(unknown.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(unknown.message(), HasSubstr("'lr'"));
-  for (const char* key : {"n_envs", "learning_rate", "batch_size", "clip_range", "adam_eps", "seed"}) {
+  for (const char* key :
+       {"n_envs", "learning_rate", "batch_size", "clip_range", "adam_eps", "seed"}) {
     EXPECT_THAT(unknown.message(), HasSubstr(key));
   }
 
@@ -172,7 +173,8 @@ TEST(PpoTest, ParamListReadsBackToTheSameParams) {
   p.normalize_advantage = false;
   PpoParams q = PaperPpoParams(envs::Family::kGridWorld);
   q.normalize_advantage = true;
-  for (const auto& [key, value] : PpoParamList(p)) ASSERT_TRUE(SetPpoParam(q, key, value).ok()) << key;
+  for (const auto& [key, value] : PpoParamList(p))
+    ASSERT_TRUE(SetPpoParam(q, key, value).ok()) << key;
   EXPECT_EQ(PpoParamList(q), PpoParamList(p));
   EXPECT_EQ(q.gamma, p.gamma);
   EXPECT_EQ(q.seed, p.seed);

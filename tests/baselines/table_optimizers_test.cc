@@ -15,7 +15,8 @@ TEST(SparseGradientTest, AccumulatesTracksTouchedEntriesAndClearsThem) {
   g.Add(1, 0.0);  // touched with a zero value still counts
   g.Add(3, 2.0);
   EXPECT_EQ(g.value(3), 3.0);
-  EXPECT_EQ(std::vector<int64_t>(g.indices().begin(), g.indices().end()), (std::vector<int64_t>{3, 1}));
+  EXPECT_EQ(std::vector<int64_t>(g.indices().begin(), g.indices().end()),
+            (std::vector<int64_t>{3, 1}));
   EXPECT_EQ(g.Norm(), 3.0);
   g.Clear();
   EXPECT_TRUE(g.indices().empty());

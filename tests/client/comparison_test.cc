@@ -134,7 +134,7 @@ TEST(ComparisonTest, ErpoRunRecordsACurveFromItsStartingPolicy) {
     EXPECT_GT(r.curve[i].env_steps, r.curve[i - 1].env_steps);
     EXPECT_GE(r.curve[i].seconds, r.curve[i - 1].seconds);
   }
-  ASSERT_TRUE(r.steps_to[1].has_value());  // ERPO solves this level in about 3e4 steps
+  ASSERT_TRUE(r.steps_to[1].has_value());            // ERPO solves this level in about 3e4 steps
   EXPECT_EQ(r.env_steps, r.curve.back().env_steps);  // it stopped at 0.99 (--stop-at)
   EXPECT_GE(r.final_optimality, 0.99);
   EXPECT_LT(r.env_steps, 200'000);
@@ -164,8 +164,9 @@ TEST(ComparisonTest, WarmStartedRunsStartFromTheBaseSolution) {
 
 TEST(ComparisonTest, SweepResumesWithoutRedoingFinishedRuns) {
   const std::string results = TempPath("results.jsonl");
-  const std::vector<std::string> args = {"--levels", "cliffwalking/level1", "--methods", "erpo,astar",
-                                         "--seeds", "2", "--budget", "1e5", "--results", results, "--jobs", "2"};
+  const std::vector<std::string> args = {
+      "--levels", "cliffwalking/level1", "--methods", "erpo,astar", "--seeds", "2", "--budget",
+      "1e5",      "--results",           results,     "--jobs",     "2"};
   const CommandResult first = Compare(args);
   ASSERT_EQ(first.code, kExitOk) << first.err;
   EXPECT_THAT(first.err, HasSubstr("3 runs to do, 0 already"));
@@ -183,7 +184,8 @@ TEST(ComparisonTest, SweepResumesWithoutRedoingFinishedRuns) {
   const auto redone = ReadLines(results);
   ASSERT_EQ(redone.size(), 3u);
   // Runs are deterministic in their seed: the redone run has the same curve, timings aside.
-  for (const char* field : {"level", "method", "seed", "steps_to_95", "steps_to_99", "final_optimality", "env_steps"}) {
+  for (const char* field :
+       {"level", "method", "seed", "steps_to_95", "steps_to_99", "final_optimality", "env_steps"}) {
     EXPECT_EQ(redone.back()[field], lines.back()[field]) << field;
   }
   ASSERT_EQ(redone.back()["curve"].size(), lines.back()["curve"].size());
@@ -207,9 +209,11 @@ TEST(ComparisonTest, ACorruptResultsLineIsReportedWithItsNumber) {
   const std::string results = TempPath("results.jsonl");
   {
     std::ofstream out(results);
-    out << RunResultToJson(SampleResult()).dump() << "\n" << "{not json\n";
+    out << RunResultToJson(SampleResult()).dump() << "\n"
+        << "{not json\n";
   }
-  const CommandResult r = Compare({"--levels", "cliffwalking/level1", "--methods", "astar", "--results", results});
+  const CommandResult r =
+      Compare({"--levels", "cliffwalking/level1", "--methods", "astar", "--results", results});
   EXPECT_EQ(r.code, kExitFailure);
   EXPECT_THAT(r.err, HasSubstr("line 2"));
 }

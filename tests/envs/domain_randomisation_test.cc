@@ -36,7 +36,8 @@ int DifferingPairs(const TabularMdp& a, const TabularMdp& b) {
 }
 
 TEST(DomainRandomisationTest, VariantsKeepTheShapeAndDiffer) {
-  for (const char* name : {"frozenlake/base", "cliffwalking/base", "taxi/base", "distshift/base", "wallslava/base"}) {
+  for (const char* name :
+       {"frozenlake/base", "cliffwalking/base", "taxi/base", "distshift/base", "wallslava/base"}) {
     SCOPED_TRACE(name);
     const Environment base = Catalogue(name);
     auto variants = RandomisedVariants(base, {.density = 0.1, .variants = 8, .seed = 3});
