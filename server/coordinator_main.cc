@@ -71,6 +71,9 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // A full disk or a file-size limit must fail the write (SQLite reports it, the job fails
+  // with that error, the database stays intact), not kill the coordinator with SIGXFSZ.
+  std::signal(SIGXFSZ, SIG_IGN);
   // Abseil's lock-order checking costs a graph lookup per lock; the locking here is simple.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   spdlog::set_default_logger(spdlog::stderr_color_mt("coordinator"));  // stdout: the address

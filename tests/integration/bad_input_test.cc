@@ -6,8 +6,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
-
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -233,6 +234,28 @@ TEST(IntegrationBadInput, SecondCoordinatorOnTheSameStateDirIsRefused) {
   grpc::ClientContext context;
   v1::ListJobsResponse list;
   IT_ASSERT_OK(FromGrpc(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list)));
+}
+
+// A state directory that cannot be created or written (here: below a regular file, which even
+// root cannot write into) stops the coordinator at start with one line naming it.
+TEST(IntegrationBadInput, UnwritableStateDirIsRefusedAtStart) {
+  const std::string file = absl::StrCat(::testing::TempDir(), "/erpo-not-a-dir-", getpid());
+  { std::ofstream(file) << "x"; }
+  for (const std::string& dir : {file, file + "/state"}) {
+    const std::string command =
+        absl::StrCat(ERPO_COORDINATOR_BINARY, " --listen 127.0.0.1:0 --state-dir '", dir, "' 2>&1");
+    FILE* pipe = popen(command.c_str(), "r");
+    ASSERT_NE(pipe, nullptr);
+    std::string output;
+    char buffer[256];
+    while (fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
+    const int status = pclose(pipe);
+    ASSERT_TRUE(WIFEXITED(status)) << output;
+    EXPECT_EQ(WEXITSTATUS(status), 1) << output;
+    EXPECT_TRUE(absl::StrContains(output, absl::StrCat("state directory '", dir, "' is not writable"))) << output;
+    EXPECT_EQ(std::count(output.begin(), output.end(), '\n'), 1) << output;
+  }
+  std::remove(file.c_str());
 }
 
 // A worker that sends a malformed batch (a key out of range) is disconnected, its shard goes to

@@ -3,10 +3,14 @@
 #include "server/job_manager.h"
 
 #include <sqlite3.h>
+#include <sys/resource.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <atomic>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <map>
 #include <memory>
@@ -288,6 +292,31 @@ TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
   EXPECT_EQ(policy->second, view.iterations);
 }
 
+// Lines of /proc/self/maps: every thread stack that is still mapped is one or two of them.
+int MappingCount() {
+  std::ifstream maps("/proc/self/maps");
+  int lines = 0;
+  for (std::string line; std::getline(maps, line);) ++lines;
+  return lines;
+}
+
+// The soak (tests/soak/) found the coordinator never joined a job's thread before it stopped:
+// each job it ever ran left a dead thread's stack mapped (two mappings, 8 MiB of address
+// space), so a long-lived coordinator would run out of mappings after some 30000 jobs.
+TEST(JobManagerTest, EndedJobThreadsAreJoinedWhenTheNextJobStarts) {
+  auto manager = *JobManager::Open(FreshDir("threads"), {});
+  ThreadWorker worker(manager.get());
+  constexpr int kJobs = 40;
+  int before = 0;
+  for (int i = 0; i < kJobs; ++i) {
+    const std::string id = *manager->Submit(FrozenLakeRequest(1, static_cast<uint64_t>(i + 1)));
+    EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+    if (i == 1) before = MappingCount();  // after the first jobs' one-time allocations
+  }
+  // A leak would add about 2 * 38 mappings; allocator arenas and the last thread a few.
+  EXPECT_LT(MappingCount() - before, 20) << "the threads of ended jobs are still mapped";
+}
+
 TEST(JobManagerTest, ReopenedManagerResumesTheJobAndEndsWithTheSamePolicy) {
   const std::string dir = FreshDir("resume");
   const JobRequest request = FrozenLakeRequest(30);
@@ -336,6 +365,81 @@ TEST(JobManagerTest, ReopenedManagerSurvivesADamagedIterationRecord) {
   auto manager = JobManager::Open(dir, {});
   ASSERT_TRUE(manager.ok()) << manager.status();
   EXPECT_TRUE((*manager)->GetJob(id).ok());
+}
+
+int64_t FileSize(const std::filesystem::path& path) {
+  std::error_code error;
+  const auto size = std::filesystem::file_size(path, error);
+  return error ? 0 : static_cast<int64_t>(size);
+}
+
+std::string IntegrityCheck(const std::string& dir) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open((std::filesystem::path(dir) / "erpo.db").c_str(), &db), SQLITE_OK);
+  std::string result;
+  sqlite3_exec(
+      db, "PRAGMA integrity_check",
+      [](void* out, int, char** values, char**) {
+        *static_cast<std::string*>(out) += values[0] ? values[0] : "";
+        return 0;
+      },
+      &result, nullptr);
+  sqlite3_close(db);
+  return result;
+}
+
+// A full disk, as a file-size limit (RLIMIT_FSIZE, with SIGXFSZ ignored as erpo-coordinator
+// does, so writes fail with EFBIG instead of killing the process): the job that cannot commit
+// fails with the store's error, the manager stays up, and the database is intact; reopened, the
+// job is at its last commit. (ctest runs each test in its own process, so the limit touches
+// nothing else.)
+TEST(JobManagerTest, DiskFullFailsTheJobClearlyAndKeepsTheDatabaseIntact) {
+  const std::string dir = FreshDir("disk-full");
+  std::string id;
+  JobView failed;
+  rlimit unlimited{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &unlimited), 0);
+  std::signal(SIGXFSZ, SIG_IGN);
+  {
+    auto manager = *JobManager::Open(dir, {});
+    id = *manager->Submit(FrozenLakeRequest(400));
+    ThreadWorker worker(manager.get());
+    ASSERT_TRUE(manager->Watch(id, 3, absl::Seconds(20)).ok());
+    // Room for a few more commits only: every file may grow 16 KiB past the largest now.
+    const auto db = std::filesystem::path(dir) / "erpo.db";
+    const int64_t largest = std::max(FileSize(db), FileSize(db.string() + "-wal"));
+    rlimit full = unlimited;
+    full.rlim_cur = static_cast<rlim_t>(largest + 16 * 1024);
+    ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &full), 0);
+    failed = WaitFinal(*manager, id);
+    ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &unlimited), 0);
+    worker.Stop();
+    EXPECT_EQ(failed.state, JobState::kFailed);
+    EXPECT_THAT(failed.message, ::testing::HasSubstr("store"));
+    EXPECT_LT(failed.iterations, 400);
+    // The manager still answers, and other jobs can be submitted once there is room.
+    EXPECT_TRUE(manager->GetJob(id).ok());
+    EXPECT_TRUE(manager->Submit(FrozenLakeRequest(2)).ok());
+  }
+  EXPECT_EQ(IntegrityCheck(dir), "ok");
+  // Reopened with room, the job is at its last commit. Whether its failure was stored depends
+  // on whether that small write still fitted: if it did, the job stays failed and serves the
+  // committed policy; if not, the store still says running and the job resumes, ending with an
+  // uninterrupted run's policy.
+  auto manager = *JobManager::Open(dir, {});
+  const JobView reopened = *manager->GetJob(id);
+  EXPECT_EQ(reopened.iterations, failed.iterations);
+  if (reopened.state == JobState::kFailed) {
+    auto policy = manager->GetPolicy(id, PolicyWhich::kNew);
+    ASSERT_TRUE(policy.ok()) << policy.status();
+    EXPECT_EQ(policy->second, failed.iterations);
+  } else {
+    ThreadWorker worker(manager.get());
+    const JobView done = WaitFinal(*manager, id);
+    ASSERT_EQ(done.state, JobState::kDone) << done.message;
+    auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+    ExpectBitIdentical(policy, InProcessPolicy(FrozenLakeRequest(400)));
+  }
 }
 
 // With snapshots only at the end, a restart replays every committed iteration from the start:
