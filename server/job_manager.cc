@@ -345,7 +345,7 @@ JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
 JobManager::~JobManager() {
   Shutdown();
   absl::MutexLock lock(&threads_mu_);
-  for (std::thread& t : threads_) t.join();
+  for (JobThread& t : threads_) t.thread.join();
 }
 
 absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& state_dir,
@@ -474,7 +474,19 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
 
 void JobManager::StartJob(const std::shared_ptr<Job>& job) {
   absl::MutexLock lock(&threads_mu_);
-  threads_.emplace_back([this, job] { RunJob(job); });
+  // Without this a coordinator kept one dead thread's stack (8 MiB of address space, two
+  // mappings) per job it ever ran, until it stopped (found by the soak, tests/soak/).
+  std::erase_if(threads_, [](JobThread& t) {
+    if (!t.ended->load()) return false;
+    t.thread.join();  // at most the last instructions of a thread already out of RunJob
+    return true;
+  });
+  auto ended = std::make_shared<std::atomic<bool>>(false);
+  threads_.push_back({std::thread([this, job, ended] {
+                        RunJob(job);
+                        ended->store(true);
+                      }),
+                      ended});
 }
 
 void JobManager::FinishJob(Job& job, JobState state, const std::string& message) {

@@ -1,6 +1,7 @@
 #ifndef ERPO_SERVER_JOB_MANAGER_H_
 #define ERPO_SERVER_JOB_MANAGER_H_
 
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -222,8 +223,14 @@ class JobManager {
   uint64_t next_lease_ ABSL_GUARDED_BY(mu_) = 1;
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
-  std::vector<std::thread> threads_;  // job threads, joined on destruction
+  // Job threads; those whose job has ended are joined when the next job starts (an exited
+  // thread keeps its stack mapped until joined), the rest on destruction.
+  struct JobThread {
+    std::thread thread;
+    std::shared_ptr<std::atomic<bool>> ended;
+  };
   absl::Mutex threads_mu_;
+  std::vector<JobThread> threads_ ABSL_GUARDED_BY(threads_mu_);
 };
 
 }  // namespace erpo::server

@@ -49,6 +49,7 @@ struct JobTables {
   std::shared_ptr<const PolicyCdf> old_cdf;
   std::map<int64_t, std::shared_ptr<const PolicyCdf>> new_cdfs;  // the latest few versions
   std::shared_ptr<PolicyCdf> receiving;  // a version arriving in several messages
+  bool receiving_lacks_base = false;     // its from_version is not here: dropped at `last`
   int64_t last_used = 0;
 };
 
@@ -267,8 +268,13 @@ bool WorkerClient::Serve(uint64_t incarnation) {
         } else if (auto base = tables.new_cdfs.find(rows.from_version()); base != tables.new_cdfs.end()) {
           tables.receiving = std::make_shared<PolicyCdf>(*base->second);
         } else {
-          tables.receiving = std::make_shared<PolicyCdf>();  // a lease will fail and be resent
+          // Changes to a version this worker does not have (it forgot the job, say): the
+          // result is not that version, so it is not kept; the lease fails and the
+          // coordinator resends whole tables. (Kept, it would pass for the version once
+          // pi_old came back, and a lease served then sampled a wrong policy.)
+          tables.receiving = std::make_shared<PolicyCdf>();
           tables.receiving->Resize(rows.states(), rows.actions());
+          tables.receiving_lacks_base = true;
         }
       }
       PolicyCdf& cdf = *tables.receiving;
@@ -282,13 +288,16 @@ bool WorkerClient::Serve(uint64_t incarnation) {
         }
       }
       if (rows.last()) {
-        if (rows.kind() == v1::POLICY_KIND_OLD) {
+        if (tables.receiving_lacks_base) {
+          tables.new_cdfs.erase(rows.version());
+        } else if (rows.kind() == v1::POLICY_KIND_OLD) {
           tables.old_cdf = std::move(tables.receiving);
         } else {
           tables.new_cdfs[rows.version()] = std::move(tables.receiving);
           while (tables.new_cdfs.size() > kVersionsKept) tables.new_cdfs.erase(tables.new_cdfs.begin());
         }
         tables.receiving.reset();
+        tables.receiving_lacks_base = false;
       }
     }
     // Heartbeats need no answer: results and our own heartbeats keep the stream alive.

@@ -159,6 +159,15 @@ grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::L
                                        v1::ListJobsResponse* response) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   for (const JobView& view : manager_->ListJobs()) JobViewToProto(view, response->add_jobs());
+  const ManagerCounters counters = manager_->counters();
+  v1::ServiceCounters* out = response->mutable_counters();
+  out->set_leases_offered(counters.leases_offered);
+  out->set_leases_reoffered(counters.leases_reoffered);
+  out->set_leases_duplicated(counters.leases_duplicated);
+  out->set_results_accepted(counters.results_accepted);
+  out->set_results_stale(counters.results_stale);
+  out->set_results_rejected(counters.results_rejected);
+  out->set_workers(counters.workers);
   return grpc::Status::OK;
 }
 
