@@ -1,9 +1,11 @@
 #include "server/job_manager.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <deque>
 #include <random>
+#include <shared_mutex>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -222,7 +224,7 @@ struct JobManager::Job {
   JobRequest request;
   AdaptationSetup setup;
   std::unique_ptr<AdaptationJob> adaptation;
-  absl::Mutex policy_mu;
+  std::shared_mutex policy_mu;
   envs::PolicyTable committed_pi_new;  // pi_new as of the last committed iteration: GetPolicy's
   int64_t committed_iterations = 0;
 
@@ -299,7 +301,7 @@ class JobManager::RemoteSource : public BatchSource {
   absl::StatusOr<std::vector<ShardBatch>> Sample(const SampleRequest& request, bool episodes) {
     std::vector<ShardBatch> results;
     {
-      absl::MutexLock lock(&manager_->mu_);
+      std::unique_lock lock(manager_->mu_);
       Job& job = *job_;
       job.sampling = true;
       job.want_episodes = episodes;
@@ -316,10 +318,10 @@ class JobManager::RemoteSource : public BatchSource {
         job.pending.push_back(static_cast<int>(job.shards.size()));
         job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true, 0, absl::Time()});
       }
-      manager_->work_available_.SignalAll();
+      manager_->work_available_.notify_all();
       const int total = static_cast<int>(job.shards.size());
       while (job.done_shards < total && !job.cancel_requested && !manager_->shutdown_) {
-        manager_->job_progress_.WaitWithTimeout(&manager_->mu_, absl::Milliseconds(100));
+        manager_->job_progress_.wait_for(lock, std::chrono::milliseconds(100));
         manager_->RequeueExpired();
       }
       job.sampling = false;
@@ -344,7 +346,7 @@ JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
 
 JobManager::~JobManager() {
   Shutdown();
-  absl::MutexLock lock(&threads_mu_);
+  std::lock_guard lock(threads_mu_);
   for (JobThread& t : threads_) t.thread.join();
 }
 
@@ -390,7 +392,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
     j->created_unix_ms = s.created_unix_ms;
     j->updated_unix_ms = s.updated_unix_ms;
     {
-      absl::MutexLock lock(&manager->mu_);
+      std::lock_guard lock(manager->mu_);
       manager->jobs_[j->id] = j;
       manager->job_order_.push_back(j->id);
     }
@@ -463,7 +465,7 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
   ERPO_RETURN_IF_ERROR(store_->CreateJob(stored));  // acknowledged only once durable
   job->created_unix_ms = job->updated_unix_ms = NowUnixMs();
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard lock(mu_);
     if (shutdown_) return absl::UnavailableError("the coordinator is shutting down");
     jobs_[id] = job;
     job_order_.push_back(id);
@@ -473,7 +475,7 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
 }
 
 void JobManager::StartJob(const std::shared_ptr<Job>& job) {
-  absl::MutexLock lock(&threads_mu_);
+  std::lock_guard lock(threads_mu_);
   // Without this a coordinator kept one dead thread's stack (8 MiB of address space, two
   // mappings) per job it ever ran, until it stopped (found by the soak, tests/soak/).
   std::erase_if(threads_, [](JobThread& t) {
@@ -491,11 +493,11 @@ void JobManager::StartJob(const std::shared_ptr<Job>& job) {
 
 void JobManager::FinishJob(Job& job, JobState state, const std::string& message) {
   const absl::Status stored = store_->SetState(job.id, state, message);
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   job.state = stored.ok() ? state : JobState::kFailed;
   job.message = stored.ok() ? message : absl::StrCat("store: ", stored.message());
   job.updated_unix_ms = NowUnixMs();
-  job_progress_.SignalAll();
+  job_progress_.notify_all();
 }
 
 // One iteration's durable record, and what GetPolicy serves once it is committed.
@@ -514,24 +516,26 @@ class JobManager::Committer {
   ~Committer() {
     Drain().IgnoreError();  // the job thread has taken any error from Submit or Drain
     {
-      absl::MutexLock lock(&mu_);
+      std::lock_guard lock(mu_);
       stop_ = true;
     }
+    changed_.notify_all();
     thread_.join();
   }
 
   // Waits for the previous commit, then hands this one over; the previous one's error if any.
   absl::Status Submit(Commit commit) {
-    absl::MutexLock lock(&mu_);
-    mu_.Await(absl::Condition(this, &Committer::Idle));
+    std::unique_lock lock(mu_);
+    changed_.wait(lock, [this] { return Idle(); });
     if (!error_.ok()) return error_;
     next_ = std::move(commit);
+    changed_.notify_all();
     return absl::OkStatus();
   }
 
   absl::Status Drain() {
-    absl::MutexLock lock(&mu_);
-    mu_.Await(absl::Condition(this, &Committer::Idle));
+    std::unique_lock lock(mu_);
+    changed_.wait(lock, [this] { return Idle(); });
     return error_;
   }
 
@@ -543,8 +547,8 @@ class JobManager::Committer {
     while (true) {
       Commit commit;
       {
-        absl::MutexLock lock(&mu_);
-        mu_.Await(absl::Condition(this, &Committer::HasWork));
+        std::unique_lock lock(mu_);
+        changed_.wait(lock, [this] { return HasWork(); });
         if (!next_) return;
         commit = *std::move(next_);
         next_.reset();
@@ -555,24 +559,26 @@ class JobManager::Committer {
                                                           commit.snapshot);
       if (st.ok()) {
         {
-          absl::WriterMutexLock lock(&job_->policy_mu);
+          std::unique_lock lock(job_->policy_mu);
           job_->committed_pi_new = std::move(commit.pi_new);
           job_->committed_iterations = iteration + 1;
         }
-        absl::MutexLock lock(&manager_->mu_);
+        std::lock_guard lock(manager_->mu_);
         job_->reports.push_back(commit.report);
         job_->updated_unix_ms = NowUnixMs();
-        manager_->job_progress_.SignalAll();
+        manager_->job_progress_.notify_all();
       }
-      absl::MutexLock lock(&mu_);
+      std::lock_guard lock(mu_);
       if (!st.ok()) error_ = st;
       busy_ = false;
+      changed_.notify_all();
     }
   }
 
   JobManager* manager_;
   std::shared_ptr<Job> job_;
-  absl::Mutex mu_;
+  std::mutex mu_;
+  std::condition_variable changed_;  // next_, busy_ or stop_ changed
   std::optional<Commit> next_ ABSL_GUARDED_BY(mu_);
   bool busy_ ABSL_GUARDED_BY(mu_) = false;
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
@@ -586,7 +592,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", st.message()));
       return;
     }
-    absl::MutexLock lock(&mu_);
+    std::lock_guard lock(mu_);
     job->state = JobState::kRunning;
     job->updated_unix_ms = NowUnixMs();
   }
@@ -601,7 +607,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   Committer committer(this, job);
   while (!job->adaptation->done()) {
     {
-      absl::MutexLock lock(&mu_);
+      std::lock_guard lock(mu_);
       if (job->cancel_requested || shutdown_) break;
     }
     absl::StatusOr<IterationRecord> record = job->adaptation->RunIteration(source);
@@ -614,7 +620,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
     std::optional<IterationReport> replayed;
     {
-      absl::MutexLock lock(&mu_);
+      std::lock_guard lock(mu_);
       if (record->iteration < static_cast<int64_t>(job->reports.size())) {
         replayed = job->reports[static_cast<size_t>(record->iteration)];
       }
@@ -648,7 +654,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   }
   bool cancelled = false;
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard lock(mu_);
     cancelled = job->cancel_requested;
   }
   if (job->adaptation->done()) {
@@ -687,24 +693,24 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::FindJob(absl::strin
 }
 
 absl::StatusOr<JobView> JobManager::GetJob(absl::string_view job_id) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
   return ViewOf(*job);
 }
 
 std::vector<JobView> JobManager::ListJobs() {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   std::vector<JobView> views;
   for (const std::string& id : job_order_) views.push_back(ViewOf(*jobs_.at(id)));
   return views;
 }
 
 absl::StatusOr<JobView> JobManager::Cancel(absl::string_view job_id) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
   if (!IsFinal(job->state)) {
     job->cancel_requested = true;
-    job_progress_.SignalAll();
+    job_progress_.notify_all();
   }
   return ViewOf(*job);
 }
@@ -712,13 +718,11 @@ absl::StatusOr<JobView> JobManager::Cancel(absl::string_view job_id) {
 absl::StatusOr<JobManager::WatchResult> JobManager::Watch(absl::string_view job_id,
                                                           int64_t from_iteration, absl::Duration timeout) {
   if (from_iteration < 0) return absl::InvalidArgumentError("from_iteration must be >= 0");
-  absl::MutexLock lock(&mu_);
+  std::unique_lock lock(mu_);
   ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
-  const absl::Time deadline = absl::Now() + timeout;
-  while (static_cast<int64_t>(job->reports.size()) <= from_iteration && !IsFinal(job->state) &&
-         !shutdown_ && absl::Now() < deadline) {
-    job_progress_.WaitWithDeadline(&mu_, deadline);
-  }
+  job_progress_.wait_for(lock, absl::ToChronoMilliseconds(timeout), [&] {
+    return static_cast<int64_t>(job->reports.size()) > from_iteration || IsFinal(job->state) || shutdown_;
+  });
   WatchResult result;
   for (size_t i = static_cast<size_t>(from_iteration); i < job->reports.size(); ++i) {
     result.iterations.push_back(job->reports[i]);
@@ -731,7 +735,7 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
                                                                             PolicyWhich which) {
   std::shared_ptr<Job> job;
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard lock(mu_);
     ERPO_ASSIGN_OR_RETURN(job, FindJob(job_id));
   }
   if (job->adaptation == nullptr) {
@@ -740,7 +744,7 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
   envs::PolicyTable pi_new;
   int64_t iterations = 0;
   {
-    absl::ReaderMutexLock lock(&job->policy_mu);
+    std::shared_lock lock(job->policy_mu);
     pi_new = job->committed_pi_new;
     iterations = job->committed_iterations;
   }
@@ -754,14 +758,14 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
 }
 
 uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   const uint64_t id = next_worker_++;
   auto worker = std::make_unique<Worker>();
   worker->name = std::string(name);
   worker->slots = std::clamp(slots, 1, 256);
   workers_[id] = std::move(worker);
   counters_.workers = static_cast<int>(workers_.size());
-  work_available_.SignalAll();
+  work_available_.notify_all();
   return id;
 }
 
@@ -773,11 +777,11 @@ void JobManager::OfferAgain(const Lease& lease) {
   shard.pending = true;
   job.pending.push_front(lease.shard);
   ++counters_.leases_reoffered;
-  work_available_.SignalAll();
+  work_available_.notify_all();
 }
 
 void JobManager::UnregisterWorker(uint64_t worker) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   for (auto it = leases_.begin(); it != leases_.end();) {
     Lease& lease = *it->second;
     if (lease.worker != worker) {
@@ -789,7 +793,7 @@ void JobManager::UnregisterWorker(uint64_t worker) {
   }
   workers_.erase(worker);
   counters_.workers = static_cast<int>(workers_.size());
-  work_available_.SignalAll();
+  work_available_.notify_all();
 }
 
 void JobManager::RequeueExpired() {
@@ -912,21 +916,20 @@ LeaseOffer JobManager::MakeOffer(uint64_t worker_id, Worker& worker, const std::
 }
 
 std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Duration timeout) {
-  absl::MutexLock lock(&mu_);
-  const absl::Time deadline = absl::Now() + timeout;
+  std::unique_lock lock(mu_);
+  const auto deadline = std::chrono::steady_clock::now() + absl::ToChronoMilliseconds(timeout);
   while (!shutdown_) {
     auto w = workers_.find(worker_id);
     if (w == workers_.end()) return std::nullopt;
     if (auto offer = TakeLease(worker_id, *w->second)) return offer;
-    if (absl::Now() >= deadline) break;
-    work_available_.WaitWithDeadline(&mu_, deadline);
+    if (work_available_.wait_until(lock, deadline) == std::cv_status::timeout) break;
   }
   return std::nullopt;
 }
 
 absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int64_t policy_version,
                                       ShardBatch batch) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second->worker != worker_id) {
     ++counters_.results_stale;  // expired, re-offered to someone else, or never this worker's
@@ -935,7 +938,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   std::unique_ptr<Lease> lease = std::move(it->second);
   leases_.erase(it);
   if (auto w = workers_.find(worker_id); w != workers_.end()) --w->second->outstanding;
-  work_available_.SignalAll();
+  work_available_.notify_all();
   Job& job = *lease->job;
   if (!job.sampling || job.iteration != lease->iteration || job.version != policy_version ||
       job.shards[lease->shard].result) {
@@ -956,12 +959,12 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   ++job.done_shards;
   job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
-  job_progress_.SignalAll();
+  job_progress_.notify_all();
   return absl::OkStatus();
 }
 
 void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string_view /*message*/) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second->worker != worker_id) return;
   Lease& lease = *it->second;
@@ -971,31 +974,31 @@ void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string
     w->second->known.erase(lease.job->id);  // resend its policies: the worker may have lost them
   }
   leases_.erase(it);
-  work_available_.SignalAll();
+  work_available_.notify_all();
 }
 
 void JobManager::Heard(uint64_t worker) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   if (auto w = workers_.find(worker); w != workers_.end() && w->second->silent) {
     w->second->silent = false;
-    work_available_.SignalAll();
+    work_available_.notify_all();
   }
 }
 
 bool JobManager::shutting_down() {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   return shutdown_;
 }
 
 void JobManager::Shutdown() {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   shutdown_ = true;
-  work_available_.SignalAll();
-  job_progress_.SignalAll();
+  work_available_.notify_all();
+  job_progress_.notify_all();
 }
 
 ManagerCounters JobManager::counters() {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   return counters_;
 }
 

@@ -2,9 +2,11 @@
 #define ERPO_SERVER_JOB_MANAGER_H_
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
@@ -14,7 +16,6 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "envs/batch.h"
 #include "envs/oracle.h"
@@ -211,9 +212,11 @@ class JobManager {
   std::unique_ptr<JobStore> store_;
   ManagerOptions options_;
 
-  absl::Mutex mu_;
-  absl::CondVar work_available_;  // a shard became pending, or shutdown
-  absl::CondVar job_progress_;    // a shard finished, a job committed or ended, or cancel
+  // std::mutex, not absl::Mutex, here and below: ThreadSanitizer sees its locks (Debian's
+  // Abseil is not built with it, so absl::Mutex looks like no synchronisation at all).
+  std::mutex mu_;
+  std::condition_variable work_available_;  // a shard became pending, or shutdown
+  std::condition_variable job_progress_;    // a shard finished, a job committed or ended, or cancel
   std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);
   std::vector<std::string> job_order_ ABSL_GUARDED_BY(mu_);  // submission order
   size_t next_job_ ABSL_GUARDED_BY(mu_) = 0;                  // round-robin position
@@ -229,7 +232,7 @@ class JobManager {
     std::thread thread;
     std::shared_ptr<std::atomic<bool>> ended;
   };
-  absl::Mutex threads_mu_;
+  std::mutex threads_mu_;
   std::vector<JobThread> threads_ ABSL_GUARDED_BY(threads_mu_);
 };
 

@@ -398,7 +398,7 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
     return absl::InvalidArgumentError(absl::StrCat(
         "CreateJob: a new job has no committed iterations; got iterations = ", job.iterations));
   }
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   const int64_t now = now_unix_ms_();
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
@@ -421,7 +421,7 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
 
 absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
                                 absl::string_view message) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   const int64_t now = now_unix_ms_();
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
@@ -445,7 +445,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
     return absl::InvalidArgumentError(
         absl::StrCat("CommitIteration: iteration must be >= 0, got ", iteration));
   }
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   const int64_t now = now_unix_ms_();
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "CommitIteration: begin"));
@@ -507,7 +507,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
 }
 
 absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
       Statement::Prepare(db_, absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE job_id = ?1"),
@@ -519,7 +519,7 @@ absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id) {
 }
 
 absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs() {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
       Statement::Prepare(
@@ -541,7 +541,7 @@ absl::StatusOr<std::vector<StoredIteration>> JobStore::ListIterations(absl::stri
     return absl::InvalidArgumentError(
         absl::StrCat("ListIterations: from_iteration must be >= 0, got ", from_iteration));
   }
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   // One read transaction, so the existence check and the rows see the same database.
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/false, "ListIterations: begin"));
@@ -564,7 +564,7 @@ absl::StatusOr<std::vector<StoredIteration>> JobStore::ListIterations(absl::stri
 }
 
 absl::StatusOr<std::optional<std::string>> JobStore::LatestSnapshot(absl::string_view job_id) {
-  absl::MutexLock lock(&mu_);
+  std::lock_guard lock(mu_);
   // The LEFT JOIN tells an unknown job (no row) from a job without a snapshot (NULL data).
   ERPO_ASSIGN_OR_RETURN(Statement stmt,
                         Statement::Prepare(db_,

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -12,7 +13,6 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "absl/synchronization/mutex.h"
 
 // From <sqlite3.h>; declared here so the header does not pull SQLite into its includers.
 struct sqlite3;
@@ -113,7 +113,7 @@ class JobStore {
   // Constant after construction.
   const std::function<int64_t()> now_unix_ms_;
 
-  absl::Mutex mu_;
+  std::mutex mu_;  // std::mutex so ThreadSanitizer sees it (see worker/parallel_sampler.h)
   // The connection; SQLite is opened without its own mutex, so every use is under mu_.
   sqlite3* const db_ ABSL_PT_GUARDED_BY(mu_);
 };

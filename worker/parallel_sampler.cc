@@ -34,52 +34,52 @@ absl::StatusOr<std::unique_ptr<ParallelSampler>> ParallelSampler::Create(
 
 ParallelSampler::~ParallelSampler() {
   {
-    absl::MutexLock lock(&mu_);
+    std::lock_guard lock(mu_);
     stopping_ = true;
-    work_ready_.SignalAll();
+    work_ready_.notify_all();
   }
   for (std::thread& t : threads_) t.join();
 }
 
 void ParallelSampler::ThreadLoop(int thread_index) {
   uint64_t seen = 0;
-  absl::MutexLock lock(&mu_);
+  std::unique_lock lock(mu_);
   while (true) {
-    while (!stopping_ && generation_ == seen) work_ready_.Wait(&mu_);
+    work_ready_.wait(lock, [&] { return stopping_ || generation_ != seen; });
     if (stopping_) return;
     seen = generation_;
     ++running_;
     while (next_shard_ < num_shards_) {
       const int shard = next_shard_++;
       const auto* task = task_;
-      mu_.Unlock();
+      lock.unlock();
       absl::Status st = (*task)(*engines_[thread_index], shard);
-      mu_.Lock();
+      lock.lock();
       if (!st.ok() && first_error_.ok()) first_error_ = st;
     }
-    if (--running_ == 0) work_done_.SignalAll();
+    if (--running_ == 0) work_done_.notify_all();
   }
 }
 
 absl::Status ParallelSampler::RunShards(int num_shards,
                                         const std::function<absl::Status(RolloutEngine&, int)>& task) {
-  absl::MutexLock lock(&mu_);
+  std::unique_lock lock(mu_);
   task_ = &task;
   num_shards_ = num_shards;
   next_shard_ = 0;
   first_error_ = absl::OkStatus();
   ++generation_;
   ++running_;  // the calling thread works too, as thread 0
-  work_ready_.SignalAll();
+  work_ready_.notify_all();
   while (next_shard_ < num_shards_) {
     const int shard = next_shard_++;
-    mu_.Unlock();
+    lock.unlock();
     absl::Status st = task(*engines_[0], shard);
-    mu_.Lock();
+    lock.lock();
     if (!st.ok() && first_error_.ok()) first_error_ = st;
   }
   --running_;
-  while (running_ > 0) work_done_.Wait(&mu_);
+  work_done_.wait(lock, [&] { return running_ == 0; });
   task_ = nullptr;
   return first_error_;
 }

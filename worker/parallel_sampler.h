@@ -1,15 +1,16 @@
 #ifndef ERPO_WORKER_PARALLEL_SAMPLER_H_
 #define ERPO_WORKER_PARALLEL_SAMPLER_H_
 
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <thread>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "envs/batch.h"
 #include "worker/rollout_engine.h"
 
@@ -53,9 +54,11 @@ class ParallelSampler {
   std::vector<std::unique_ptr<RolloutEngine>> engines_;  // engine i belongs to thread i
   std::vector<std::thread> threads_;                     // threads 1..n-1; the caller is 0
 
-  absl::Mutex mu_;
-  absl::CondVar work_ready_;
-  absl::CondVar work_done_;
+  // std::mutex, not absl::Mutex: ThreadSanitizer sees its locks (Debian's Abseil is not built
+  // with it, so absl::Mutex looks like no synchronisation at all).
+  std::mutex mu_;
+  std::condition_variable work_ready_;
+  std::condition_variable work_done_;
   uint64_t generation_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   int running_ ABSL_GUARDED_BY(mu_) = 0;

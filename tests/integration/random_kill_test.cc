@@ -10,10 +10,12 @@
 // still depend on the machine's speed, which is the point.
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
 #include <csignal>
 #include <cstdint>
 #include <cstdlib>
 #include <iostream>
+#include <mutex>
 #include <optional>
 #include <random>
 #include <string>
@@ -21,7 +23,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "erpo/v1/worker.grpc.pb.h"
 #include "gtest/gtest.h"
 #include "tests/integration/cluster.h"
@@ -301,9 +303,12 @@ class FakeCoordinator final : public v1::WorkerService::Service {
     v1::WorkerMessage reply;
     while (stream->Read(&reply)) {
       if (reply.has_result() || reply.has_lease_failed()) {
-        absl::MutexLock lock(&mu_);
-        answer_ =
-            reply.has_result() ? "a result" : "lease failed: " + reply.lease_failed().message();
+        {
+          std::lock_guard lock(mu_);
+          answer_ =
+              reply.has_result() ? "a result" : "lease failed: " + reply.lease_failed().message();
+        }
+        answered_.notify_all();
         return grpc::Status::OK;
       }
     }
@@ -312,17 +317,16 @@ class FakeCoordinator final : public v1::WorkerService::Service {
 
   // What the worker answered to the lease; empty until it did.
   std::string Answer(absl::Duration timeout) {
-    absl::MutexLock lock(&mu_);
-    mu_.AwaitWithTimeout(absl::Condition(
-                             +[](std::string* answer) { return !answer->empty(); }, &answer_),
-                         timeout);
+    std::unique_lock lock(mu_);
+    answered_.wait_for(lock, absl::ToChronoMilliseconds(timeout), [this] { return !answer_.empty(); });
     return answer_;
   }
 
  private:
   std::atomic<int> connections_{0};
-  absl::Mutex mu_;
-  std::string answer_ ABSL_GUARDED_BY(mu_);
+  std::mutex mu_;
+  std::condition_variable answered_;
+  std::string answer_;  // guarded by mu_
 };
 
 TEST(IntegrationWorker, ChangesToAVersionTheWorkerLacksFailTheLease) {
