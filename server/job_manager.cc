@@ -218,15 +218,29 @@ bool IsFinal(JobState state) {
 // A job and, while it samples an iteration, that iteration's shards. `adaptation` belongs to
 // the job thread (TakeLease reads its policies while the job waits for its shards);
 // `committed_pi_new` and `committed_iterations` are guarded by `policy_mu`; the rest by the
-// manager's mu_.
+// manager's mu_ (the pointers `adaptation` and `setup.mdp` too: a release resets them).
 struct JobManager::Job {
   std::string id;
-  JobRequest request;
+  JobRequest request;  // without base_policy, which only CreateJob needs (the store keeps it)
   AdaptationSetup setup;
-  std::unique_ptr<AdaptationJob> adaptation;
+  std::shared_ptr<AdaptationJob> adaptation;
   std::shared_mutex policy_mu;
   envs::PolicyTable committed_pi_new;  // pi_new as of the last committed iteration: GetPolicy's
   int64_t committed_iterations = 0;
+
+  // What views show, fixed at creation so that it outlives a release.
+  std::optional<std::pair<int, int>> base_policy_shape;
+  std::optional<double> optimal_return;
+  int max_iterations = 0;
+  std::string params_text;
+  // The store's latest snapshot is of the last committed iteration, so a release loses nothing.
+  bool snapshot_current = false;
+  // An ended job is released once ManagerOptions::ended_jobs_in_memory newer ones have ended:
+  // adaptation, setup, policies and reports are dropped, and `released_iterations` and
+  // `released_last` stand for `reports`.
+  bool released = false;
+  int64_t released_iterations = 0;
+  std::optional<IterationReport> released_last;
 
   JobState state = JobState::kQueued;
   std::string message;
@@ -366,6 +380,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       absl::Status restored = snapshot ? j->adaptation->Restore(*snapshot) : absl::OkStatus();
       j->committed_pi_new = j->adaptation->pi_new();
       j->committed_iterations = j->adaptation->iteration();
+      j->snapshot_current = restored.ok() && j->committed_iterations == s.iterations;
       ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> iterations, manager->store_->ListIterations(s.job_id, 0));
       for (const StoredIteration& it : iterations) {
         auto report = DecodeReport(it.record);
@@ -395,6 +410,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       std::lock_guard lock(manager->mu_);
       manager->jobs_[j->id] = j;
       manager->job_order_.push_back(j->id);
+      if (IsFinal(j->state)) manager->KeepEnded(j);
     }
     if (!IsFinal(j->state)) manager->StartJob(j);
   }
@@ -438,6 +454,14 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   auto job = std::make_shared<Job>();
   job->id = std::move(job_id);
   job->request = std::move(request);
+  if (job->request.base_policy) {
+    job->base_policy_shape.emplace(job->request.base_policy->num_states(),
+                                   job->request.base_policy->num_actions());
+    job->request.base_policy.reset();
+  }
+  job->max_iterations = setup.params.max_iterations;
+  job->optimal_return = setup.optimal_return;
+  job->params_text = FormatErpoParams(setup.params);
   AdaptationJob::Options options;
   options.params = setup.params;
   options.mdp = setup.mdp;
@@ -491,13 +515,47 @@ void JobManager::StartJob(const std::shared_ptr<Job>& job) {
                       ended});
 }
 
-void JobManager::FinishJob(Job& job, JobState state, const std::string& message) {
-  const absl::Status stored = store_->SetState(job.id, state, message);
+void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message) {
+  // Ended between snapshots: save the last committed state, so the job can be released.
+  bool save_snapshot = false;
+  {
+    std::lock_guard lock(mu_);
+    save_snapshot = job->adaptation && !job->snapshot_current &&
+                    job->adaptation->iteration() == static_cast<int64_t>(job->reports.size());
+  }
+  const bool saved = save_snapshot && store_->SaveSnapshot(job->id, job->adaptation->iteration(),
+                                                           job->adaptation->Snapshot()).ok();
+  const absl::Status stored = store_->SetState(job->id, state, message);
   std::lock_guard lock(mu_);
-  job.state = stored.ok() ? state : JobState::kFailed;
-  job.message = stored.ok() ? message : absl::StrCat("store: ", stored.message());
-  job.updated_unix_ms = NowUnixMs();
+  if (saved) job->snapshot_current = true;
+  job->state = stored.ok() ? state : JobState::kFailed;
+  job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message());
+  job->updated_unix_ms = NowUnixMs();
+  KeepEnded(job);
   job_progress_.notify_all();
+}
+
+void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
+  ended_in_memory_.push_back(job);
+  while (static_cast<int>(ended_in_memory_.size()) > std::max(0, options_.ended_jobs_in_memory)) {
+    Job& old = *ended_in_memory_.front();
+    ended_in_memory_.pop_front();
+    // Without a current snapshot the policy exists only here: such a job (its store failed)
+    // stays whole. A job that never resolved has nothing to drop.
+    if (!old.snapshot_current || old.adaptation == nullptr) continue;
+    old.released_iterations = static_cast<int64_t>(old.reports.size());
+    if (!old.reports.empty()) old.released_last = old.reports.back();
+    std::vector<IterationReport>().swap(old.reports);
+    old.adaptation.reset();  // GetPolicy may still hold it: it is freed after that
+    old.setup = AdaptationSetup();
+    {
+      std::unique_lock policy_lock(old.policy_mu);
+      old.committed_pi_new = envs::PolicyTable();
+      old.committed_iterations = -1;  // tells GetPolicy, which reads these without mu_
+    }
+    old.released = true;
+    ++counters_.jobs_released;
+  }
 }
 
 // One iteration's durable record, and what GetPolicy serves once it is committed.
@@ -565,6 +623,7 @@ class JobManager::Committer {
         }
         std::lock_guard lock(manager_->mu_);
         job_->reports.push_back(commit.report);
+        job_->snapshot_current = commit.snapshot.has_value();
         job_->updated_unix_ms = NowUnixMs();
         manager_->job_progress_.notify_all();
       }
@@ -589,7 +648,7 @@ class JobManager::Committer {
 void JobManager::RunJob(std::shared_ptr<Job> job) {
   if (job->state != JobState::kRunning) {
     if (absl::Status st = store_->SetState(job->id, JobState::kRunning, ""); !st.ok()) {
-      FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", st.message()));
+      FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
       return;
     }
     std::lock_guard lock(mu_);
@@ -614,7 +673,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     if (!record.ok()) {
       if (absl::IsCancelled(record.status())) break;
       committer.Drain().IgnoreError();  // the job fails with the iteration's own error
-      FinishJob(*job, JobState::kFailed, std::string(record.status().message()));
+      FinishJob(job, JobState::kFailed, std::string(record.status().message()));
       return;
     }
     IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
@@ -628,7 +687,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     if (replayed) {  // committed before a restart: check it came out the same, and go on
       if (replayed->record.mean_return != record->mean_return ||
           replayed->record.total_env_steps != record->total_env_steps) {
-        FinishJob(*job, JobState::kFailed,
+        FinishJob(job, JobState::kFailed,
                   absl::StrCat("replaying iteration ", record->iteration,
                                " after a restart gave a different batch than was committed"));
         return;
@@ -644,12 +703,12 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     const absl::Status committed =
         committer.Submit(Commit{report, std::move(snapshot), job->adaptation->pi_new()});
     if (!committed.ok()) {
-      FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
+      FinishJob(job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
       return;
     }
   }
   if (absl::Status st = committer.Drain(); !st.ok()) {
-    FinishJob(*job, JobState::kFailed, absl::StrCat("store: ", st.message()));
+    FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
     return;
   }
   bool cancelled = false;
@@ -658,9 +717,9 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     cancelled = job->cancel_requested;
   }
   if (job->adaptation->done()) {
-    FinishJob(*job, JobState::kDone, job->adaptation->stop_reason());
+    FinishJob(job, JobState::kDone, job->adaptation->stop_reason());
   } else if (cancelled) {
-    FinishJob(*job, JobState::kCancelled, "cancelled by a client");
+    FinishJob(job, JobState::kCancelled, "cancelled by a client");
   }
   // Otherwise the coordinator is shutting down: the job stays running in the store.
 }
@@ -669,20 +728,22 @@ JobView JobManager::ViewOf(const Job& job) const {
   JobView view;
   view.job_id = job.id;
   view.request = job.request;
+  view.base_policy_shape = job.base_policy_shape;
   view.state = job.state;
   view.message = job.message;
-  view.iterations = static_cast<int64_t>(job.reports.size());
-  if (!job.reports.empty()) {
-    view.last = job.reports.back();
-    view.total_env_steps = job.reports.back().record.total_env_steps;
+  if (job.released) {
+    view.iterations = job.released_iterations;
+    view.last = job.released_last;
+  } else {
+    view.iterations = static_cast<int64_t>(job.reports.size());
+    if (!job.reports.empty()) view.last = job.reports.back();
   }
-  view.optimal_return = job.setup.optimal_return;
+  if (view.last) view.total_env_steps = view.last->record.total_env_steps;
+  view.optimal_return = job.optimal_return;
   view.created_unix_ms = job.created_unix_ms;
   view.updated_unix_ms = job.updated_unix_ms;
-  if (job.adaptation) {
-    view.max_iterations = job.adaptation->params().max_iterations;
-    view.params_text = FormatErpoParams(job.adaptation->params());
-  }
+  view.max_iterations = job.max_iterations;
+  view.params_text = job.params_text;
   return view;
 }
 
@@ -720,6 +781,17 @@ absl::StatusOr<JobManager::WatchResult> JobManager::Watch(absl::string_view job_
   if (from_iteration < 0) return absl::InvalidArgumentError("from_iteration must be >= 0");
   std::unique_lock lock(mu_);
   ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
+  if (job->released) {  // ended: its reports are in the store and no more come
+    WatchResult result;
+    result.job = ViewOf(*job);
+    lock.unlock();
+    ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> stored, store_->ListIterations(job->id, from_iteration));
+    for (const StoredIteration& it : stored) {
+      ERPO_ASSIGN_OR_RETURN(IterationReport report, DecodeReport(it.record));
+      result.iterations.push_back(std::move(report));
+    }
+    return result;
+  }
   job_progress_.wait_for(lock, absl::ToChronoMilliseconds(timeout), [&] {
     return static_cast<int64_t>(job->reports.size()) > from_iteration || IsFinal(job->state) || shutdown_;
   });
@@ -734,27 +806,57 @@ absl::StatusOr<JobManager::WatchResult> JobManager::Watch(absl::string_view job_
 absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl::string_view job_id,
                                                                             PolicyWhich which) {
   std::shared_ptr<Job> job;
+  std::shared_ptr<const AdaptationJob> adaptation;  // held: a release may drop the job's own
   {
     std::lock_guard lock(mu_);
     ERPO_ASSIGN_OR_RETURN(job, FindJob(job_id));
-  }
-  if (job->adaptation == nullptr) {
-    return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
+    adaptation = job->adaptation;
   }
   envs::PolicyTable pi_new;
-  int64_t iterations = 0;
-  {
+  int64_t iterations = -1;
+  if (adaptation != nullptr) {
     std::shared_lock lock(job->policy_mu);
     pi_new = job->committed_pi_new;
     iterations = job->committed_iterations;
   }
+  if (iterations < 0) {  // released (now or before): the store has it
+    bool released = false;
+    {
+      std::lock_guard lock(mu_);
+      released = job->released;
+    }
+    if (!released) {
+      return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
+    }
+    ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> reloaded, Reload(job_id));
+    adaptation = reloaded->adaptation;
+    pi_new = std::move(reloaded->committed_pi_new);
+    iterations = reloaded->committed_iterations;
+  }
   if (which == PolicyWhich::kNew) return std::make_pair(std::move(pi_new), iterations);
-  const AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
+  const AdaptationJob& a = *adaptation;  // pi_old and the parameters do not change
   envs::PolicyTable train = AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), a.params().WeightAt(iterations));
   if (which == PolicyWhich::kGreedy) {
     train = envs::PolicyTable::Deterministic(train.num_actions(), train.GreedyActions());
   }
   return std::make_pair(std::move(train), iterations);
+}
+
+absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::Reload(absl::string_view job_id) {
+  ERPO_ASSIGN_OR_RETURN(StoredJob stored, store_->GetJob(job_id));
+  ERPO_ASSIGN_OR_RETURN(JobRequest request, DecodeJobRequest(stored.spec));
+  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, CreateJob(stored.job_id, std::move(request)));
+  ERPO_ASSIGN_OR_RETURN(std::optional<std::string> snapshot, store_->LatestSnapshot(job_id));
+  if (snapshot) ERPO_RETURN_IF_ERROR(job->adaptation->Restore(*snapshot));
+  if (job->adaptation->iteration() != stored.iterations) {
+    return absl::DataLossError(absl::StrCat("job '", job_id, "': the stored snapshot is of iteration ",
+                                            job->adaptation->iteration(), ", not of the last committed (",
+                                            stored.iterations, ")"));
+  }
+  job->committed_pi_new = job->adaptation->pi_new();
+  job->committed_iterations = stored.iterations;
+  job->message = stored.message;
+  return job;
 }
 
 uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -52,7 +53,8 @@ struct IterationReport {
 // A job's public state.
 struct JobView {
   std::string job_id;
-  JobRequest request;
+  JobRequest request;  // without base_policy's table (a table can be large): its shape is below
+  std::optional<std::pair<int, int>> base_policy_shape;  // states, actions
   JobState state = JobState::kQueued;
   std::string message;
   int64_t iterations = 0;
@@ -120,6 +122,10 @@ struct ManagerOptions {
   size_t snapshot_every_iteration_bytes = size_t{64} << 10;
   absl::Duration snapshot_interval = absl::Seconds(5);
   envs::OracleOptions oracle;
+  // The most recently ended jobs whose policies and environment stay in memory. Older ended
+  // jobs keep only what GetJob and ListJobs show (well under a KiB); Watch and GetPolicy
+  // read them back from the store, so memory does not grow with the jobs run.
+  int ended_jobs_in_memory = 16;
 };
 
 // Counters for logs and tests.
@@ -130,6 +136,7 @@ struct ManagerCounters {
   int64_t results_accepted = 0;
   int64_t results_stale = 0;      // for a shard already done or an iteration already over
   int64_t results_rejected = 0;   // malformed (wrong size, keys out of range)
+  int64_t jobs_released = 0;      // ended jobs whose working state was dropped (see Job)
   int workers = 0;
 };
 
@@ -197,7 +204,12 @@ class JobManager {
   absl::StatusOr<std::shared_ptr<Job>> CreateJob(std::string job_id, JobRequest request);
   void StartJob(const std::shared_ptr<Job>& job);
   void RunJob(std::shared_ptr<Job> job);
-  void FinishJob(Job& job, JobState state, const std::string& message);
+  void FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message);
+  // Puts an ended job in the queue of those kept in memory and releases the oldest beyond
+  // options_.ended_jobs_in_memory.
+  void KeepEnded(const std::shared_ptr<Job>& job) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Rebuilds an ended, released job's working state from the store (as a restart does).
+  absl::StatusOr<std::shared_ptr<Job>> Reload(absl::string_view job_id);
   JobView ViewOf(const Job& job) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<std::shared_ptr<Job>> FindJob(absl::string_view job_id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -224,6 +236,7 @@ class JobManager {
   uint64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
   std::map<uint64_t, std::unique_ptr<Lease>> leases_ ABSL_GUARDED_BY(mu_);  // outstanding
   uint64_t next_lease_ ABSL_GUARDED_BY(mu_) = 1;
+  std::deque<std::shared_ptr<Job>> ended_in_memory_ ABSL_GUARDED_BY(mu_);  // oldest first
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
   // Job threads; those whose job has ended are joined when the next job starts (an exited

@@ -506,6 +506,40 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
   return txn.Commit("CommitIteration: commit");
 }
 
+absl::Status JobStore::SaveSnapshot(absl::string_view job_id, int64_t iterations,
+                                    absl::string_view snapshot) {
+  std::lock_guard lock(mu_);
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "SaveSnapshot: begin"));
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db_, "SELECT iterations FROM jobs WHERE job_id = ?1",
+                                             "SaveSnapshot: read job"));
+    stmt.BindText(1, job_id);
+    ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+    if (!found) return NotFound(job_id);
+    if (const int64_t committed = stmt.ColumnInt64(0); committed != iterations) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("SaveSnapshot: job '", job_id, "' has ", committed,
+                       " iterations committed; the snapshot is of ", iterations));
+    }
+  }
+  if (iterations > 0) {
+    ERPO_ASSIGN_OR_RETURN(
+        Statement stmt,
+        Statement::Prepare(db_,
+                           "INSERT INTO snapshots (job_id, iteration, data) VALUES (?1, ?2, ?3) "
+                           "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
+                           "data = excluded.data",
+                           "SaveSnapshot: write snapshot"));
+    stmt.BindText(1, job_id);
+    stmt.BindInt64(2, iterations - 1);  // the row names the last iteration it includes
+    stmt.BindBlob(3, snapshot);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  return txn.Commit("SaveSnapshot: commit");
+}
+
 absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id) {
   std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(

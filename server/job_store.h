@@ -95,6 +95,12 @@ class JobStore {
                                absl::string_view record,
                                std::optional<absl::string_view> snapshot);
 
+  // Replaces the job's snapshot with one taken after `iterations` committed iterations (a job
+  // that ends between snapshots saves its last state this way). FAILED_PRECONDITION unless
+  // exactly `iterations` are committed, NOT_FOUND for an unknown job; nothing changes on error.
+  // With `iterations` 0 nothing is written: a job is its own snapshot before its first one.
+  absl::Status SaveSnapshot(absl::string_view job_id, int64_t iterations, absl::string_view snapshot);
+
   // NOT_FOUND for an unknown job.
   absl::StatusOr<StoredJob> GetJob(absl::string_view job_id);
   // Every job, by created time, then id.

@@ -115,9 +115,9 @@ void JobViewToProto(const JobView& view, v1::Job* out) {
   v1::JobSpec* spec = out->mutable_spec();
   SourceToProto(view.request.env, spec->mutable_env());
   if (view.request.base_env) SourceToProto(*view.request.base_env, spec->mutable_base_env());
-  if (view.request.base_policy) {  // the shape only: a table can be large
-    spec->mutable_base_policy()->set_states(view.request.base_policy->num_states());
-    spec->mutable_base_policy()->set_actions(view.request.base_policy->num_actions());
+  if (view.base_policy_shape) {  // the shape only: a table can be large
+    spec->mutable_base_policy()->set_states(view.base_policy_shape->first);
+    spec->mutable_base_policy()->set_actions(view.base_policy_shape->second);
   }
   spec->set_preset(view.request.preset);
   spec->mutable_params()->insert(view.request.params.begin(), view.request.params.end());

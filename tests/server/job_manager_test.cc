@@ -292,6 +292,83 @@ TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
   EXPECT_EQ(policy->second, view.iterations);
 }
 
+// Ended jobs beyond ManagerOptions::ended_jobs_in_memory drop their working state; what the
+// manager then answers comes from the store and must be what it answered before.
+TEST(JobManagerTest, ReleasedEndedJobsAnswerFromTheStoreAsBefore) {
+  ManagerOptions options;
+  options.ended_jobs_in_memory = 1;
+  auto manager = *JobManager::Open(FreshDir("release"), options);
+  ThreadWorker worker(manager.get());
+  struct Answers {
+    std::string id;
+    JobView view;
+    std::vector<IterationReport> reports;
+    envs::PolicyTable train, fresh, greedy;
+  };
+  std::vector<Answers> jobs;
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    Answers a;
+    a.id = *manager->Submit(FrozenLakeRequest(6, seed));
+    a.view = WaitFinal(*manager, a.id);
+    ASSERT_EQ(a.view.state, JobState::kDone);
+    a.reports = manager->Watch(a.id, 0, absl::ZeroDuration())->iterations;
+    a.train = manager->GetPolicy(a.id, PolicyWhich::kTrain)->first;
+    a.fresh = manager->GetPolicy(a.id, PolicyWhich::kNew)->first;
+    a.greedy = manager->GetPolicy(a.id, PolicyWhich::kGreedy)->first;
+    jobs.push_back(std::move(a));
+  }
+  EXPECT_EQ(manager->counters().jobs_released, 2);  // the first two; the last stays whole
+  for (const Answers& a : jobs) {
+    SCOPED_TRACE(a.id);
+    const JobView view = *manager->GetJob(a.id);
+    EXPECT_EQ(view.state, JobState::kDone);
+    EXPECT_EQ(view.iterations, a.view.iterations);
+    EXPECT_EQ(view.total_env_steps, a.view.total_env_steps);
+    ASSERT_TRUE(view.last.has_value());
+    EXPECT_EQ(view.last->record.mean_return, a.view.last->record.mean_return);
+    EXPECT_EQ(view.params_text, a.view.params_text);
+    EXPECT_EQ(view.max_iterations, a.view.max_iterations);
+    auto watched = manager->Watch(a.id, 2, absl::Seconds(1));
+    ASSERT_TRUE(watched.ok()) << watched.status();
+    ASSERT_EQ(watched->iterations.size(), a.reports.size() - 2);
+    for (size_t i = 0; i < watched->iterations.size(); ++i) {
+      EXPECT_EQ(watched->iterations[i].record.iteration, a.reports[i + 2].record.iteration);
+      EXPECT_EQ(watched->iterations[i].record.mean_return, a.reports[i + 2].record.mean_return);
+    }
+    auto train = manager->GetPolicy(a.id, PolicyWhich::kTrain);
+    ASSERT_TRUE(train.ok()) << train.status();
+    EXPECT_EQ(train->second, a.view.iterations);
+    ExpectBitIdentical(train->first, a.train);
+    ExpectBitIdentical(manager->GetPolicy(a.id, PolicyWhich::kNew)->first, a.fresh);
+    ExpectBitIdentical(manager->GetPolicy(a.id, PolicyWhich::kGreedy)->first, a.greedy);
+  }
+  ExpectBitIdentical(jobs[0].train, InProcessPolicy(FrozenLakeRequest(6, 1)));
+}
+
+// A job cancelled between snapshots saves its last committed state when it ends, so its
+// release loses nothing.
+TEST(JobManagerTest, JobCancelledBetweenSnapshotsIsReleasedWithItsCommittedPolicy) {
+  ManagerOptions options;
+  options.ended_jobs_in_memory = 0;
+  options.snapshot_every_iteration_bytes = 0;
+  options.snapshot_interval = absl::Hours(1);
+  auto manager = *JobManager::Open(FreshDir("release_cancel"), options);
+  const std::string id = *manager->Submit(FrozenLakeRequest(100000));
+  ThreadWorker worker(manager.get());
+  ASSERT_TRUE(manager->Watch(id, 3, absl::Seconds(20)).ok());
+  ASSERT_TRUE(manager->Cancel(id).ok());
+  const JobView view = WaitFinal(*manager, id);
+  EXPECT_EQ(view.state, JobState::kCancelled);
+  EXPECT_EQ(manager->counters().jobs_released, 1);
+  auto policy = manager->GetPolicy(id, PolicyWhich::kNew);
+  ASSERT_TRUE(policy.ok()) << policy.status();
+  EXPECT_EQ(policy->second, view.iterations);
+  // The same job run to that many iterations in one go.
+  const std::string again = *manager->Submit(FrozenLakeRequest(static_cast<int>(view.iterations)));
+  ASSERT_EQ(WaitFinal(*manager, again).state, JobState::kDone);
+  ExpectBitIdentical(policy->first, manager->GetPolicy(again, PolicyWhich::kNew)->first);
+}
+
 // Lines of /proc/self/maps: every thread stack that is still mapped is one or two of them.
 int MappingCount() {
   std::ifstream maps("/proc/self/maps");

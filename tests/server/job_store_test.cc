@@ -299,6 +299,24 @@ TEST_F(JobStoreTest, CommitWithoutASnapshotKeepsThePreviousOne) {
   EXPECT_EQ(store->GetJob("j")->iterations, 3);
 }
 
+TEST_F(JobStoreTest, SaveSnapshotReplacesItOnlyAtTheCommittedCount) {
+  auto store = OpenStore();
+  ASSERT_TRUE(store->CreateJob(Job("j")).ok());
+  EXPECT_TRUE(store->SaveSnapshot("j", 0, "nothing yet").ok());  // nothing to save
+  EXPECT_FALSE(store->LatestSnapshot("j")->has_value());
+  ASSERT_TRUE(store->CommitIteration("j", 0, Record(0), "zero").ok());
+  ASSERT_TRUE(store->CommitIteration("j", 1, Record(1), std::nullopt).ok());
+  const absl::Status behind = store->SaveSnapshot("j", 1, "stale");
+  EXPECT_EQ(behind.code(), absl::StatusCode::kFailedPrecondition) << behind;
+  EXPECT_THAT(behind.message(), HasSubstr("2 iterations committed"));
+  EXPECT_EQ(store->SaveSnapshot("j", 3, "ahead").code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store->LatestSnapshot("j")->value(), "zero");  // the failed saves changed nothing
+  ASSERT_TRUE(store->SaveSnapshot("j", 2, "two").ok());
+  EXPECT_EQ(store->LatestSnapshot("j")->value(), "two");
+  EXPECT_EQ(store->GetJob("j")->iterations, 2);
+  EXPECT_EQ(store->SaveSnapshot("nope", 0, "x").code(), absl::StatusCode::kNotFound);
+}
+
 TEST_F(JobStoreTest, ThirtyTwoMegabyteSnapshotRoundTripsByteForByte) {
   constexpr size_t kSize = size_t{32} << 20;
   std::string big(kSize, '\0');
