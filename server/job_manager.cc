@@ -78,6 +78,63 @@ absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
   return report;
 }
 
+// What a listing shows of a job beyond the store's own columns: the request without its base
+// policy's table, that table's shape, and what came from resolving the request.
+std::string EncodeSummary(const JobView& view) {
+  JobRequest request = view.request;
+  request.base_policy.reset();
+  json j = {{"request", json::parse(EncodeJobRequest(request))},
+            {"optimal_return", OptionalJson(view.optimal_return)},
+            {"max_iterations", view.max_iterations},
+            {"params", view.params_text}};
+  if (view.base_policy_shape) j["base_policy_shape"] = {view.base_policy_shape->first, view.base_policy_shape->second};
+  return j.dump();
+}
+
+// A view of a job from the store alone. What cannot be read (a damaged summary or record) is
+// left out: a listing shows the rest.
+JobView ViewOfStored(const StoredJob& stored) {
+  JobView view;
+  view.job_id = stored.job_id;
+  view.state = stored.state;
+  view.message = stored.message;
+  view.iterations = stored.iterations;
+  view.created_unix_ms = stored.created_unix_ms;
+  view.updated_unix_ms = stored.updated_unix_ms;
+  if (!stored.last_record.empty()) {
+    if (auto last = DecodeReport(stored.last_record); last.ok()) {
+      view.last = *last;
+      view.total_env_steps = last->record.total_env_steps;
+    }
+  }
+  if (stored.summary.empty()) {  // stored by a version without summaries: the spec has the request
+    if (auto request = DecodeJobRequest(stored.spec); request.ok()) {
+      view.request = *std::move(request);
+      if (view.request.base_policy) {
+        view.base_policy_shape.emplace(view.request.base_policy->num_states(), view.request.base_policy->num_actions());
+        view.request.base_policy.reset();
+      }
+    }
+    return view;
+  }
+  const json j = json::parse(stored.summary, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return view;
+  try {
+    if (j.contains("request")) {
+      if (auto request = DecodeJobRequest(j["request"].dump()); request.ok()) view.request = *std::move(request);
+    }
+    view.optimal_return = OptionalFromJson(j, "optimal_return");
+    view.max_iterations = j.value("max_iterations", 0);
+    view.params_text = j.value("params", std::string());
+    if (j.contains("base_policy_shape")) {
+      view.base_policy_shape.emplace(j["base_policy_shape"].at(0).get<int>(), j["base_policy_shape"].at(1).get<int>());
+    }
+  } catch (const json::exception&) {
+    // A damaged summary: the fields read so far stand.
+  }
+  return view;
+}
+
 PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64_t version) {
   PolicyRowsUpdate update;
   update.old_policy = old_policy;
@@ -218,7 +275,7 @@ bool IsFinal(JobState state) {
 // A job and, while it samples an iteration, that iteration's shards. `adaptation` belongs to
 // the job thread (TakeLease reads its policies while the job waits for its shards);
 // `committed_pi_new` and `committed_iterations` are guarded by `policy_mu`; the rest by the
-// manager's mu_ (the pointers `adaptation` and `setup.mdp` too: a release resets them).
+// manager's mu_.
 struct JobManager::Job {
   std::string id;
   JobRequest request;  // without base_policy, which only CreateJob needs (the store keeps it)
@@ -233,14 +290,9 @@ struct JobManager::Job {
   std::optional<double> optimal_return;
   int max_iterations = 0;
   std::string params_text;
-  // The store's latest snapshot is of the last committed iteration, so a release loses nothing.
+  // The store's latest snapshot is of the last committed iteration, so the store alone can
+  // answer for the job once it has ended.
   bool snapshot_current = false;
-  // An ended job is released once ManagerOptions::ended_jobs_in_memory newer ones have ended:
-  // adaptation, setup, policies and reports are dropped, and `released_iterations` and
-  // `released_last` stand for `reports`.
-  bool released = false;
-  int64_t released_iterations = 0;
-  std::optional<IterationReport> released_last;
 
   JobState state = JobState::kQueued;
   std::string message;
@@ -368,11 +420,19 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
                                                              ManagerOptions options) {
   ERPO_ASSIGN_OR_RETURN(std::unique_ptr<JobStore> store, JobStore::Open(state_dir));
   auto manager = std::unique_ptr<JobManager>(new JobManager(std::move(store), options));
-  ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored, manager->store_->ListJobs());
+  ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored, manager->store_->ListJobs(/*with_specs=*/false));
   for (StoredJob& s : stored) {
+    // An ended job stays in the store: GetJob, Watch and GetPolicy read it from there. One
+    // stored by an older coordinator gets its summary first.
+    if (IsFinal(s.state) && !s.summary.empty()) continue;
+    ERPO_ASSIGN_OR_RETURN(s, manager->store_->GetJob(s.job_id));
     auto request = DecodeJobRequest(s.spec);
     absl::StatusOr<std::shared_ptr<Job>> job =
         request.ok() ? manager->CreateJob(s.job_id, *request) : request.status();
+    if (job.ok() && s.summary.empty()) {
+      ERPO_RETURN_IF_ERROR(manager->store_->SetSummary(s.job_id, EncodeSummary(manager->ViewOf(**job))));
+    }
+    if (IsFinal(s.state)) continue;
     std::shared_ptr<Job> j;
     if (job.ok()) {
       j = *job;
@@ -386,21 +446,16 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
         auto report = DecodeReport(it.record);
         if (report.ok()) j->reports.push_back(*report);
       }
-      if (!restored.ok() && !IsFinal(s.state)) {
-        s.state = JobState::kFailed;
-        s.message = absl::StrCat("cannot resume: ", restored.message());
-        ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, s.state, s.message));
+      if (!restored.ok()) {
+        ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, JobState::kFailed,
+                                                       absl::StrCat("cannot resume: ", restored.message())));
+        continue;
       }
     } else {
       // A job that no longer resolves (say its catalogue level was removed) is kept, failed.
-      j = std::make_shared<Job>();
-      j->id = s.job_id;
-      if (request.ok()) j->request = *request;
-      if (!IsFinal(s.state)) {
-        s.state = JobState::kFailed;
-        s.message = absl::StrCat("cannot resume: ", job.status().message());
-        ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, s.state, s.message));
-      }
+      ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, JobState::kFailed,
+                                                     absl::StrCat("cannot resume: ", job.status().message())));
+      continue;
     }
     j->state = s.state;
     j->message = s.message;
@@ -410,9 +465,8 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       std::lock_guard lock(manager->mu_);
       manager->jobs_[j->id] = j;
       manager->job_order_.push_back(j->id);
-      if (IsFinal(j->state)) manager->KeepEnded(j);
     }
-    if (!IsFinal(j->state)) manager->StartJob(j);
+    manager->StartJob(j);
   }
   return manager;
 }
@@ -486,8 +540,11 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
   stored.job_id = id;
   stored.spec = spec;
   stored.state = JobState::kQueued;
+  stored.summary = EncodeSummary(ViewOf(*job));
   ERPO_RETURN_IF_ERROR(store_->CreateJob(stored));  // acknowledged only once durable
-  job->created_unix_ms = job->updated_unix_ms = NowUnixMs();
+  // The store's stamp, so the job shows the same time once it is answered for from there.
+  const absl::StatusOr<StoredJob> created = store_->GetJob(id, /*with_spec=*/false);
+  job->created_unix_ms = job->updated_unix_ms = created.ok() ? created->created_unix_ms : NowUnixMs();
   {
     std::lock_guard lock(mu_);
     if (shutdown_) return absl::UnavailableError("the coordinator is shutting down");
@@ -516,7 +573,7 @@ void JobManager::StartJob(const std::shared_ptr<Job>& job) {
 }
 
 void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message) {
-  // Ended between snapshots: save the last committed state, so the job can be released.
+  // Ended between snapshots: save the last committed state, so the store can answer for it.
   bool save_snapshot = false;
   {
     std::lock_guard lock(mu_);
@@ -531,30 +588,23 @@ void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, cons
   job->state = stored.ok() ? state : JobState::kFailed;
   job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message());
   job->updated_unix_ms = NowUnixMs();
-  KeepEnded(job);
+  // Where the store does not say what memory does (its write failed), the job stays here.
+  if (stored.ok() && job->snapshot_current) KeepEnded(job);
   job_progress_.notify_all();
 }
 
 void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
   ended_in_memory_.push_back(job);
   while (static_cast<int>(ended_in_memory_.size()) > std::max(0, options_.ended_jobs_in_memory)) {
-    Job& old = *ended_in_memory_.front();
+    const std::string id = ended_in_memory_.front()->id;
     ended_in_memory_.pop_front();
-    // Without a current snapshot the policy exists only here: such a job (its store failed)
-    // stays whole. A job that never resolved has nothing to drop.
-    if (!old.snapshot_current || old.adaptation == nullptr) continue;
-    old.released_iterations = static_cast<int64_t>(old.reports.size());
-    if (!old.reports.empty()) old.released_last = old.reports.back();
-    std::vector<IterationReport>().swap(old.reports);
-    old.adaptation.reset();  // GetPolicy may still hold it: it is freed after that
-    old.setup = AdaptationSetup();
-    {
-      std::unique_lock policy_lock(old.policy_mu);
-      old.committed_pi_new = envs::PolicyTable();
-      old.committed_iterations = -1;  // tells GetPolicy, which reads these without mu_
-    }
-    old.released = true;
-    ++counters_.jobs_released;
+    // Those still holding it (its thread's last steps, an old lease, a GetPolicy) free it.
+    jobs_.erase(id);
+    const auto at = std::find(job_order_.begin(), job_order_.end(), id);
+    if (static_cast<size_t>(at - job_order_.begin()) < next_job_) --next_job_;
+    job_order_.erase(at);
+    for (auto& [worker_id, worker] : workers_) worker->known.erase(id);
+    ++counters_.jobs_evicted;
   }
 }
 
@@ -731,13 +781,8 @@ JobView JobManager::ViewOf(const Job& job) const {
   view.base_policy_shape = job.base_policy_shape;
   view.state = job.state;
   view.message = job.message;
-  if (job.released) {
-    view.iterations = job.released_iterations;
-    view.last = job.released_last;
-  } else {
-    view.iterations = static_cast<int64_t>(job.reports.size());
-    if (!job.reports.empty()) view.last = job.reports.back();
-  }
+  view.iterations = static_cast<int64_t>(job.reports.size());
+  if (!job.reports.empty()) view.last = job.reports.back();
   if (view.last) view.total_env_steps = view.last->record.total_env_steps;
   view.optimal_return = job.optimal_return;
   view.created_unix_ms = job.created_unix_ms;
@@ -747,94 +792,112 @@ JobView JobManager::ViewOf(const Job& job) const {
   return view;
 }
 
-absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::FindJob(absl::string_view job_id) {
-  auto it = jobs_.find(std::string(job_id));
-  if (it == jobs_.end()) return absl::NotFoundError(absl::StrCat("no job '", job_id, "'"));
-  return it->second;
-}
-
 absl::StatusOr<JobView> JobManager::GetJob(absl::string_view job_id) {
-  std::lock_guard lock(mu_);
-  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
-  return ViewOf(*job);
+  {
+    std::lock_guard lock(mu_);
+    if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) return ViewOf(*it->second);
+  }
+  return StoredView(job_id);
 }
 
-std::vector<JobView> JobManager::ListJobs() {
-  std::lock_guard lock(mu_);
+absl::StatusOr<JobView> JobManager::StoredView(absl::string_view job_id) {
+  absl::StatusOr<StoredJob> stored = store_->GetJob(job_id, /*with_spec=*/false);
+  if (absl::IsNotFound(stored.status())) return absl::NotFoundError(absl::StrCat("no job '", job_id, "'"));
+  if (!stored.ok()) return stored.status();
+  if (stored->summary.empty()) stored = store_->GetJob(job_id);  // an older job: its spec has the request
+  if (!stored.ok()) return stored.status();
+  return ViewOfStored(*stored);
+}
+
+absl::StatusOr<std::vector<JobView>> JobManager::ListJobs() {
+  ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored, store_->ListJobs(/*with_specs=*/false));
   std::vector<JobView> views;
-  for (const std::string& id : job_order_) views.push_back(ViewOf(*jobs_.at(id)));
+  views.reserve(stored.size());
+  std::vector<size_t> older;  // stored without a summary: their specs are read below
+  {
+    std::lock_guard lock(mu_);
+    for (const StoredJob& s : stored) {
+      if (auto it = jobs_.find(s.job_id); it != jobs_.end()) {
+        views.push_back(ViewOf(*it->second));  // in memory: newer than the store
+      } else {
+        if (s.summary.empty()) older.push_back(views.size());
+        views.push_back(ViewOfStored(s));
+      }
+    }
+  }
+  for (const size_t i : older) {
+    if (auto full = store_->GetJob(views[i].job_id); full.ok()) views[i] = ViewOfStored(*full);
+  }
   return views;
 }
 
 absl::StatusOr<JobView> JobManager::Cancel(absl::string_view job_id) {
-  std::lock_guard lock(mu_);
-  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
-  if (!IsFinal(job->state)) {
-    job->cancel_requested = true;
-    job_progress_.notify_all();
+  {
+    std::lock_guard lock(mu_);
+    if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) {
+      Job& job = *it->second;
+      if (!IsFinal(job.state)) {
+        job.cancel_requested = true;
+        job_progress_.notify_all();
+      }
+      return ViewOf(job);
+    }
   }
-  return ViewOf(*job);
+  return StoredView(job_id);  // every job not in memory has ended
 }
 
 absl::StatusOr<JobManager::WatchResult> JobManager::Watch(absl::string_view job_id,
                                                           int64_t from_iteration, absl::Duration timeout) {
   if (from_iteration < 0) return absl::InvalidArgumentError("from_iteration must be >= 0");
-  std::unique_lock lock(mu_);
-  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, FindJob(job_id));
-  if (job->released) {  // ended: its reports are in the store and no more come
-    WatchResult result;
-    result.job = ViewOf(*job);
-    lock.unlock();
-    ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> stored, store_->ListIterations(job->id, from_iteration));
-    for (const StoredIteration& it : stored) {
-      ERPO_ASSIGN_OR_RETURN(IterationReport report, DecodeReport(it.record));
-      result.iterations.push_back(std::move(report));
+  std::shared_ptr<Job> job;
+  {
+    std::unique_lock lock(mu_);
+    if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) job = it->second;
+    if (job != nullptr) {
+      job_progress_.wait_for(lock, absl::ToChronoMilliseconds(timeout), [&] {
+        return static_cast<int64_t>(job->reports.size()) > from_iteration || IsFinal(job->state) || shutdown_;
+      });
+      WatchResult result;
+      for (size_t i = static_cast<size_t>(from_iteration); i < job->reports.size(); ++i) {
+        result.iterations.push_back(job->reports[i]);
+      }
+      result.job = ViewOf(*job);
+      return result;
     }
-    return result;
   }
-  job_progress_.wait_for(lock, absl::ToChronoMilliseconds(timeout), [&] {
-    return static_cast<int64_t>(job->reports.size()) > from_iteration || IsFinal(job->state) || shutdown_;
-  });
+  // Not in memory: ended, so its reports are in the store and no more will come.
   WatchResult result;
-  for (size_t i = static_cast<size_t>(from_iteration); i < job->reports.size(); ++i) {
-    result.iterations.push_back(job->reports[i]);
+  ERPO_ASSIGN_OR_RETURN(result.job, StoredView(job_id));
+  ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> stored, store_->ListIterations(job_id, from_iteration));
+  for (const StoredIteration& it : stored) {
+    ERPO_ASSIGN_OR_RETURN(IterationReport report, DecodeReport(it.record));
+    result.iterations.push_back(std::move(report));
   }
-  result.job = ViewOf(*job);
   return result;
 }
 
 absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl::string_view job_id,
                                                                             PolicyWhich which) {
   std::shared_ptr<Job> job;
-  std::shared_ptr<const AdaptationJob> adaptation;  // held: a release may drop the job's own
   {
     std::lock_guard lock(mu_);
-    ERPO_ASSIGN_OR_RETURN(job, FindJob(job_id));
-    adaptation = job->adaptation;
+    if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) job = it->second;
+  }
+  if (job == nullptr) {  // ended: from the store
+    ERPO_ASSIGN_OR_RETURN(job, Reload(job_id));
+  }
+  if (job->adaptation == nullptr) {
+    return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
   }
   envs::PolicyTable pi_new;
-  int64_t iterations = -1;
-  if (adaptation != nullptr) {
+  int64_t iterations = 0;
+  {
     std::shared_lock lock(job->policy_mu);
     pi_new = job->committed_pi_new;
     iterations = job->committed_iterations;
   }
-  if (iterations < 0) {  // released (now or before): the store has it
-    bool released = false;
-    {
-      std::lock_guard lock(mu_);
-      released = job->released;
-    }
-    if (!released) {
-      return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
-    }
-    ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> reloaded, Reload(job_id));
-    adaptation = reloaded->adaptation;
-    pi_new = std::move(reloaded->committed_pi_new);
-    iterations = reloaded->committed_iterations;
-  }
   if (which == PolicyWhich::kNew) return std::make_pair(std::move(pi_new), iterations);
-  const AdaptationJob& a = *adaptation;  // pi_old and the parameters do not change
+  const AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
   envs::PolicyTable train = AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), a.params().WeightAt(iterations));
   if (which == PolicyWhich::kGreedy) {
     train = envs::PolicyTable::Deterministic(train.num_actions(), train.GreedyActions());
@@ -843,9 +906,15 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
 }
 
 absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::Reload(absl::string_view job_id) {
-  ERPO_ASSIGN_OR_RETURN(StoredJob stored, store_->GetJob(job_id));
-  ERPO_ASSIGN_OR_RETURN(JobRequest request, DecodeJobRequest(stored.spec));
-  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, CreateJob(stored.job_id, std::move(request)));
+  absl::StatusOr<StoredJob> found = store_->GetJob(job_id);
+  if (absl::IsNotFound(found.status())) return absl::NotFoundError(absl::StrCat("no job '", job_id, "'"));
+  ERPO_ASSIGN_OR_RETURN(StoredJob stored, std::move(found));
+  auto request = DecodeJobRequest(stored.spec);
+  auto created = request.ok() ? CreateJob(stored.job_id, *std::move(request)) : request.status();
+  if (!created.ok()) {  // failed at a restart, say, because its level no longer resolves
+    return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", stored.message));
+  }
+  std::shared_ptr<Job> job = *std::move(created);
   ERPO_ASSIGN_OR_RETURN(std::optional<std::string> snapshot, store_->LatestSnapshot(job_id));
   if (snapshot) ERPO_RETURN_IF_ERROR(job->adaptation->Restore(*snapshot));
   if (job->adaptation->iteration() != stored.iterations) {

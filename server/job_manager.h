@@ -122,9 +122,10 @@ struct ManagerOptions {
   size_t snapshot_every_iteration_bytes = size_t{64} << 10;
   absl::Duration snapshot_interval = absl::Seconds(5);
   envs::OracleOptions oracle;
-  // The most recently ended jobs whose policies and environment stay in memory. Older ended
-  // jobs keep only what GetJob and ListJobs show (well under a KiB); Watch and GetPolicy
-  // read them back from the store, so memory does not grow with the jobs run.
+  // How many of the most recently ended jobs stay in memory. Older ended jobs are dropped:
+  // GetJob, ListJobs, Watch and GetPolicy answer for them from the store (GetPolicy rebuilds
+  // pi_old from the spec, so costs what a submission does), so memory does not grow with the
+  // jobs run.
   int ended_jobs_in_memory = 16;
 };
 
@@ -136,7 +137,7 @@ struct ManagerCounters {
   int64_t results_accepted = 0;
   int64_t results_stale = 0;      // for a shard already done or an iteration already over
   int64_t results_rejected = 0;   // malformed (wrong size, keys out of range)
-  int64_t jobs_released = 0;      // ended jobs whose working state was dropped (see Job)
+  int64_t jobs_evicted = 0;       // ended jobs dropped from memory (the store answers for them)
   int workers = 0;
 };
 
@@ -156,7 +157,8 @@ class JobManager {
   // Client side.
   absl::StatusOr<std::string> Submit(JobRequest request);
   absl::StatusOr<JobView> GetJob(absl::string_view job_id);
-  std::vector<JobView> ListJobs();
+  // Every job, in submission order (ended ones from the store).
+  absl::StatusOr<std::vector<JobView>> ListJobs();
   absl::StatusOr<JobView> Cancel(absl::string_view job_id);
   // Committed iterations from `from_iteration` on, waiting up to `timeout` for at least one
   // new one unless the job is final; `job` is its state after them.
@@ -205,14 +207,14 @@ class JobManager {
   void StartJob(const std::shared_ptr<Job>& job);
   void RunJob(std::shared_ptr<Job> job);
   void FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message);
-  // Puts an ended job in the queue of those kept in memory and releases the oldest beyond
+  // Puts an ended job in the queue of those kept in memory and evicts the oldest beyond
   // options_.ended_jobs_in_memory.
   void KeepEnded(const std::shared_ptr<Job>& job) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Rebuilds an ended, released job's working state from the store (as a restart does).
+  // Rebuilds an ended job's policies from the store (as a restart does).
   absl::StatusOr<std::shared_ptr<Job>> Reload(absl::string_view job_id);
   JobView ViewOf(const Job& job) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::StatusOr<std::shared_ptr<Job>> FindJob(absl::string_view job_id)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The view of a job that is not in memory (it has ended), from the store.
+  absl::StatusOr<JobView> StoredView(absl::string_view job_id);
   void RequeueExpired() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Puts the lease's shard back at the front of its job's queue if it still needs a result.
   void OfferAgain(const Lease& lease) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

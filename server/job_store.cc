@@ -19,13 +19,16 @@ namespace {
 // The schema this binary writes, in PRAGMA user_version. A database at an older version is
 // migrated on Open by running kMigrations[v] for each v from its version up; one at a newer
 // version (written by a newer coordinator) is refused rather than misread.
-constexpr int kSchemaVersion = 1;
+constexpr int kSchemaVersion = 2;
 
 // kMigrations[v] takes the schema from version v to v + 1.
 //
 // Version 1. Snapshots live in their own table so that a state change or a listing never
 // rewrites or reads a row of tens of MB. The CHECK on `state` mirrors JobStateName: a new state
 // needs a migration. STRICT tables (SQLite >= 3.37) refuse values of the wrong type.
+//
+// Version 2. jobs.summary: what a listing shows of a job that the coordinator no longer holds
+// in memory (written with the job; empty for jobs of version 1).
 constexpr std::array<const char*, kSchemaVersion> kMigrations = {
     R"sql(
 CREATE TABLE jobs (
@@ -48,6 +51,9 @@ CREATE TABLE snapshots (
   iteration INTEGER NOT NULL,
   data BLOB NOT NULL
 ) STRICT;
+)sql",
+    R"sql(
+ALTER TABLE jobs ADD COLUMN summary TEXT NOT NULL DEFAULT '';
 )sql",
 };
 
@@ -283,9 +289,15 @@ absl::Status Configure(sqlite3* db, const std::string& db_path, int busy_timeout
   return Migrate(db, db_path);
 }
 
-// Reads a jobs row selected as kJobColumns.
-constexpr const char* kJobColumns =
-    "job_id, spec, state, message, iterations, created_unix_ms, updated_unix_ms";
+// Reads a jobs row (as j) selected as JobColumns(), joined to its last iteration (as i) by
+// kLastIterationJoin. Without the spec a listing never reads a large submitted policy.
+std::string JobColumns(bool with_spec) {
+  return absl::StrCat("j.job_id, ", with_spec ? "j.spec" : "''",
+                      ", j.state, j.message, j.iterations, j.created_unix_ms, j.updated_unix_ms, "
+                      "j.summary, i.record");
+}
+constexpr const char* kLastIterationJoin =
+    " FROM jobs AS j LEFT JOIN iterations AS i ON i.job_id = j.job_id AND i.iteration = j.iterations - 1";
 
 absl::StatusOr<StoredJob> ReadJob(Statement& stmt) {
   StoredJob job;
@@ -302,6 +314,8 @@ absl::StatusOr<StoredJob> ReadJob(Statement& stmt) {
   job.iterations = stmt.ColumnInt64(4);
   job.created_unix_ms = stmt.ColumnInt64(5);
   job.updated_unix_ms = stmt.ColumnInt64(6);
+  job.summary = stmt.ColumnText(7);
+  if (!stmt.ColumnIsNull(8)) job.last_record = stmt.ColumnText(8);
   return job;
 }
 
@@ -404,13 +418,15 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
       Statement stmt,
       Statement::Prepare(db_,
                          "INSERT INTO jobs (job_id, spec, state, message, iterations, "
-                         "created_unix_ms, updated_unix_ms) VALUES (?1, ?2, ?3, ?4, 0, ?5, ?5)",
+                         "created_unix_ms, updated_unix_ms, summary) "
+                         "VALUES (?1, ?2, ?3, ?4, 0, ?5, ?5, ?6)",
                          "CreateJob"));
   stmt.BindText(1, job.job_id);
   stmt.BindText(2, job.spec);
   stmt.BindText(3, JobStateName(job.state));
   stmt.BindText(4, job.message);
   stmt.BindInt64(5, now);
+  stmt.BindText(6, job.summary);
   absl::Status status = stmt.Run();
   if (status.code() == absl::StatusCode::kAlreadyExists) {  // the primary key: name the job
     return absl::AlreadyExistsError(
@@ -540,11 +556,24 @@ absl::Status JobStore::SaveSnapshot(absl::string_view job_id, int64_t iterations
   return txn.Commit("SaveSnapshot: commit");
 }
 
-absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id) {
+absl::Status JobStore::SetSummary(absl::string_view job_id, absl::string_view summary) {
   std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
-      Statement::Prepare(db_, absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE job_id = ?1"),
+      Statement::Prepare(db_, "UPDATE jobs SET summary = ?2 WHERE job_id = ?1", "SetSummary"));
+  stmt.BindText(1, job_id);
+  stmt.BindText(2, summary);
+  ERPO_RETURN_IF_ERROR(stmt.Run());
+  if (sqlite3_changes(db_) == 0) return NotFound(job_id);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id, bool with_spec) {
+  std::lock_guard lock(mu_);
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt,
+      Statement::Prepare(db_, absl::StrCat("SELECT ", JobColumns(with_spec), kLastIterationJoin,
+                                           " WHERE j.job_id = ?1"),
                          "GetJob"));
   stmt.BindText(1, job_id);
   ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
@@ -552,13 +581,13 @@ absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id) {
   return ReadJob(stmt);
 }
 
-absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs() {
+absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs(bool with_specs) {
   std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
-      Statement::Prepare(
-          db_, absl::StrCat("SELECT ", kJobColumns, " FROM jobs ORDER BY created_unix_ms, job_id"),
-          "ListJobs"));
+      Statement::Prepare(db_, absl::StrCat("SELECT ", JobColumns(with_specs), kLastIterationJoin,
+                                           " ORDER BY j.created_unix_ms, j.job_id"),
+                         "ListJobs"));
   std::vector<StoredJob> jobs;
   while (true) {
     ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());

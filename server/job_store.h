@@ -36,6 +36,8 @@ struct StoredJob {
   int64_t iterations = 0;       // iterations committed
   int64_t created_unix_ms = 0;  // set by the store's clock in CreateJob
   int64_t updated_unix_ms = 0;  // set by the store's clock on every change
+  std::string summary;          // what a listing shows (opaque text); empty for old jobs
+  std::string last_record;      // read only: the last committed iteration's record, if any
 };
 
 // One committed iteration: the per-iteration record (opaque text, JSON in practice).
@@ -75,7 +77,7 @@ class JobStore {
   JobStore& operator=(const JobStore&) = delete;
   ~JobStore();
 
-  // Stores a new job with `job.job_id`, `spec`, `state` and `message`; its created and updated
+  // Stores a new job with `job.job_id`, `spec`, `state`, `message` and `summary`; its created and updated
   // times are the store's clock (the fields in `job` are ignored). INVALID_ARGUMENT for an
   // empty id or nonzero `iterations`; ALREADY_EXISTS on a duplicate id.
   absl::Status CreateJob(const StoredJob& job);
@@ -101,10 +103,13 @@ class JobStore {
   // With `iterations` 0 nothing is written: a job is its own snapshot before its first one.
   absl::Status SaveSnapshot(absl::string_view job_id, int64_t iterations, absl::string_view snapshot);
 
-  // NOT_FOUND for an unknown job.
-  absl::StatusOr<StoredJob> GetJob(absl::string_view job_id);
+  // Replaces the job's summary (for jobs stored without one). NOT_FOUND for an unknown job.
+  absl::Status SetSummary(absl::string_view job_id, absl::string_view summary);
+
+  // NOT_FOUND for an unknown job. Without `with_spec` the spec is left empty (it can be large).
+  absl::StatusOr<StoredJob> GetJob(absl::string_view job_id, bool with_spec = true);
   // Every job, by created time, then id.
-  absl::StatusOr<std::vector<StoredJob>> ListJobs();
+  absl::StatusOr<std::vector<StoredJob>> ListJobs(bool with_specs = true);
   // The committed iterations numbered from_iteration and above, in order. INVALID_ARGUMENT
   // for a negative from_iteration, NOT_FOUND for an unknown job.
   absl::StatusOr<std::vector<StoredIteration>> ListIterations(absl::string_view job_id,

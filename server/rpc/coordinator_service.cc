@@ -158,7 +158,9 @@ grpc::Status ErpoServiceImpl::GetJob(grpc::ServerContext* context, const v1::Get
 grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest*,
                                        v1::ListJobsResponse* response) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
-  for (const JobView& view : manager_->ListJobs()) JobViewToProto(view, response->add_jobs());
+  auto views = manager_->ListJobs();
+  if (!views.ok()) return ToGrpc(views.status());
+  for (const JobView& view : *views) JobViewToProto(view, response->add_jobs());
   const ManagerCounters counters = manager_->counters();
   v1::ServiceCounters* out = response->mutable_counters();
   out->set_leases_offered(counters.leases_offered);
@@ -168,6 +170,7 @@ grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::L
   out->set_results_stale(counters.results_stale);
   out->set_results_rejected(counters.results_rejected);
   out->set_workers(counters.workers);
+  out->set_jobs_evicted(counters.jobs_evicted);
   return grpc::Status::OK;
 }
 

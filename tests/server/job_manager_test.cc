@@ -167,7 +167,7 @@ TEST(JobManagerTest, BadRequestsAreRejectedAndNothingIsStored) {
   JobRequest no_base = FrozenLakeRequest(3);
   no_base.base_env.reset();
   EXPECT_EQ(manager->Submit(no_base).status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_TRUE(manager->ListJobs().empty());
+  EXPECT_TRUE(manager->ListJobs()->empty());
   EXPECT_EQ(manager->GetJob("job-nope").status().code(), absl::StatusCode::kNotFound);
 }
 
@@ -292,13 +292,14 @@ TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
   EXPECT_EQ(policy->second, view.iterations);
 }
 
-// Ended jobs beyond ManagerOptions::ended_jobs_in_memory drop their working state; what the
-// manager then answers comes from the store and must be what it answered before.
-TEST(JobManagerTest, ReleasedEndedJobsAnswerFromTheStoreAsBefore) {
+// Ended jobs beyond ManagerOptions::ended_jobs_in_memory leave memory; what the manager then
+// answers for them comes from the store and must be what it answered before, also after a
+// restart (which loads no ended job).
+TEST(JobManagerTest, EvictedEndedJobsAnswerFromTheStoreAsBefore) {
+  const std::string dir = FreshDir("evict");
   ManagerOptions options;
   options.ended_jobs_in_memory = 1;
-  auto manager = *JobManager::Open(FreshDir("release"), options);
-  ThreadWorker worker(manager.get());
+  auto manager = *JobManager::Open(dir, options);
   struct Answers {
     std::string id;
     JobView view;
@@ -306,48 +307,74 @@ TEST(JobManagerTest, ReleasedEndedJobsAnswerFromTheStoreAsBefore) {
     envs::PolicyTable train, fresh, greedy;
   };
   std::vector<Answers> jobs;
-  for (uint64_t seed = 1; seed <= 3; ++seed) {
-    Answers a;
-    a.id = *manager->Submit(FrozenLakeRequest(6, seed));
-    a.view = WaitFinal(*manager, a.id);
-    ASSERT_EQ(a.view.state, JobState::kDone);
-    a.reports = manager->Watch(a.id, 0, absl::ZeroDuration())->iterations;
-    a.train = manager->GetPolicy(a.id, PolicyWhich::kTrain)->first;
-    a.fresh = manager->GetPolicy(a.id, PolicyWhich::kNew)->first;
-    a.greedy = manager->GetPolicy(a.id, PolicyWhich::kGreedy)->first;
-    jobs.push_back(std::move(a));
-  }
-  EXPECT_EQ(manager->counters().jobs_released, 2);  // the first two; the last stays whole
-  for (const Answers& a : jobs) {
-    SCOPED_TRACE(a.id);
-    const JobView view = *manager->GetJob(a.id);
-    EXPECT_EQ(view.state, JobState::kDone);
-    EXPECT_EQ(view.iterations, a.view.iterations);
-    EXPECT_EQ(view.total_env_steps, a.view.total_env_steps);
-    ASSERT_TRUE(view.last.has_value());
-    EXPECT_EQ(view.last->record.mean_return, a.view.last->record.mean_return);
-    EXPECT_EQ(view.params_text, a.view.params_text);
-    EXPECT_EQ(view.max_iterations, a.view.max_iterations);
-    auto watched = manager->Watch(a.id, 2, absl::Seconds(1));
-    ASSERT_TRUE(watched.ok()) << watched.status();
-    ASSERT_EQ(watched->iterations.size(), a.reports.size() - 2);
-    for (size_t i = 0; i < watched->iterations.size(); ++i) {
-      EXPECT_EQ(watched->iterations[i].record.iteration, a.reports[i + 2].record.iteration);
-      EXPECT_EQ(watched->iterations[i].record.mean_return, a.reports[i + 2].record.mean_return);
+  {
+    ThreadWorker worker(manager.get());
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      Answers a;
+      a.id = *manager->Submit(FrozenLakeRequest(6, seed));
+      a.view = WaitFinal(*manager, a.id);
+      ASSERT_EQ(a.view.state, JobState::kDone);
+      a.reports = manager->Watch(a.id, 0, absl::ZeroDuration())->iterations;
+      a.train = manager->GetPolicy(a.id, PolicyWhich::kTrain)->first;
+      a.fresh = manager->GetPolicy(a.id, PolicyWhich::kNew)->first;
+      a.greedy = manager->GetPolicy(a.id, PolicyWhich::kGreedy)->first;
+      jobs.push_back(std::move(a));
     }
-    auto train = manager->GetPolicy(a.id, PolicyWhich::kTrain);
-    ASSERT_TRUE(train.ok()) << train.status();
-    EXPECT_EQ(train->second, a.view.iterations);
-    ExpectBitIdentical(train->first, a.train);
-    ExpectBitIdentical(manager->GetPolicy(a.id, PolicyWhich::kNew)->first, a.fresh);
-    ExpectBitIdentical(manager->GetPolicy(a.id, PolicyWhich::kGreedy)->first, a.greedy);
   }
+  EXPECT_EQ(manager->counters().jobs_evicted, 2);  // the first two; the last stays
+  auto expect_same_answers = [&](JobManager& m) {
+    const std::vector<JobView> listed = *m.ListJobs();
+    ASSERT_EQ(listed.size(), jobs.size());
+    for (size_t k = 0; k < jobs.size(); ++k) {
+      const Answers& a = jobs[k];
+      SCOPED_TRACE(a.id);
+      for (const JobView& view : {*m.GetJob(a.id), listed[k]}) {
+        EXPECT_EQ(view.job_id, a.id);
+        EXPECT_EQ(view.state, JobState::kDone);
+        EXPECT_EQ(view.message, a.view.message);
+        EXPECT_EQ(view.request.env.catalogue_name, "frozenlake/level1");
+        ASSERT_TRUE(view.request.base_env.has_value());
+        EXPECT_EQ(view.request.base_env->catalogue_name, "frozenlake/base");
+        EXPECT_EQ(view.request.seed, a.view.request.seed);
+        EXPECT_EQ(view.request.params, a.view.request.params);
+        EXPECT_EQ(view.iterations, a.view.iterations);
+        EXPECT_EQ(view.total_env_steps, a.view.total_env_steps);
+        ASSERT_TRUE(view.last.has_value());
+        EXPECT_EQ(view.last->record.mean_return, a.view.last->record.mean_return);
+        EXPECT_EQ(view.optimal_return, a.view.optimal_return);
+        EXPECT_EQ(view.params_text, a.view.params_text);
+        EXPECT_EQ(view.max_iterations, a.view.max_iterations);
+        EXPECT_EQ(view.created_unix_ms, a.view.created_unix_ms);
+      }
+      auto watched = m.Watch(a.id, 2, absl::Seconds(1));
+      ASSERT_TRUE(watched.ok()) << watched.status();
+      ASSERT_EQ(watched->iterations.size(), a.reports.size() - 2);
+      for (size_t i = 0; i < watched->iterations.size(); ++i) {
+        EXPECT_EQ(watched->iterations[i].record.iteration, a.reports[i + 2].record.iteration);
+        EXPECT_EQ(watched->iterations[i].record.mean_return, a.reports[i + 2].record.mean_return);
+      }
+      auto train = m.GetPolicy(a.id, PolicyWhich::kTrain);
+      ASSERT_TRUE(train.ok()) << train.status();
+      EXPECT_EQ(train->second, a.view.iterations);
+      ExpectBitIdentical(train->first, a.train);
+      ExpectBitIdentical(m.GetPolicy(a.id, PolicyWhich::kNew)->first, a.fresh);
+      ExpectBitIdentical(m.GetPolicy(a.id, PolicyWhich::kGreedy)->first, a.greedy);
+      EXPECT_EQ(m.Cancel(a.id)->state, JobState::kDone);
+    }
+    EXPECT_EQ(m.GetJob("job-unknown").status().code(), absl::StatusCode::kNotFound);
+    EXPECT_EQ(m.GetPolicy("job-unknown", PolicyWhich::kNew).status().code(), absl::StatusCode::kNotFound);
+    EXPECT_EQ(m.Watch("job-unknown", 0, absl::ZeroDuration()).status().code(), absl::StatusCode::kNotFound);
+  };
+  expect_same_answers(*manager);
   ExpectBitIdentical(jobs[0].train, InProcessPolicy(FrozenLakeRequest(6, 1)));
+  manager.reset();
+  auto reopened = *JobManager::Open(dir, options);
+  expect_same_answers(*reopened);
 }
 
 // A job cancelled between snapshots saves its last committed state when it ends, so its
-// release loses nothing.
-TEST(JobManagerTest, JobCancelledBetweenSnapshotsIsReleasedWithItsCommittedPolicy) {
+// eviction loses nothing.
+TEST(JobManagerTest, JobCancelledBetweenSnapshotsIsEvictedWithItsCommittedPolicy) {
   ManagerOptions options;
   options.ended_jobs_in_memory = 0;
   options.snapshot_every_iteration_bytes = 0;
@@ -359,7 +386,7 @@ TEST(JobManagerTest, JobCancelledBetweenSnapshotsIsReleasedWithItsCommittedPolic
   ASSERT_TRUE(manager->Cancel(id).ok());
   const JobView view = WaitFinal(*manager, id);
   EXPECT_EQ(view.state, JobState::kCancelled);
-  EXPECT_EQ(manager->counters().jobs_released, 1);
+  EXPECT_EQ(manager->counters().jobs_evicted, 1);
   auto policy = manager->GetPolicy(id, PolicyWhich::kNew);
   ASSERT_TRUE(policy.ok()) << policy.status();
   EXPECT_EQ(policy->second, view.iterations);

@@ -382,16 +382,80 @@ TEST_F(JobStoreTest, OpensInWalModeAtTheCurrentSchemaVersion) {
   ASSERT_NE(OpenStore(), nullptr);
   RawDatabase raw(DbPath());
   EXPECT_EQ(raw.Query("PRAGMA journal_mode"), "wal");  // persistent in the file
-  EXPECT_EQ(raw.Query("PRAGMA user_version"), "1");
+  EXPECT_EQ(raw.Query("PRAGMA user_version"), "2");
+}
+
+// A database written by a version-1 coordinator (no summaries) opens, keeps its jobs and
+// iterations, and takes summaries from then on.
+TEST_F(JobStoreTest, VersionOneDatabaseIsMigratedAndKeepsItsJobs) {
+  std::filesystem::create_directories(dir_);
+  {
+    RawDatabase raw(DbPath());
+    raw.Exec(R"sql(
+      PRAGMA journal_mode = WAL;
+      CREATE TABLE jobs (
+        job_id TEXT PRIMARY KEY NOT NULL, spec TEXT NOT NULL,
+        state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'done', 'failed', 'cancelled')),
+        message TEXT NOT NULL, iterations INTEGER NOT NULL CHECK (iterations >= 0),
+        created_unix_ms INTEGER NOT NULL, updated_unix_ms INTEGER NOT NULL) STRICT;
+      CREATE TABLE iterations (
+        job_id TEXT NOT NULL REFERENCES jobs (job_id),
+        iteration INTEGER NOT NULL CHECK (iteration >= 0), record TEXT NOT NULL,
+        PRIMARY KEY (job_id, iteration)) STRICT;
+      CREATE TABLE snapshots (
+        job_id TEXT PRIMARY KEY NOT NULL REFERENCES jobs (job_id),
+        iteration INTEGER NOT NULL, data BLOB NOT NULL) STRICT;
+      INSERT INTO jobs VALUES ('old', '{"v":1}', 'done', 'converged', 2, 5, 6);
+      INSERT INTO iterations VALUES ('old', 0, 'r0'), ('old', 1, 'r1');
+      PRAGMA user_version = 1;
+    )sql");
+  }
+  auto store = OpenStore();
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(RawDatabase(DbPath()).Query("PRAGMA user_version"), "2");
+  auto old = store->GetJob("old");
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_EQ(old->spec, "{\"v\":1}");
+  EXPECT_EQ(old->state, JobState::kDone);
+  EXPECT_EQ(old->iterations, 2);
+  EXPECT_EQ(old->summary, "");
+  EXPECT_EQ(old->last_record, "r1");
+  ASSERT_TRUE(store->SetSummary("old", "now summarised").ok());
+  EXPECT_EQ(store->GetJob("old")->summary, "now summarised");
+  EXPECT_EQ(store->SetSummary("nope", "x").code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(JobStoreTest, SummaryAndLastRecordComeWithTheJobAndTheSpecOnlyWhenAsked) {
+  auto store = OpenStore();
+  StoredJob a = Job("a", "a large spec");
+  a.summary = "a's summary";
+  ASSERT_TRUE(store->CreateJob(a).ok());
+  ASSERT_TRUE(store->CreateJob(Job("b")).ok());
+  EXPECT_EQ(store->GetJob("a")->last_record, "");  // no iteration yet
+  ASSERT_TRUE(store->CommitIteration("a", 0, Record(0), std::nullopt).ok());
+  ASSERT_TRUE(store->CommitIteration("a", 1, Record(1), std::nullopt).ok());
+  const StoredJob full = *store->GetJob("a");
+  EXPECT_EQ(full.spec, "a large spec");
+  EXPECT_EQ(full.summary, "a's summary");
+  EXPECT_EQ(full.last_record, Record(1));
+  EXPECT_EQ(store->GetJob("a", /*with_spec=*/false)->spec, "");
+  const std::vector<StoredJob> listed = *store->ListJobs(/*with_specs=*/false);
+  ASSERT_EQ(listed.size(), 2u);
+  EXPECT_EQ(listed[0].job_id, "a");
+  EXPECT_EQ(listed[0].spec, "");
+  EXPECT_EQ(listed[0].summary, "a's summary");
+  EXPECT_EQ(listed[0].last_record, Record(1));
+  EXPECT_EQ(listed[1].last_record, "");
+  EXPECT_EQ((*store->ListJobs())[0].spec, "a large spec");
 }
 
 TEST_F(JobStoreTest, NewerSchemaVersionIsRefused) {
   ASSERT_NE(OpenStore(), nullptr);
-  RawDatabase(DbPath()).Exec("PRAGMA user_version = 2");
+  RawDatabase(DbPath()).Exec("PRAGMA user_version = 3");
   auto store = JobStore::Open(dir_);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_THAT(store.status().message(), HasSubstr("schema version 2, newer"));
+  EXPECT_THAT(store.status().message(), HasSubstr("schema version 3, newer"));
 }
 
 TEST_F(JobStoreTest, StateDirUnderARegularFileIsAClearError) {

@@ -520,9 +520,10 @@ int Soak::Run() {
   std::cout << absl::StrFormat(
       "  coordinator counters: %d leases offered, %d re-offered, %d duplicated; results %d "
       "accepted, %d stale "
-      "(dropped), %d rejected\n",
+      "(dropped), %d rejected; %d ended jobs evicted from memory\n",
       counters.leases_offered(), counters.leases_reoffered(), counters.leases_duplicated(),
-      counters.results_accepted(), counters.results_stale(), counters.results_rejected());
+      counters.results_accepted(), counters.results_stale(), counters.results_rejected(),
+      counters.jobs_evicted());
   const double growth = static_cast<double>(rss_load_end - rss_warm_) /
                         static_cast<double>(std::max<int64_t>(rss_warm_, 1));
   // Allowed: 10% or 8 MiB over the warm-up figure, whichever is larger (allocator noise).
