@@ -1,10 +1,12 @@
 // erpo-coordinator: holds the jobs and their policies, leases shards to workers, runs the
 // replicator updates, and serves the client and worker APIs (proto/erpo/v1).
 #include <fcntl.h>
+#include <malloc.h>
 #include <sys/file.h>
 #include <unistd.h>
 
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -63,6 +65,10 @@ int UsageError(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Every job runs on a thread of its own, and glibc gives threads up to 8 malloc arenas per
+  // core whose freed memory it seldom returns: the soak saw RSS grow ~20 KiB per job run with
+  // the default and stay flat with 2 arenas (docs/RELIABILITY.md). MALLOC_ARENA_MAX overrides.
+  if (std::getenv("MALLOC_ARENA_MAX") == nullptr) mallopt(M_ARENA_MAX, 2);
   // Signals are taken by one thread with sigwait, so shutdown runs outside a signal handler.
   // Blocked first of all: threads started later (gRPC starts some as soon as credentials are
   // made) inherit the mask, so none of them can take a SIGTERM's default action.

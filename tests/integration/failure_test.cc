@@ -2,8 +2,13 @@
 // die (SIGKILL) or drain (SIGTERM) mid-job, a cancelled job, and a coordinator killed and
 // restarted on its state directory. Each disturbed job must end with the policy of the
 // undisturbed run, bit for bit.
+#include <sys/syscall.h>
+
 #include <chrono>
 #include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
 #include <optional>
 #include <string>
 #include <vector>
@@ -277,6 +282,65 @@ void RestartResumes(int signal) {
 TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) { RestartResumes(SIGKILL); }
 
 TEST(IntegrationRestart, CoordinatorTerminatedAndRestartedResumesJob) { RestartResumes(SIGTERM); }
+
+// Polls until one of the process's threads is blocked in a system call that a SQLite commit
+// makes (writing the WAL or syncing it); the coordinator makes no other such calls. Returns
+// which, or nullopt if none was seen within `timeout`.
+std::optional<std::string> WaitForAThreadInACommit(pid_t pid, absl::Duration timeout) {
+  const absl::Time deadline = absl::Now() + timeout;
+  const std::filesystem::path tasks = "/proc/" + std::to_string(pid) + "/task";
+  while (absl::Now() < deadline) {
+    std::error_code error;
+    for (const auto& task : std::filesystem::directory_iterator(tasks, error)) {
+      std::ifstream file(task.path() / "syscall");
+      long number = -1;  // the file says "running" for a thread outside a system call
+      if (!(file >> number)) continue;
+      if (number == SYS_pwrite64) return "pwrite64";
+      if (number == SYS_fdatasync) return "fdatasync";
+      if (number == SYS_fsync) return "fsync";
+    }
+    if (error) return std::nullopt;  // the process is gone
+  }
+  return std::nullopt;
+}
+
+// The commit's own crash safety is the store's (JobStoreTest.AcknowledgedCommitsSurviveSigkill);
+// this is the whole coordinator killed while one of its job's commits is writing or syncing.
+TEST(IntegrationRestart, CoordinatorKilledDuringCommitsResumesJob) {
+  const JobParams job = LongJob();
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  int in_commit = 0;
+  std::string seen;
+  for (int kill = 1; kill <= 3; ++kill) {
+    IT_ASSERT_OK_AND_ASSIGN(const v1::Job before,
+                            WaitForIterations(cluster.stub(), id, 60 * kill, kJobTimeout));
+    ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING) << "the job ended before kill " << kill;
+    const std::optional<std::string> call =
+        WaitForAThreadInACommit(cluster.coordinator().process().pid(), absl::Seconds(5));
+    cluster.StopCoordinator(SIGKILL);
+    if (call) {
+      ++in_commit;
+      seen += " " + *call;
+    }
+    cluster.KillWorkers();
+    IT_ASSERT_OK(cluster.StartCoordinator());
+    IT_ASSERT_OK_AND_ASSIGN(const v1::Job resumed, GetJob(cluster.stub(), id));
+    EXPECT_EQ(resumed.state(), v1::JOB_STATE_RUNNING);
+    EXPECT_GE(resumed.iterations(), before.iterations()) << "kill " << kill << " lost committed iterations";
+    IT_ASSERT_OK(cluster.AddWorkers(2));
+  }
+  EXPECT_GE(in_commit, 2) << "the kills did not land in a commit's write or sync (seen:" << seen << ")";
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
+  EXPECT_EQ(done.iterations(), kLongJobIterations);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(policy, expected), 0) << "the resumed job's policy differs from an undisturbed run";
+  std::cerr << "kills inside a commit: " << in_commit << " of 3 (" << seen << " )\n";
+}
 
 }  // namespace
 }  // namespace erpo::integration
