@@ -586,7 +586,7 @@ void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, cons
   std::lock_guard lock(mu_);
   if (saved) job->snapshot_current = true;
   job->state = stored.ok() ? state : JobState::kFailed;
-  job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message());
+  job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message(), " (recording: ", message, ")");
   job->updated_unix_ms = NowUnixMs();
   // Where the store does not say what memory does (its write failed), the job stays here.
   if (stored.ok() && job->snapshot_current) KeepEnded(job);

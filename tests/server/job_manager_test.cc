@@ -2,7 +2,10 @@
 // sample them with the real rollout engine, as erpo-worker does over its stream.
 #include "server/job_manager.h"
 
+#include <fcntl.h>
+#include <linux/fs.h>
 #include <sqlite3.h>
+#include <sys/ioctl.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -544,6 +547,72 @@ TEST(JobManagerTest, DiskFullFailsTheJobClearlyAndKeepsTheDatabaseIntact) {
     auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
     ExpectBitIdentical(policy, InProcessPolicy(FrozenLakeRequest(400)));
   }
+}
+
+// Sets or clears a file's immutable attribute (chattr +i). Writes to an immutable file fail
+// with EPERM, for root too and through descriptors already open: the one way to make a state
+// directory unwritable under a running process without mounting. False where the file system
+// or the process's capabilities (CAP_LINUX_IMMUTABLE) do not allow it.
+bool SetImmutable(const std::filesystem::path& path, bool on) {
+  const int fd = open(path.c_str(), O_RDONLY | O_NONBLOCK);
+  if (fd < 0) return false;
+  int flags = 0;
+  bool ok = ioctl(fd, FS_IOC_GETFLAGS, &flags) == 0;
+  if (ok) {
+    flags = on ? (flags | FS_IMMUTABLE_FL) : (flags & ~FS_IMMUTABLE_FL);
+    ok = ioctl(fd, FS_IOC_SETFLAGS, &flags) == 0;
+  }
+  close(fd);
+  return ok;
+}
+
+// The state directory turns unwritable mid-job (its files immutable): the job that cannot
+// commit fails with the store's error, a new submission is refused with it and leaves nothing,
+// the manager keeps answering, and the database stays intact. Writable again and reopened, the
+// job resumes from its last commit and ends with an uninterrupted run's policy.
+TEST(JobManagerTest, StateDirBecomingUnwritableFailsTheJobAndKeepsTheDatabaseIntact) {
+  const std::string dir = FreshDir("unwritable");
+  const std::filesystem::path db = std::filesystem::path(dir) / "erpo.db";
+  const std::vector<std::filesystem::path> paths = {db, db.string() + "-wal", db.string() + "-shm", dir};
+  struct Writable {  // on every way out, so the directory can be removed
+    const std::vector<std::filesystem::path>& paths;
+    ~Writable() {
+      for (const auto& p : paths) SetImmutable(p, false);
+    }
+  } writable{paths};
+  std::string id;
+  JobView failed;
+  {
+    auto manager = *JobManager::Open(dir, {});
+    id = *manager->Submit(FrozenLakeRequest(400));
+    ThreadWorker worker(manager.get());
+    ASSERT_TRUE(manager->Watch(id, 3, absl::Seconds(20)).ok());
+    if (!SetImmutable(db, true)) GTEST_SKIP() << "cannot make files immutable here (needs CAP_LINUX_IMMUTABLE on ext4 or similar)";
+    for (const auto& p : paths) ASSERT_TRUE(SetImmutable(p, true)) << p;
+    failed = WaitFinal(*manager, id);
+    EXPECT_EQ(failed.state, JobState::kFailed);
+    EXPECT_THAT(failed.message, HasSubstr("CommitIteration"));  // the first error, not only the last
+    EXPECT_LT(failed.iterations, 400);
+    auto refused = manager->Submit(FrozenLakeRequest(2));
+    ASSERT_FALSE(refused.ok());
+    EXPECT_THAT(refused.status().message(), HasSubstr("JobStore"));
+    auto listed = manager->ListJobs();
+    ASSERT_TRUE(listed.ok()) << listed.status();
+    EXPECT_EQ(listed->size(), 1u);
+    EXPECT_EQ(manager->GetJob(id)->state, JobState::kFailed);
+    worker.Stop();
+    for (const auto& p : paths) ASSERT_TRUE(SetImmutable(p, false)) << p;
+  }
+  EXPECT_EQ(IntegrityCheck(dir), "ok");
+  auto manager = *JobManager::Open(dir, {});
+  const JobView reopened = *manager->GetJob(id);
+  EXPECT_EQ(reopened.iterations, failed.iterations);
+  EXPECT_EQ(reopened.state, JobState::kRunning) << "its failure could not have been stored";
+  ThreadWorker worker(manager.get());
+  const JobView done = WaitFinal(*manager, id);
+  ASSERT_EQ(done.state, JobState::kDone) << done.message;
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  ExpectBitIdentical(policy, InProcessPolicy(FrozenLakeRequest(400)));
 }
 
 // With snapshots only at the end, a restart replays every committed iteration from the start:
