@@ -411,6 +411,9 @@ int MappingCount() {
 // each job it ever ran left a dead thread's stack mapped (two mappings, 8 MiB of address
 // space), so a long-lived coordinator would run out of mappings after some 30000 jobs.
 TEST(JobManagerTest, EndedJobThreadsAreJoinedWhenTheNextJobStarts) {
+#if defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "ThreadSanitizer maps memory of its own for every thread";
+#endif
   auto manager = *JobManager::Open(FreshDir("threads"), {});
   ThreadWorker worker(manager.get());
   constexpr int kJobs = 40;
