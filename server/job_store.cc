@@ -319,6 +319,31 @@ absl::StatusOr<StoredJob> ReadJob(Statement& stmt) {
   return job;
 }
 
+// The job's committed iteration count; NOT_FOUND for an unknown job.
+absl::StatusOr<int64_t> CommittedIterations(sqlite3* db, absl::string_view job_id, absl::string_view op) {
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db, "SELECT iterations FROM jobs WHERE job_id = ?1", op));
+  stmt.BindText(1, job_id);
+  ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+  if (!found) return NotFound(job_id);
+  return stmt.ColumnInt64(0);
+}
+
+// Replaces the job's snapshot with `data`, taken after `iteration`.
+absl::Status WriteSnapshot(sqlite3* db, absl::string_view job_id, int64_t iteration, absl::string_view data,
+                           absl::string_view op) {
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db,
+                                           "INSERT INTO snapshots (job_id, iteration, data) VALUES (?1, ?2, ?3) "
+                                           "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
+                                           "data = excluded.data",
+                                           op));
+  stmt.BindText(1, job_id);
+  stmt.BindInt64(2, iteration);
+  stmt.BindBlob(3, data);
+  return stmt.Run();
+}
+
 // True if the job exists; for calls that must tell an unknown job from an empty result.
 absl::StatusOr<bool> JobExists(sqlite3* db, absl::string_view job_id, absl::string_view op) {
   ERPO_ASSIGN_OR_RETURN(Statement stmt,
@@ -466,13 +491,8 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "CommitIteration: begin"));
   {
-    ERPO_ASSIGN_OR_RETURN(Statement stmt,
-                          Statement::Prepare(db_, "SELECT iterations FROM jobs WHERE job_id = ?1",
-                                             "CommitIteration: read job"));
-    stmt.BindText(1, job_id);
-    ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
-    if (!found) return NotFound(job_id);
-    const int64_t committed = stmt.ColumnInt64(0);
+    ERPO_ASSIGN_OR_RETURN(const int64_t committed,
+                          CommittedIterations(db_, job_id, "CommitIteration: read job"));
     if (iteration < committed) {
       return absl::AlreadyExistsError(absl::StrCat("CommitIteration: iteration ", iteration,
                                                    " of job '", job_id, "' is already committed (",
@@ -496,17 +516,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
     ERPO_RETURN_IF_ERROR(stmt.Run());
   }
   if (snapshot.has_value()) {
-    ERPO_ASSIGN_OR_RETURN(
-        Statement stmt,
-        Statement::Prepare(db_,
-                           "INSERT INTO snapshots (job_id, iteration, data) VALUES (?1, ?2, ?3) "
-                           "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
-                           "data = excluded.data",
-                           "CommitIteration: write snapshot"));
-    stmt.BindText(1, job_id);
-    stmt.BindInt64(2, iteration);
-    stmt.BindBlob(3, *snapshot);
-    ERPO_RETURN_IF_ERROR(stmt.Run());
+    ERPO_RETURN_IF_ERROR(WriteSnapshot(db_, job_id, iteration, *snapshot, "CommitIteration: write snapshot"));
   }
   {
     ERPO_ASSIGN_OR_RETURN(
@@ -527,31 +537,13 @@ absl::Status JobStore::SaveSnapshot(absl::string_view job_id, int64_t iterations
   std::lock_guard lock(mu_);
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "SaveSnapshot: begin"));
-  {
-    ERPO_ASSIGN_OR_RETURN(Statement stmt,
-                          Statement::Prepare(db_, "SELECT iterations FROM jobs WHERE job_id = ?1",
-                                             "SaveSnapshot: read job"));
-    stmt.BindText(1, job_id);
-    ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
-    if (!found) return NotFound(job_id);
-    if (const int64_t committed = stmt.ColumnInt64(0); committed != iterations) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("SaveSnapshot: job '", job_id, "' has ", committed,
-                       " iterations committed; the snapshot is of ", iterations));
-    }
+  ERPO_ASSIGN_OR_RETURN(const int64_t committed, CommittedIterations(db_, job_id, "SaveSnapshot: read job"));
+  if (committed != iterations) {
+    return absl::FailedPreconditionError(absl::StrCat("SaveSnapshot: job '", job_id, "' has ", committed,
+                                                      " iterations committed; the snapshot is of ", iterations));
   }
-  if (iterations > 0) {
-    ERPO_ASSIGN_OR_RETURN(
-        Statement stmt,
-        Statement::Prepare(db_,
-                           "INSERT INTO snapshots (job_id, iteration, data) VALUES (?1, ?2, ?3) "
-                           "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
-                           "data = excluded.data",
-                           "SaveSnapshot: write snapshot"));
-    stmt.BindText(1, job_id);
-    stmt.BindInt64(2, iterations - 1);  // the row names the last iteration it includes
-    stmt.BindBlob(3, snapshot);
-    ERPO_RETURN_IF_ERROR(stmt.Run());
+  if (iterations > 0) {  // the row names the last iteration it includes
+    ERPO_RETURN_IF_ERROR(WriteSnapshot(db_, job_id, iterations - 1, snapshot, "SaveSnapshot: write snapshot"));
   }
   return txn.Commit("SaveSnapshot: commit");
 }
