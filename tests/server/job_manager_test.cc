@@ -576,7 +576,9 @@ bool SetImmutable(const std::filesystem::path& path, bool on) {
 TEST(JobManagerTest, StateDirBecomingUnwritableFailsTheJobAndKeepsTheDatabaseIntact) {
   const std::string dir = FreshDir("unwritable");
   const std::filesystem::path db = std::filesystem::path(dir) / "erpo.db";
-  const std::vector<std::filesystem::path> paths = {db, db.string() + "-wal", db.string() + "-shm", dir};
+  // Not the -shm file: SQLite maps it shared, and the kernel answers a write to a mapping of
+  // an immutable file with SIGBUS (docs/RELIABILITY.md).
+  const std::vector<std::filesystem::path> paths = {db, db.string() + "-wal", dir};
   struct Writable {  // on every way out, so the directory can be removed
     const std::vector<std::filesystem::path>& paths;
     ~Writable() {
