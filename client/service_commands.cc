@@ -10,6 +10,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "client/command_line.h"
 #include "client/environment_loader.h"
 #include "client/exit_codes.h"
@@ -27,6 +29,9 @@ using nlohmann::json;
 
 const FlagSpec kHelpFlag{"help", "", "show this help"};
 const FlagSpec kOutputFlag{"output", "text|json", "output format (default text)"};
+const FlagSpec kReconnectFlag{"reconnect", "SECONDS",
+                              "while following, keep trying this long to reach a coordinator that went away "
+                              "(a restart), then go on where it was (default 60; 0: give up at once)"};
 
 const std::vector<FlagSpec>& SubmitFlags() {
   static const auto* flags = new std::vector<FlagSpec>{
@@ -39,6 +44,7 @@ const std::vector<FlagSpec>& SubmitFlags() {
       {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2", true},
       {"no-eval", "", "skip the per-iteration exact evaluation"},
       {"wait", "", "wait for the job to end, showing progress, then print its result"},
+      kReconnectFlag,
       kOutputFlag,
       kHelpFlag,
   };
@@ -194,15 +200,40 @@ absl::StatusOr<v1::JobSpec> SpecFrom(const CommandLine& line) {
   return spec;
 }
 
-// Streams the job's iterations, printing progress; returns the final job, or the error.
+// One iteration's progress: a JSON line, or a text line (redrawn in place when `live`).
+void PrintIteration(const std::string& job_id, const v1::IterationEvent& e, int64_t max_iterations, bool json_lines,
+                    bool live, std::ostream& out) {
+  if (json_lines) {
+    out << json{{"type", "iteration"},
+                {"job_id", job_id},
+                {"iteration", e.iteration()},
+                {"w", e.w()},
+                {"batch_return", e.mean_return()},
+                {"optimality", OptionalJson(e.has_train_optimality(), e.train_optimality())},
+                {"env_steps", e.total_env_steps()},
+                {"wall_seconds", e.wall_seconds()}}
+               .dump()
+        << "\n";
+    return;
+  }
+  const double rate = e.wall_seconds() > 0 ? static_cast<double>(e.total_env_steps()) / e.wall_seconds() : 0.0;
+  const double per_iteration = e.wall_seconds() / static_cast<double>(e.iteration() + 1);
+  const double eta = per_iteration * static_cast<double>(std::max<int64_t>(0, max_iterations - e.iteration() - 1));
+  const std::string text = absl::StrFormat(
+      "iteration %5d  w %.3f  return %10.2f  optimality %s  %.3g steps/s  ETA <= %.0f s",
+      e.iteration(), e.w(), e.mean_return(), OptimalityText(e), rate, eta);
+  if (live) {
+    out << "\r" << text << "\033[K" << std::flush;
+  } else {
+    out << text << "\n";
+  }
+}
+
+// Streams the job's iterations, printing progress; returns the final job, or the error. When
+// the coordinator goes away (UNAVAILABLE) it keeps trying for `reconnect`, telling `notices`,
+// and resumes after the last iteration printed: a restarted coordinator has them all.
 grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, bool live, std::ostream& out,
-                    v1::Job* final_job) {
-  grpc::ClientContext context;
-  c.Prepare(context, std::nullopt);  // a watch lasts as long as the job
-  v1::WatchJobRequest request;
-  request.set_job_id(job_id);
-  auto reader = c.stub->WatchJob(&context, request);
-  v1::JobEvent event;
+                    std::ostream& notices, absl::Duration reconnect, v1::Job* final_job) {
   int64_t max_iterations = 0;
   {
     grpc::ClientContext get_context;
@@ -212,39 +243,41 @@ grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, b
     v1::Job job;
     if (c.stub->GetJob(&get_context, get, &job).ok()) max_iterations = job.max_iterations();
   }
-  while (reader->Read(&event)) {
-    if (event.has_job()) {
-      *final_job = event.job();
-      continue;
+  int64_t next_iteration = 0;
+  std::optional<absl::Time> give_up;  // set while the coordinator is unreachable
+  while (true) {
+    grpc::ClientContext context;
+    c.Prepare(context, std::nullopt);  // a watch lasts as long as the job
+    v1::WatchJobRequest request;
+    request.set_job_id(job_id);
+    request.set_from_iteration(next_iteration);
+    auto reader = c.stub->WatchJob(&context, request);
+    v1::JobEvent event;
+    while (reader->Read(&event)) {
+      if (give_up) {
+        if (live) out << "\n";
+        notices << "erpo: reconnected to the coordinator at " << c.address << "\n";
+        give_up.reset();
+      }
+      if (event.has_job()) {
+        *final_job = event.job();
+        continue;
+      }
+      const v1::IterationEvent& e = event.iteration();
+      next_iteration = e.iteration() + 1;
+      PrintIteration(job_id, e, max_iterations, json_lines, live, out);
     }
-    const v1::IterationEvent& e = event.iteration();
-    if (json_lines) {
-      out << json{{"type", "iteration"},
-                  {"job_id", job_id},
-                  {"iteration", e.iteration()},
-                  {"w", e.w()},
-                  {"batch_return", e.mean_return()},
-                  {"optimality", OptionalJson(e.has_train_optimality(), e.train_optimality())},
-                  {"env_steps", e.total_env_steps()},
-                  {"wall_seconds", e.wall_seconds()}}
-                 .dump()
-          << "\n";
-      continue;
+    if (live) out << "\n";
+    grpc::Status status = reader->Finish();
+    if (status.error_code() != grpc::StatusCode::UNAVAILABLE || reconnect <= absl::ZeroDuration()) return status;
+    if (!give_up) {
+      give_up = absl::Now() + reconnect;
+      notices << "erpo: lost the coordinator at " << c.address << " (" << status.error_message()
+              << "); trying again for " << absl::FormatDuration(reconnect) << "\n";
     }
-    const double rate = e.wall_seconds() > 0 ? static_cast<double>(e.total_env_steps()) / e.wall_seconds() : 0.0;
-    const double per_iteration = e.wall_seconds() / static_cast<double>(e.iteration() + 1);
-    const double eta = per_iteration * static_cast<double>(std::max<int64_t>(0, max_iterations - e.iteration() - 1));
-    const std::string text = absl::StrFormat(
-        "iteration %5d  w %.3f  return %10.2f  optimality %s  %.3g steps/s  ETA <= %.0f s",
-        e.iteration(), e.w(), e.mean_return(), OptimalityText(e), rate, eta);
-    if (live) {
-      out << "\r" << text << "\033[K" << std::flush;
-    } else {
-      out << text << "\n";
-    }
+    if (absl::Now() >= *give_up) return status;
+    absl::SleepFor(absl::Milliseconds(500));
   }
-  if (live) out << "\n";
-  return reader->Finish();
 }
 
 int Usage(std::ostream& err, const std::string& command, const std::string& message) {
@@ -314,8 +347,8 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
     usage = "erpo list";
     summary = "Lists the coordinator's jobs, oldest first.";
   } else if (command == "watch") {
-    flags = {kOutputFlag, kHelpFlag};
-    usage = "erpo watch JOB_ID";
+    flags = {kReconnectFlag, kOutputFlag, kHelpFlag};
+    usage = "erpo watch JOB_ID [--reconnect SECONDS]";
     summary = "Follows a job: one progress line per iteration (iteration, w, return, optimality,\nsteps/s, ETA) until it ends; then its final state.";
   } else if (command == "cancel") {
     flags = {kOutputFlag, kHelpFlag};
@@ -340,6 +373,14 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
   const std::string output = line->Get("output").value_or("text");
   if (output != "text" && output != "json") return Usage(err, command, "--output must be text or json");
   const bool as_json = output == "json";
+  absl::Duration reconnect = absl::Seconds(60);
+  if (auto text = line->Get("reconnect")) {
+    double seconds = 0;
+    if (!absl::SimpleAtod(*text, &seconds) || !(seconds >= 0) || seconds > 86400) {
+      return Usage(err, command, absl::StrCat("--reconnect must be a number of seconds in [0, 86400]; got '", *text, "'"));
+    }
+    reconnect = absl::Seconds(seconds);
+  }
   auto connected = Connect(coordinator);
   if (!connected.ok()) {
     err << "erpo " << command << ": " << connected.status().message() << "\n";
@@ -374,7 +415,7 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
     if (!as_json) out << "submitted " << response.job_id() << "\n";
     v1::Job job;
     if (grpc::Status st = Follow(c, response.job_id(), false, stdout_is_terminal && !as_json,
-                                 as_json ? err : out, &job);
+                                 as_json ? err : out, err, reconnect, &job);
         !st.ok()) {
       return Fail(err, command, st, c.address);
     }
@@ -405,7 +446,8 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
   }
   if (command == "watch") {
     v1::Job job;
-    if (grpc::Status st = Follow(c, positional[0], as_json, stdout_is_terminal && !as_json, out, &job); !st.ok()) {
+    if (grpc::Status st = Follow(c, positional[0], as_json, stdout_is_terminal && !as_json, out, err, reconnect, &job);
+        !st.ok()) {
       return Fail(err, command, st, c.address);
     }
     PrintJob(job, as_json, out);

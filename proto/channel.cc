@@ -33,6 +33,9 @@ absl::StatusOr<CoordinatorChannel> OpenChannel(const ChannelOptions& options) {
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(64 << 20);
   arguments.SetMaxSendMessageSize(64 << 20);
+  // gRPC's reconnect backoff grows to 120 s by default: a coordinator back after a restart
+  // would wait that long for its workers and for `erpo watch`.
+  arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
   std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
   if (!options.tls_ca.empty()) {
     grpc::SslCredentialsOptions ssl;

@@ -53,8 +53,22 @@ struct JobTables {
   int64_t last_used = 0;
 };
 
-constexpr size_t kMaxJobs = 16;
+// A worker keeps the tables of the jobs it serves and forgets the least recently used one
+// while it holds more than kMaxJobs jobs or kMaxTableBytes of tables. (With a count alone, 16,
+// a worker serving 32 small jobs kept forgetting them, and a third of its leases failed for
+// want of a policy it had dropped: the soak, docs/RELIABILITY.md.)
+constexpr size_t kMaxJobs = 256;
+constexpr int64_t kMaxTableBytes = int64_t{2} << 30;
 constexpr size_t kVersionsKept = 3;
+
+// About what a job's tables take: its environment and their compiled copy (some 32 bytes a
+// state-action pair together, docs/BENCHMARKS.md) and 8 bytes a pair per policy table.
+int64_t TableBytes(const JobTables& t) {
+  if (t.env == nullptr) return 0;
+  const int64_t pairs = int64_t{t.env->mdp.num_states()} * t.env->mdp.num_actions();
+  const int64_t tables = (t.old_cdf ? 1 : 0) + static_cast<int64_t>(t.new_cdfs.size()) + (t.receiving ? 1 : 0);
+  return pairs * (32 + 8 * tables);
+}
 
 }  // namespace
 
@@ -128,12 +142,16 @@ bool WorkerClient::Serve(uint64_t incarnation) {
     std::shared_ptr<const CompiledMdp> compiled;
     std::shared_ptr<const PolicyCdf> old_cdf;
     std::shared_ptr<const PolicyCdf> new_cdf;
+    bool known = false;
     {
       std::lock_guard<std::mutex> lock(mu);
-      JobTables& tables = jobs[lease.job_id()];
-      compiled = tables.compiled;
-      old_cdf = tables.old_cdf;
-      if (auto it = tables.new_cdfs.find(lease.policy_version()); it != tables.new_cdfs.end()) new_cdf = it->second;
+      if (auto found = jobs.find(lease.job_id()); found != jobs.end()) {
+        known = true;
+        const JobTables& tables = found->second;
+        compiled = tables.compiled;
+        old_cdf = tables.old_cdf;
+        if (auto it = tables.new_cdfs.find(lease.policy_version()); it != tables.new_cdfs.end()) new_cdf = it->second;
+      }
     }
     v1::WorkerMessage reply;
     auto fail = [&](const std::string& why) {
@@ -141,6 +159,7 @@ bool WorkerClient::Serve(uint64_t incarnation) {
       reply.mutable_lease_failed()->set_message(why);
       write(reply);
     };
+    if (!known) return fail("the worker forgot the job (it was over its table budget)");
     if (compiled == nullptr) return fail("the worker could not build the environment");
     if (old_cdf == nullptr || new_cdf == nullptr) {
       return fail(absl::StrCat("the worker lacks policy version ", lease.policy_version()));
@@ -172,6 +191,7 @@ bool WorkerClient::Serve(uint64_t incarnation) {
       if (!stats.ok()) return fail(std::string(stats.status().message()));
       wire::ToProto(*stats, result->mutable_statistics());
     }
+    if (options_.result_delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(options_.result_delay_ms));
     write(reply);
   };
 
@@ -190,8 +210,9 @@ bool WorkerClient::Serve(uint64_t incarnation) {
           ++busy;
         }
         serve_lease(lease, engines);
-        if (engines.size() > kMaxJobs) engines.clear();
         std::lock_guard<std::mutex> lock(mu);
+        // An engine holds its job's compiled tables: forgotten jobs' go with them.
+        std::erase_if(engines, [&](const auto& e) { return !jobs.contains(e.first); });
         --busy;
         cv.notify_all();
       }
@@ -251,10 +272,14 @@ bool WorkerClient::Serve(uint64_t incarnation) {
         t.compiled = compiled;
       }
       queue.push_back(lease);
-      if (jobs.size() > kMaxJobs) {  // forget the least recently used job
+      while (jobs.size() > 1) {  // forget least recently used jobs, never this lease's
+        int64_t bytes = 0;
+        for (const auto& [id, t] : jobs) bytes += TableBytes(t);
+        if (jobs.size() <= kMaxJobs && bytes <= kMaxTableBytes) break;
         auto oldest = std::min_element(jobs.begin(), jobs.end(),
                                        [](const auto& a, const auto& b) { return a.second.last_used < b.second.last_used; });
-        if (oldest->first != lease.job_id()) jobs.erase(oldest);
+        if (oldest->first == lease.job_id()) break;  // it alone is over the budget
+        jobs.erase(oldest);
       }
       cv.notify_all();
     } else if (message.has_policy_rows()) {

@@ -15,6 +15,7 @@ struct WorkerOptions {
   std::string tls_key;
   int threads = 1;          // slots: leases sampled at once
   std::string name;         // empty: host:pid
+  int result_delay_ms = 0;  // a test mode: every result is held this long (a slow worker)
 };
 
 // erpo-worker's RPC layer (worker.proto): connects to the coordinator, reconnecting with

@@ -29,6 +29,7 @@ constexpr char kUsage[] =
     "  --token-file F           bearer token of the worker API (first line of F)\n"
     "  --tls-ca F               connect with TLS, trusting this CA (PEM)\n"
     "  --tls-cert F, --tls-key F  client certificate and key for mutual TLS (PEM)\n"
+    "  --slow MS                fault tests: hold every result MS milliseconds before sending it\n"
     "  --help                   show this help\n";
 
 erpo::worker::WorkerClient* g_client = nullptr;
@@ -71,6 +72,11 @@ int main(int argc, char** argv) {
       options.tls_cert = value;
     } else if (flag == "--tls-key") {
       options.tls_key = value;
+    } else if (flag == "--slow") {
+      if (!absl::SimpleAtoi(value, &options.result_delay_ms) || options.result_delay_ms < 0 ||
+          options.result_delay_ms > 600000) {
+        return UsageError("--slow must be milliseconds in [0, 600000]");
+      }
     } else {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }

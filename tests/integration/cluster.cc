@@ -153,7 +153,7 @@ std::optional<int> ChildProcess::WaitForExit(absl::Duration timeout) {
 }
 
 absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Options& options) {
-  std::vector<std::string> argv = {CoordinatorBinary(), "--listen", "127.0.0.1:0", "--state-dir", options.state_dir};
+  std::vector<std::string> argv = {CoordinatorBinary(), "--listen", options.listen, "--state-dir", options.state_dir};
   if (options.lease_timeout_seconds > 0) {
     argv.push_back("--lease-timeout");
     argv.push_back(absl::StrCat(options.lease_timeout_seconds));
@@ -251,8 +251,9 @@ Cluster::~Cluster() {
   }
 }
 
-absl::Status Cluster::StartCoordinator(double lease_timeout_seconds) {
+absl::Status Cluster::StartCoordinator(double lease_timeout_seconds, const std::string& listen) {
   Coordinator::Options options;
+  options.listen = listen;
   options.state_dir = state_dir();
   options.log_path = absl::StrCat(dir_, "/coordinator-", coordinator_runs_++, ".log");
   options.lease_timeout_seconds = lease_timeout_seconds;
@@ -269,13 +270,14 @@ void Cluster::StopCoordinator(int signal) {
   coordinator_.reset();
 }
 
-absl::Status Cluster::AddWorkers(int count, int threads) {
+absl::Status Cluster::AddWorkers(int count, int threads, const std::vector<std::string>& extra_flags) {
   if (!coordinator_) return absl::FailedPreconditionError("no coordinator");
   for (int i = 0; i < count; ++i) {
     const int serial = worker_serial_++;
     ChildProcess::Options options;
     options.argv = {WorkerBinary(), "--coordinator", coordinator_->address(), "--threads", absl::StrCat(threads),
                     "--name", absl::StrCat("it-worker-", serial)};
+    options.argv.insert(options.argv.end(), extra_flags.begin(), extra_flags.end());
     options.log_path = absl::StrCat(dir_, "/worker-", serial, ".log");
     auto child = ChildProcess::Start(options);
     if (!child.ok()) return child.status();

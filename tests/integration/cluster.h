@@ -65,8 +65,8 @@ class ChildProcess {
   std::optional<int> exit_code_;
 };
 
-// An erpo-coordinator child: started with --listen 127.0.0.1:0, its port read from the first
-// line of its stdout; the rest of its stdout is copied to its log by a thread.
+// An erpo-coordinator child: started with --listen (default 127.0.0.1:0), its port read from
+// the first line of its stdout; the rest of its stdout is copied to its log by a thread.
 class Coordinator {
  public:
   struct Options {
@@ -74,6 +74,7 @@ class Coordinator {
     std::string log_path;
     double lease_timeout_seconds = 0;  // 0: the coordinator's default
     absl::Duration startup_timeout = absl::Seconds(20);
+    std::string listen = "127.0.0.1:0";  // an ephemeral port unless a restart must keep its own
   };
   static absl::StatusOr<std::unique_ptr<Coordinator>> Start(const Options& options);
   ~Coordinator();
@@ -105,14 +106,14 @@ class Cluster {
   const std::string& dir() const { return dir_; }
   std::string state_dir() const { return dir_ + "/state"; }
 
-  absl::Status StartCoordinator(double lease_timeout_seconds = 0);
+  absl::Status StartCoordinator(double lease_timeout_seconds = 0, const std::string& listen = "127.0.0.1:0");
   // SIGKILL (or `signal`) the coordinator and wait for it to exit.
   void StopCoordinator(int signal = 9);
   Coordinator& coordinator() { return *coordinator_; }
   v1::ErpoService::Stub& stub() { return coordinator_->stub(); }
 
   // Starts `count` workers with --threads `threads` against the current coordinator.
-  absl::Status AddWorkers(int count, int threads = 1);
+  absl::Status AddWorkers(int count, int threads = 1, const std::vector<std::string>& extra_flags = {});
   size_t worker_count() const { return workers_.size(); }
   ChildProcess& worker(size_t i) { return *workers_[i]; }
   // SIGKILLs and reaps every worker, and forgets them.

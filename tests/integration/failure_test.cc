@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <optional>
 #include <string>
 #include <vector>
@@ -116,6 +117,32 @@ void DisturbedRunMatches(int signal) {
 TEST(IntegrationFailure, WorkerKilledMidJobSamePolicy) { DisturbedRunMatches(SIGKILL); }
 
 TEST(IntegrationFailure, WorkerDrainedMidJobSamePolicy) { DisturbedRunMatches(SIGTERM); }
+
+// A slow worker (erpo-worker --slow: every result held 1 s) beside a fast one, with lease
+// deadlines far off (60 s): each iteration would wait a second or more for the slow worker's
+// shards, 40 s for the job; the fast worker takes second copies of them instead.
+TEST(IntegrationFailure, SlowWorkerDoesNotStallTheJob) {
+  JobParams job = LongJob();
+  job.params["max_iterations"] = "40";
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
+  IT_ASSERT_OK(cluster.AddWorkers(1, 1, {"--slow", "1000"}));
+  IT_ASSERT_OK(cluster.AddWorkers(1));
+  const absl::Time start = absl::Now();
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  const absl::Duration took = absl::Now() - start;
+  EXPECT_EQ(done.state(), v1::JOB_STATE_DONE) << done.message();
+  EXPECT_EQ(done.iterations(), 40);
+  EXPECT_LT(took, absl::Seconds(20)) << "the job waited for the slow worker";
+  grpc::ClientContext context;
+  v1::ListJobsResponse list;
+  IT_ASSERT_OK(FromGrpc(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list)));
+  EXPECT_GT(list.counters().leases_duplicated(), 0);
+  IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(policy, expected), 0) << "the policy differs from an undisturbed run";
+}
 
 // A worker that stops answering (SIGSTOP) but whose connection stays open: its leases must be
 // offered again once the 1 s lease deadline passes; when it wakes, its late results are stale.
@@ -282,6 +309,49 @@ void RestartResumes(int signal) {
 TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) { RestartResumes(SIGKILL); }
 
 TEST(IntegrationRestart, CoordinatorTerminatedAndRestartedResumesJob) { RestartResumes(SIGTERM); }
+
+// `erpo watch` goes on across a coordinator restart on the same address: it says it lost the
+// coordinator, reconnects, and prints every iteration exactly once, in order, to the end.
+TEST(IntegrationRestart, WatchFollowsTheJobAcrossACoordinatorRestart) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  const std::string address = cluster.coordinator().address();
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), LongJob().ToSpec()));
+  ChildProcess::Options watch_options;
+  watch_options.argv = {CliBinary(), "--coordinator", address, "watch", id, "--output", "json"};
+  watch_options.stdout_path = cluster.dir() + "/watch.out";
+  watch_options.log_path = cluster.dir() + "/watch.err";
+  IT_ASSERT_OK_AND_ASSIGN(std::unique_ptr<ChildProcess> watch, ChildProcess::Start(watch_options));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job before, WaitForIterations(cluster.stub(), id, 60, kJobTimeout));
+  ASSERT_EQ(before.state(), v1::JOB_STATE_RUNNING);
+  cluster.StopCoordinator(SIGKILL);
+  cluster.KillWorkers();
+  absl::SleepFor(absl::Seconds(1));  // the watch sees the coordinator gone
+  IT_ASSERT_OK(cluster.StartCoordinator(0, address));
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  const std::optional<int> exit_code = watch->WaitForExit(kJobTimeout);
+  ASSERT_TRUE(exit_code.has_value()) << "erpo watch did not end with the job";
+  EXPECT_EQ(*exit_code, 0);
+
+  std::ifstream out(watch_options.stdout_path);
+  std::vector<int64_t> iterations;
+  std::string last;
+  for (std::string line; std::getline(out, line);) {
+    last = line;
+    const std::string kKey = "\"iteration\":";
+    const size_t at = line.find(kKey);
+    if (line.find("\"type\":\"iteration\"") == std::string::npos || at == std::string::npos) continue;
+    iterations.push_back(std::stoll(line.substr(at + kKey.size())));
+  }
+  ASSERT_EQ(static_cast<int64_t>(iterations.size()), kLongJobIterations);
+  for (int64_t i = 0; i < kLongJobIterations; ++i) ASSERT_EQ(iterations[static_cast<size_t>(i)], i);
+  EXPECT_NE(last.find("\"state\":\"done\""), std::string::npos) << last;
+  std::ifstream err(watch_options.log_path);
+  const std::string notices((std::istreambuf_iterator<char>(err)), std::istreambuf_iterator<char>());
+  EXPECT_NE(notices.find("lost the coordinator"), std::string::npos) << notices;
+  EXPECT_NE(notices.find("reconnected"), std::string::npos) << notices;
+}
 
 // Polls until one of the process's threads is blocked in a system call that a SQLite commit
 // makes (writing the WAL or syncing it); the coordinator makes no other such calls. Returns
