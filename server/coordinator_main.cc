@@ -5,6 +5,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <condition_variable>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include <optional>
 #include <iostream>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -177,6 +179,15 @@ int main(int argc, char** argv) {
   spdlog::info("state in {}; {}, {}", state_dir, auth->enabled() ? "bearer tokens required" : "no tokens",
                tls_cert.empty() ? "plaintext" : (tls_client_ca.empty() ? "TLS" : "mutual TLS"));
 
+  // Even with 2 arenas, free memory between live blocks stays mapped: the soak's RSS grew
+  // some 4.6 KiB a job while the live heap did not grow. Every 10 s it is given back.
+  std::mutex trim_mu;
+  std::condition_variable trim_stop;
+  bool stopping = false;
+  std::thread trimmer([&] {
+    std::unique_lock lock(trim_mu);
+    while (!trim_stop.wait_for(lock, std::chrono::seconds(10), [&] { return stopping; })) malloc_trim(0);
+  });
   std::thread waiter([&] {
     int signal = 0;
     sigwait(&signals, &signal);
@@ -186,6 +197,12 @@ int main(int argc, char** argv) {
   });
   server->Wait();
   waiter.join();
+  {
+    std::lock_guard lock(trim_mu);
+    stopping = true;
+  }
+  trim_stop.notify_all();
+  trimmer.join();
   manager->reset();
   return 0;
 }
