@@ -230,18 +230,21 @@ void PrintIteration(const std::string& job_id, const v1::IterationEvent& e, int6
 }
 
 // Streams the job's iterations, printing progress; returns the final job, or the error. When
-// the coordinator goes away (UNAVAILABLE) it keeps trying for `reconnect`, telling `notices`,
-// and resumes after the last iteration printed: a restarted coordinator has them all.
+// a coordinator it has reached goes away (UNAVAILABLE) it keeps trying for `reconnect`, telling
+// `notices`, and resumes after the last iteration printed: a restarted coordinator has them
+// all. One never reached is an error at once.
 grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, bool live, std::ostream& out,
                     std::ostream& notices, absl::Duration reconnect, v1::Job* final_job) {
   int64_t max_iterations = 0;
+  bool reached = false;
   {
     grpc::ClientContext get_context;
     c.Prepare(get_context);
     v1::GetJobRequest get;
     get.set_job_id(job_id);
     v1::Job job;
-    if (c.stub->GetJob(&get_context, get, &job).ok()) max_iterations = job.max_iterations();
+    reached = c.stub->GetJob(&get_context, get, &job).ok();
+    if (reached) max_iterations = job.max_iterations();
   }
   int64_t next_iteration = 0;
   std::optional<absl::Time> give_up;  // set while the coordinator is unreachable
@@ -254,6 +257,7 @@ grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, b
     auto reader = c.stub->WatchJob(&context, request);
     v1::JobEvent event;
     while (reader->Read(&event)) {
+      reached = true;
       if (give_up) {
         if (live) out << "\n";
         notices << "erpo: reconnected to the coordinator at " << c.address << "\n";
@@ -269,7 +273,9 @@ grpc::Status Follow(Connection& c, const std::string& job_id, bool json_lines, b
     }
     if (live) out << "\n";
     grpc::Status status = reader->Finish();
-    if (status.error_code() != grpc::StatusCode::UNAVAILABLE || reconnect <= absl::ZeroDuration()) return status;
+    if (status.error_code() != grpc::StatusCode::UNAVAILABLE || reconnect <= absl::ZeroDuration() || !reached) {
+      return status;
+    }
     if (!give_up) {
       give_up = absl::Now() + reconnect;
       notices << "erpo: lost the coordinator at " << c.address << " (" << status.error_message()

@@ -1,8 +1,13 @@
-# server: the coordinator. erpo::erpo is the ERPO algorithm (parameters, replicator update, the
-# per-job iteration loop); no gRPC, no protobuf.
+# server: the coordinator. Parameter text (parsing, range errors) shared by ERPO's and the
+# baselines' parameters.
+add_library(erpo_param_text param_text.cc)
+target_link_libraries(erpo_param_text PUBLIC erpo::envs absl::status absl::strings absl::str_format)
+
+# erpo::erpo is the ERPO algorithm (parameters, replicator update, the per-job iteration loop);
+# no gRPC, no protobuf.
 add_library(erpo_erpo erpo_params.cc replicator.cc adaptation_job.cc job_setup.cc)
 add_library(erpo::erpo ALIAS erpo_erpo)
-target_link_libraries(erpo_erpo PUBLIC erpo::envs absl::status absl::statusor absl::strings
+target_link_libraries(erpo_erpo PUBLIC erpo_param_text erpo::envs absl::status absl::statusor absl::strings
                       absl::str_format absl::span)
 
 # Baseline learners and planners `erpo compare` measures ERPO against, stepping the same
@@ -16,7 +21,7 @@ add_library(erpo_baselines
   baselines/table_optimizers.cc
   baselines/vector_env.cc)
 add_library(erpo::baselines ALIAS erpo_baselines)
-target_link_libraries(erpo_baselines PUBLIC erpo::envs absl::status absl::statusor absl::strings)
+target_link_libraries(erpo_baselines PUBLIC erpo_param_text erpo::envs absl::status absl::statusor absl::strings)
 
 # The coordinator's durable job store (DESIGN.md "Contracts: Durability"): jobs, per-iteration
 # records and policy snapshots in SQLite. No gRPC, no protobuf.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
@@ -9,6 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "envs/status_macros.h"
+#include "server/param_text.h"
 
 namespace erpo::server {
 namespace {
@@ -20,10 +22,7 @@ constexpr double kMaxAlpha = 100.0;          // beyond this (f/fbar)^alpha overf
 constexpr double kMaxBeta = 50.0;            // exp(beta * z) overflow for |z| up to ~14
 constexpr int kMaxIterations = 1'000'000;
 
-absl::Status RangeError(absl::string_view field, double value, absl::string_view range) {
-  return absl::InvalidArgumentError(
-      absl::StrCat(field, " = ", absl::StrFormat("%g", value), " is out of range; allowed: ", range));
-}
+using param_text::RangeError;
 
 struct Preset {
   const char* name;
@@ -79,24 +78,13 @@ namespace {
 
 // Sets the field in `p`, which may be left half-written on error; SetErpoParam works on a copy.
 absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::string_view value) {
-  auto number = [&](double* out) -> absl::Status {
-    double x = 0;
-    if (!absl::SimpleAtod(value, &x) || !std::isfinite(x)) {
-      return absl::InvalidArgumentError(absl::StrCat(key, " must be a number; got '", value, "'"));
+  auto number = [&](double* out) { return param_text::ParseDouble(key, value, *out); };
+  auto integer = [&](auto* out) {
+    if constexpr (std::is_same_v<decltype(out), int*>) {
+      return param_text::ParseInt(key, value, *out);
+    } else {
+      return param_text::ParseInt64(key, value, *out);
     }
-    *out = x;
-    return absl::OkStatus();
-  };
-  auto integer = [&](auto* out) -> absl::Status {
-    int64_t x = 0;
-    if (!absl::SimpleAtoi(value, &x)) {
-      return absl::InvalidArgumentError(absl::StrCat(key, " must be an integer; got '", value, "'"));
-    }
-    *out = static_cast<std::remove_pointer_t<decltype(out)>>(x);
-    if (static_cast<int64_t>(*out) != x) {
-      return absl::InvalidArgumentError(absl::StrCat(key, " = ", value, " is out of range"));
-    }
-    return absl::OkStatus();
   };
   if (key == "batch_size" || key == "B") return integer(&p.batch_size);
   if (key == "shard_size") return integer(&p.shard_size);
@@ -112,12 +100,7 @@ absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::stri
   if (key == "delta") return number(&p.delta);
   if (key == "patience") return integer(&p.patience);
   if (key == "max_iterations") return integer(&p.max_iterations);
-  if (key == "seed") {
-    if (!absl::SimpleAtoi(value, &p.seed)) {
-      return absl::InvalidArgumentError(absl::StrCat("seed must be an integer in [0, 2^64); got '", value, "'"));
-    }
-    return absl::OkStatus();
-  }
+  if (key == "seed") return param_text::ParseUint64(key, value, p.seed);
   if (key == "fitness_mode") {
     if (value == "episode") {
       p.fitness_mode = envs::FitnessMode::kEpisodeReturn;

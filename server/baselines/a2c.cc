@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "envs/status_macros.h"
+#include "server/param_text.h"
 #include "server/baselines/actor_critic.h"
 #include "server/baselines/table_optimizers.h"
 

@@ -127,20 +127,6 @@ class ActorCritic {
   std::vector<double> advantages_;  // one per sample of a minibatch
 };
 
-// Parameter text shared by PPO's and A2C's Set*Param and *ParamList, with the errors of
-// server/erpo_params.cc: "<key> must be a number; got 'x'", "<field> = v is out of range;
-// allowed: [a, b]".
-namespace param_text {
-absl::Status RangeError(absl::string_view field, double value, absl::string_view range);
-absl::Status ParseDouble(absl::string_view key, absl::string_view value, double& out);
-absl::Status ParseInt(absl::string_view key, absl::string_view value, int& out);
-absl::Status ParseInt64(absl::string_view key, absl::string_view value, int64_t& out);
-absl::Status ParseUint64(absl::string_view key, absl::string_view value, uint64_t& out);
-absl::Status ParseBool(absl::string_view key, absl::string_view value,
-                       bool& out);  // true|false|1|0
-// The shortest decimal text that reads back as exactly `value`.
-std::string FormatDouble(double value);
-}  // namespace param_text
 
 }  // namespace erpo::baselines
 

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "envs/status_macros.h"
+#include "server/param_text.h"
 
 namespace erpo::baselines {
 namespace {
@@ -24,10 +25,7 @@ constexpr int64_t kMaxTimesteps = int64_t{1} << 50;  // far beyond any run; keep
 // Smallest buffer growth step: small runs stay small, big ones do not reallocate often.
 constexpr int64_t kBufferGrowthMin = 1024;
 
-absl::Status RangeError(absl::string_view field, double value, absl::string_view range) {
-  return absl::InvalidArgumentError(absl::StrCat(field, " = ", absl::StrFormat("%g", value),
-                                                 " is out of range; allowed: ", range));
-}
+using param_text::RangeError;
 
 std::string NumberText(double x) {
   char buffer[64];
@@ -41,25 +39,13 @@ constexpr char kAllowedKeys[] =
     "exploration_final_eps, total_timesteps, seed";
 
 absl::Status SetOnCopy(DqnParams& p, const std::string& key, const std::string& value) {
-  auto number = [&](double* out) -> absl::Status {
-    double x = 0;
-    if (!absl::SimpleAtod(value, &x) || !std::isfinite(x)) {
-      return absl::InvalidArgumentError(absl::StrCat(key, " must be a number; got '", value, "'"));
+  auto number = [&](double* out) { return param_text::ParseDouble(key, value, *out); };
+  auto integer = [&](auto* out) {
+    if constexpr (std::is_same_v<decltype(out), int*>) {
+      return param_text::ParseInt(key, value, *out);
+    } else {
+      return param_text::ParseInt64(key, value, *out);
     }
-    *out = x;
-    return absl::OkStatus();
-  };
-  auto integer = [&](auto* out) -> absl::Status {
-    int64_t x = 0;
-    if (!absl::SimpleAtoi(value, &x)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(key, " must be an integer; got '", value, "'"));
-    }
-    *out = static_cast<std::remove_pointer_t<decltype(out)>>(x);
-    if (static_cast<int64_t>(*out) != x) {
-      return absl::InvalidArgumentError(absl::StrCat(key, " = ", value, " is out of range"));
-    }
-    return absl::OkStatus();
   };
   if (key == "n_envs") return integer(&p.n_envs);
   if (key == "learning_rate") return number(&p.learning_rate);
@@ -75,13 +61,7 @@ absl::Status SetOnCopy(DqnParams& p, const std::string& key, const std::string& 
   if (key == "exploration_initial_eps") return number(&p.exploration_initial_eps);
   if (key == "exploration_final_eps") return number(&p.exploration_final_eps);
   if (key == "total_timesteps") return integer(&p.total_timesteps);
-  if (key == "seed") {
-    if (!absl::SimpleAtoi(value, &p.seed)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("seed must be an integer in [0, 2^64); got '", value, "'"));
-    }
-    return absl::OkStatus();
-  }
+  if (key == "seed") return param_text::ParseUint64(key, value, p.seed);
   return absl::InvalidArgumentError(
       absl::StrCat("unknown DQN parameter '", key, "'; parameters: ", kAllowedKeys));
 }

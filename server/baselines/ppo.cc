@@ -9,6 +9,7 @@
 #include "absl/types/span.h"
 #include "envs/random.h"
 #include "envs/status_macros.h"
+#include "server/param_text.h"
 #include "server/baselines/actor_critic.h"
 #include "server/baselines/table_optimizers.h"
 

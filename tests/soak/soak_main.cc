@@ -286,6 +286,14 @@ class Soak {
   int64_t rss_warm_ = 0;        // the first sample after the warm-up
   int64_t completed_warm_ = 0;  // jobs completed by then
   int64_t rss_last_ = 0;
+  // Every sample of the load phase: the verdict compares medians over windows, since the
+  // coordinator's RSS swings by several MiB between its periodic heap trims.
+  struct RssSample {
+    absl::Time at;
+    int64_t kib = 0;
+    int64_t completed = 0;
+  };
+  std::vector<RssSample> load_samples_;
 };
 
 absl::Status Soak::StartWorker() {
@@ -370,6 +378,7 @@ absl::StatusOr<v1::ServiceCounters> Soak::Counters() {
 void Soak::SampleMemory(absl::Time now) {
   rss_last_ = ProcStatusKib(coordinator_->process().pid(), "VmRSS");
   rss_peak_ = std::max(rss_peak_, rss_last_);
+  if (now - start_ <= absl::Seconds(options_.seconds)) load_samples_.push_back({now, rss_last_, completed_});
   // Warm-up: a fifth of the load phase, at least 10 s (the first jobs, thread and
   // allocator pools, SQLite's cache).
   const absl::Duration warm_up = std::max(absl::Seconds(10), absl::Seconds(options_.seconds / 5));
@@ -524,21 +533,38 @@ int Soak::Run() {
       counters.leases_offered(), counters.leases_reoffered(), counters.leases_duplicated(),
       counters.results_accepted(), counters.results_stale(), counters.results_rejected(),
       counters.jobs_evicted());
-  const double growth = static_cast<double>(rss_load_end - rss_warm_) /
-                        static_cast<double>(std::max<int64_t>(rss_warm_, 1));
-  // Allowed: 10% or 8 MiB over the warm-up figure, whichever is larger (allocator noise).
-  const bool grew = rss_load_end - rss_warm_ > std::max<int64_t>(rss_warm_ / 10, 8 * 1024);
+  // The medians of RSS over a window just after the warm-up and over the load's last window
+  // (a tenth of the load each, at least 5 s).
+  const absl::Duration window = std::max(absl::Seconds(5), absl::Seconds(options_.seconds / 10));
+  const absl::Time warm_at = start_ + std::max(absl::Seconds(10), absl::Seconds(options_.seconds / 5));
+  const absl::Time load_end_at = start_ + absl::Seconds(options_.seconds);
+  auto median_in = [&](absl::Time from, absl::Time to, int64_t* completed) {
+    std::vector<int64_t> kib;
+    for (const RssSample& r : load_samples_) {
+      if (r.at < from || r.at > to) continue;
+      kib.push_back(r.kib);
+      *completed = r.completed;
+    }
+    if (kib.empty()) return rss_load_end;
+    std::nth_element(kib.begin(), kib.begin() + static_cast<std::ptrdiff_t>(kib.size() / 2), kib.end());
+    return kib[kib.size() / 2];
+  };
+  int64_t completed_early = completed_warm_, completed_late = completed_load_end;
+  const int64_t rss_early = median_in(warm_at, warm_at + window, &completed_early);
+  const int64_t rss_late = median_in(load_end_at - window, load_end_at, &completed_late);
+  const double growth = static_cast<double>(rss_late - rss_early) / static_cast<double>(std::max<int64_t>(rss_early, 1));
+  // Allowed: 10% or 8 MiB over the early median, whichever is larger (allocator noise).
+  const bool grew = rss_late - rss_early > std::max<int64_t>(rss_early / 10, 8 * 1024);
   std::cout << "  coordinator RSS: start " << Mib(rss_start_) << ", after warm-up "
             << Mib(rss_warm_) << ", end of load " << Mib(rss_load_end) << ", after the drain "
             << Mib(rss_last_) << ", peak " << Mib(std::max(rss_peak_, rss_hwm)) << "\n"
             << absl::StrFormat(
-                   "  memory verdict: %s (%+.1f%% from after warm-up to the end of the load, %.1f "
-                   "KiB per job "
-                   "completed meanwhile)\n",
-                   grew ? "GROWS" : "no growth", 100.0 * growth,
-                   static_cast<double>(rss_load_end - rss_warm_) /
-                       static_cast<double>(
-                           std::max<int64_t>(completed_load_end - completed_warm_, 1)));
+                   "  memory verdict: %s (median RSS %s over the %.0f s after warm-up, %s over the "
+                   "load's last %.0f s: %+.1f%%, %.2f KiB per job completed between)\n",
+                   grew ? "GROWS" : "no growth", Mib(rss_early), absl::ToDoubleSeconds(window), Mib(rss_late),
+                   absl::ToDoubleSeconds(window), 100.0 * growth,
+                   static_cast<double>(rss_late - rss_early) /
+                       static_cast<double>(std::max<int64_t>(completed_late - completed_early, 1)));
   std::cout << "  RPC latency (this client's calls, round trip):\n";
   latency_.Print(std::cout);
   for (const std::string& p : problems_) std::cout << "  PROBLEM: " << p << "\n";
