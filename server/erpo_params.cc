@@ -78,29 +78,22 @@ namespace {
 
 // Sets the field in `p`, which may be left half-written on error; SetErpoParam works on a copy.
 absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::string_view value) {
-  auto number = [&](double* out) { return param_text::ParseDouble(key, value, *out); };
-  auto integer = [&](auto* out) {
-    if constexpr (std::is_same_v<decltype(out), int*>) {
-      return param_text::ParseInt(key, value, *out);
-    } else {
-      return param_text::ParseInt64(key, value, *out);
-    }
-  };
-  if (key == "batch_size" || key == "B") return integer(&p.batch_size);
-  if (key == "shard_size") return integer(&p.shard_size);
-  if (key == "w0") return number(&p.w0);
-  if (key == "nu") return number(&p.nu);
-  if (key == "w_floor" || key == "epsilon") return number(&p.w_floor);
-  if (key == "alpha") return number(&p.alpha);
-  if (key == "gamma") return number(&p.gamma);
-  if (key == "kappa") return number(&p.kappa);
-  if (key == "beta") return number(&p.beta);
-  if (key == "p_floor") return number(&p.p_floor);
-  if (key == "eps_soft") return number(&p.eps_soft);
-  if (key == "delta") return number(&p.delta);
-  if (key == "patience") return integer(&p.patience);
-  if (key == "max_iterations") return integer(&p.max_iterations);
-  if (key == "seed") return param_text::ParseUint64(key, value, p.seed);
+  auto parse = [&](auto& field) { return param_text::Parse(key, value, field); };
+  if (key == "batch_size" || key == "B") return parse(p.batch_size);
+  if (key == "shard_size") return parse(p.shard_size);
+  if (key == "w0") return parse(p.w0);
+  if (key == "nu") return parse(p.nu);
+  if (key == "w_floor" || key == "epsilon") return parse(p.w_floor);
+  if (key == "alpha") return parse(p.alpha);
+  if (key == "gamma") return parse(p.gamma);
+  if (key == "kappa") return parse(p.kappa);
+  if (key == "beta") return parse(p.beta);
+  if (key == "p_floor") return parse(p.p_floor);
+  if (key == "eps_soft") return parse(p.eps_soft);
+  if (key == "delta") return parse(p.delta);
+  if (key == "patience") return parse(p.patience);
+  if (key == "max_iterations") return parse(p.max_iterations);
+  if (key == "seed") return parse(p.seed);
   if (key == "fitness_mode") {
     if (value == "episode") {
       p.fitness_mode = envs::FitnessMode::kEpisodeReturn;

@@ -19,6 +19,17 @@ absl::Status ParseInt(absl::string_view key, absl::string_view value, int& out);
 absl::Status ParseInt64(absl::string_view key, absl::string_view value, int64_t& out);
 absl::Status ParseUint64(absl::string_view key, absl::string_view value, uint64_t& out);
 absl::Status ParseBool(absl::string_view key, absl::string_view value, bool& out);  // true|false|1|0
+// The parser for the field's type, for Set*Param's `if (key == "x") return Parse(key, value, p.x);`.
+inline absl::Status Parse(absl::string_view key, absl::string_view value, double& out) {
+  return ParseDouble(key, value, out);
+}
+inline absl::Status Parse(absl::string_view key, absl::string_view value, int& out) { return ParseInt(key, value, out); }
+inline absl::Status Parse(absl::string_view key, absl::string_view value, int64_t& out) {
+  return ParseInt64(key, value, out);
+}
+inline absl::Status Parse(absl::string_view key, absl::string_view value, uint64_t& out) {
+  return ParseUint64(key, value, out);
+}
 // The shortest decimal text that reads back as exactly `value`.
 std::string FormatDouble(double value);
 

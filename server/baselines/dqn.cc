@@ -39,29 +39,22 @@ constexpr char kAllowedKeys[] =
     "exploration_final_eps, total_timesteps, seed";
 
 absl::Status SetOnCopy(DqnParams& p, const std::string& key, const std::string& value) {
-  auto number = [&](double* out) { return param_text::ParseDouble(key, value, *out); };
-  auto integer = [&](auto* out) {
-    if constexpr (std::is_same_v<decltype(out), int*>) {
-      return param_text::ParseInt(key, value, *out);
-    } else {
-      return param_text::ParseInt64(key, value, *out);
-    }
-  };
-  if (key == "n_envs") return integer(&p.n_envs);
-  if (key == "learning_rate") return number(&p.learning_rate);
-  if (key == "buffer_size") return integer(&p.buffer_size);
-  if (key == "learning_starts") return integer(&p.learning_starts);
-  if (key == "batch_size") return integer(&p.batch_size);
-  if (key == "tau") return number(&p.tau);
-  if (key == "gamma") return number(&p.gamma);
-  if (key == "train_freq") return integer(&p.train_freq);
-  if (key == "gradient_steps") return integer(&p.gradient_steps);
-  if (key == "target_update_interval") return integer(&p.target_update_interval);
-  if (key == "exploration_fraction") return number(&p.exploration_fraction);
-  if (key == "exploration_initial_eps") return number(&p.exploration_initial_eps);
-  if (key == "exploration_final_eps") return number(&p.exploration_final_eps);
-  if (key == "total_timesteps") return integer(&p.total_timesteps);
-  if (key == "seed") return param_text::ParseUint64(key, value, p.seed);
+  auto parse = [&](auto& field) { return param_text::Parse(key, value, field); };
+  if (key == "n_envs") return parse(p.n_envs);
+  if (key == "learning_rate") return parse(p.learning_rate);
+  if (key == "buffer_size") return parse(p.buffer_size);
+  if (key == "learning_starts") return parse(p.learning_starts);
+  if (key == "batch_size") return parse(p.batch_size);
+  if (key == "tau") return parse(p.tau);
+  if (key == "gamma") return parse(p.gamma);
+  if (key == "train_freq") return parse(p.train_freq);
+  if (key == "gradient_steps") return parse(p.gradient_steps);
+  if (key == "target_update_interval") return parse(p.target_update_interval);
+  if (key == "exploration_fraction") return parse(p.exploration_fraction);
+  if (key == "exploration_initial_eps") return parse(p.exploration_initial_eps);
+  if (key == "exploration_final_eps") return parse(p.exploration_final_eps);
+  if (key == "total_timesteps") return parse(p.total_timesteps);
+  if (key == "seed") return parse(p.seed);
   return absl::InvalidArgumentError(
       absl::StrCat("unknown DQN parameter '", key, "'; parameters: ", kAllowedKeys));
 }
