@@ -1,6 +1,5 @@
 #include "server/baselines/a2c.h"
 
-#include <limits>
 #include <numeric>
 #include <utility>
 
@@ -17,56 +16,37 @@ using param_text::RangeError;
 
 constexpr int64_t kMaxBufferSize = 10'000'000;  // a rollout's samples must fit in memory
 
-// One A2C run. Thread-compatible.
-class A2cLearner final : public Learner {
+// One A2C run: one gradient step over the whole rollout. Thread-compatible.
+class A2cLearner final : public RolloutLearner {
  public:
   A2cLearner(const A2cParams& params, ActorCritic actor_critic)
-      : params_(params),
-        ac_(std::move(actor_critic)),
+      : RolloutLearner(std::move(actor_critic),
+                       Rollouts{params.n_steps, params.n_envs, params.gamma, params.gae_lambda, params.total_timesteps},
+                       LossSettings{.clipped_surrogate = false,
+                                    .normalize_advantage = params.normalize_advantage,
+                                    .ent_coef = params.ent_coef,
+                                    .vf_coef = params.vf_coef}),
+        max_grad_norm_(params.max_grad_norm),
         rmsprop_(ac_.num_params(), LazyRmsprop::Options{.learning_rate = params.learning_rate,
                                                         .alpha = 0.99,
                                                         .eps = params.rms_prop_eps}),
         gradient_(ac_.num_params()) {
-    buffer_.Resize(params_.n_steps, params_.n_envs);
     all_samples_.resize(static_cast<size_t>(buffer_.size()));
     std::iota(all_samples_.begin(), all_samples_.end(), 0);
-    loss_.clipped_surrogate = false;
-    loss_.normalize_advantage = params_.normalize_advantage;
-    loss_.ent_coef = params_.ent_coef;
-    loss_.vf_coef = params_.vf_coef;
   }
-
-  void Train(int64_t steps) override {
-    const int64_t now = ac_.env_steps();
-    const int64_t target = steps >= std::numeric_limits<int64_t>::max() - now
-                               ? std::numeric_limits<int64_t>::max()
-                               : now + steps;
-    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps)
-      RolloutAndUpdate();
-  }
-  int64_t env_steps() const override { return ac_.env_steps(); }
-  envs::PolicyTable CurrentPolicy() const override { return ac_.CurrentPolicy(); }
-  std::vector<int> GreedyActions() const override { return ac_.GreedyActions(); }
 
  private:
-  void RolloutAndUpdate() {
-    ac_.CollectRollout(params_.gamma, buffer_);
-    ComputeGae(params_.gamma, params_.gae_lambda, buffer_);
+  void Update() override {
     gradient_.Clear();
     ac_.AddLossGradient(buffer_, all_samples_, loss_, gradient_);
-    ClipGradientNorm(gradient_, params_.max_grad_norm);
+    ClipGradientNorm(gradient_, max_grad_norm_);
     rmsprop_.Step(ac_.params(), gradient_);
   }
 
-  // Constant after construction.
-  const A2cParams params_;
-  LossSettings loss_;
+  const double max_grad_norm_;
   std::vector<int> all_samples_;  // 0 .. n_steps * n_envs - 1
-
-  ActorCritic ac_;
   LazyRmsprop rmsprop_;
   SparseGradient gradient_;
-  RolloutBuffer buffer_;
 };
 
 // Sets the field in `p`, which may be left half-written on error; SetA2cParam works on a copy.

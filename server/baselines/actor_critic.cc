@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <utility>
 
@@ -200,6 +201,22 @@ std::vector<int> ActorCritic::GreedyActions() const {
     actions[s] = best;
   }
   return actions;
+}
+
+RolloutLearner::RolloutLearner(ActorCritic actor_critic, const Rollouts& rollouts, const LossSettings& loss)
+    : ac_(std::move(actor_critic)), loss_(loss), rollouts_(rollouts) {
+  buffer_.Resize(rollouts.n_steps, rollouts.n_envs);
+}
+
+void RolloutLearner::Train(int64_t steps) {
+  const int64_t now = ac_.env_steps();
+  const int64_t target =
+      steps >= std::numeric_limits<int64_t>::max() - now ? std::numeric_limits<int64_t>::max() : now + steps;
+  while (ac_.env_steps() < target && ac_.env_steps() < rollouts_.total_timesteps) {
+    ac_.CollectRollout(rollouts_.gamma, buffer_);
+    ComputeGae(rollouts_.gamma, rollouts_.gae_lambda, buffer_);
+    Update();
+  }
 }
 
 }  // namespace erpo::baselines

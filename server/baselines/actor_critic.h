@@ -128,6 +128,38 @@ class ActorCritic {
 };
 
 
+// What PPO's and A2C's learners share: the actor-critic, a rollout buffer of n_steps x n_envs
+// and the loss settings. Train collects rollouts with their GAE advantages and hands each to
+// Update, the one part that differs. Thread-compatible.
+class RolloutLearner : public Learner {
+ public:
+  // Rollouts until `steps` more env steps (or total_timesteps): the rollout in progress is
+  // finished, so it may overshoot by less than one.
+  void Train(int64_t steps) final;
+  int64_t env_steps() const final { return ac_.env_steps(); }
+  envs::PolicyTable CurrentPolicy() const final { return ac_.CurrentPolicy(); }
+  std::vector<int> GreedyActions() const final { return ac_.GreedyActions(); }
+
+ protected:
+  struct Rollouts {
+    int n_steps = 0;
+    int n_envs = 0;
+    double gamma = 0.99;
+    double gae_lambda = 0.95;
+    int64_t total_timesteps = 0;
+  };
+  RolloutLearner(ActorCritic actor_critic, const Rollouts& rollouts, const LossSettings& loss);
+  // One update from buffer_, which holds a whole rollout and its advantages.
+  virtual void Update() = 0;
+
+  ActorCritic ac_;
+  RolloutBuffer buffer_;
+  const LossSettings loss_;
+
+ private:
+  const Rollouts rollouts_;
+};
+
 }  // namespace erpo::baselines
 
 #endif  // ERPO_SERVER_BASELINES_ACTOR_CRITIC_H_

@@ -1,7 +1,6 @@
 #include "server/baselines/ppo.h"
 
 #include <algorithm>
-#include <limits>
 #include <numeric>
 #include <utility>
 
@@ -22,41 +21,27 @@ constexpr uint64_t kShuffleStream = 0x73687566;  // "shuf"
 constexpr int64_t kMaxBufferSize = 10'000'000;   // a rollout's samples must fit in memory
 
 // One PPO run. Thread-compatible.
-class PpoLearner final : public Learner {
+class PpoLearner final : public RolloutLearner {
  public:
   PpoLearner(const PpoParams& params, ActorCritic actor_critic)
-      : params_(params),
-        ac_(std::move(actor_critic)),
+      : RolloutLearner(std::move(actor_critic),
+                       Rollouts{params.n_steps, params.n_envs, params.gamma, params.gae_lambda, params.total_timesteps},
+                       LossSettings{.clipped_surrogate = true,
+                                    .clip_range = params.clip_range,
+                                    .normalize_advantage = params.normalize_advantage,
+                                    .ent_coef = params.ent_coef,
+                                    .vf_coef = params.vf_coef}),
+        params_(params),
         adam_(ac_.num_params(),
               SparseAdam::Options{.learning_rate = params.learning_rate, .eps = params.adam_eps}),
         gradient_(ac_.num_params()),
         shuffle_rng_(envs::StreamKey(params.seed, kShuffleStream)) {
-    buffer_.Resize(params_.n_steps, params_.n_envs);
     order_.resize(static_cast<size_t>(buffer_.size()));
     std::iota(order_.begin(), order_.end(), 0);
-    loss_.clipped_surrogate = true;
-    loss_.clip_range = params_.clip_range;
-    loss_.normalize_advantage = params_.normalize_advantage;
-    loss_.ent_coef = params_.ent_coef;
-    loss_.vf_coef = params_.vf_coef;
   }
-
-  void Train(int64_t steps) override {
-    const int64_t now = ac_.env_steps();
-    const int64_t target = steps >= std::numeric_limits<int64_t>::max() - now
-                               ? std::numeric_limits<int64_t>::max()
-                               : now + steps;
-    while (ac_.env_steps() < target && ac_.env_steps() < params_.total_timesteps)
-      RolloutAndUpdate();
-  }
-  int64_t env_steps() const override { return ac_.env_steps(); }
-  envs::PolicyTable CurrentPolicy() const override { return ac_.CurrentPolicy(); }
-  std::vector<int> GreedyActions() const override { return ac_.GreedyActions(); }
 
  private:
-  void RolloutAndUpdate() {
-    ac_.CollectRollout(params_.gamma, buffer_);
-    ComputeGae(params_.gamma, params_.gae_lambda, buffer_);
+  void Update() override {
     const int n = buffer_.size();
     for (int epoch = 0; epoch < params_.n_epochs; ++epoch) {
       // A fresh uniform permutation per epoch (Fisher-Yates), as SB3's RolloutBuffer.get.
@@ -74,14 +59,9 @@ class PpoLearner final : public Learner {
     }
   }
 
-  // Constant after construction.
-  const PpoParams params_;
-  LossSettings loss_;
-
-  ActorCritic ac_;
+  const PpoParams params_;  // constant after construction
   SparseAdam adam_;
   SparseGradient gradient_;
-  RolloutBuffer buffer_;
   std::vector<int> order_;  // sample order of the current epoch
   envs::CounterRng shuffle_rng_;
 };
