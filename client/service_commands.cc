@@ -435,19 +435,27 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
     return kExitOk;
   }
   if (command == "list") {
-    grpc::ClientContext context;
-    c.Prepare(context);
+    json jobs = json::array();
+    v1::ListJobsRequest request;
+    request.set_page_size(1000);  // a coordinator's whole history may not fit one message
     v1::ListJobsResponse response;
-    if (grpc::Status st = c.stub->ListJobs(&context, v1::ListJobsRequest(), &response); !st.ok()) {
-      return Fail(err, command, st, c.address);
-    }
-    if (as_json) {
-      json jobs = json::array();
-      for (const v1::Job& job : response.jobs()) jobs.push_back(JobJson(job));
-      out << jobs.dump() << "\n";
-    } else {
-      for (const v1::Job& job : response.jobs()) PrintJob(job, false, out);
-    }
+    do {
+      grpc::ClientContext context;
+      c.Prepare(context);
+      request.set_page_token(response.next_page_token());
+      response.Clear();
+      if (grpc::Status st = c.stub->ListJobs(&context, request, &response); !st.ok()) {
+        return Fail(err, command, st, c.address);
+      }
+      for (const v1::Job& job : response.jobs()) {
+        if (as_json) {
+          jobs.push_back(JobJson(job));
+        } else {
+          PrintJob(job, false, out);
+        }
+      }
+    } while (!response.next_page_token().empty());
+    if (as_json) out << jobs.dump() << "\n";
     return kExitOk;
   }
   if (command == "watch") {

@@ -8,6 +8,7 @@
 #include <shared_mutex>
 #include <utility>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "envs/status_macros.h"
@@ -809,9 +810,28 @@ absl::StatusOr<JobView> JobManager::StoredView(absl::string_view job_id) {
   return ViewOfStored(*stored);
 }
 
-absl::StatusOr<std::vector<JobView>> JobManager::ListJobs() {
-  ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored, store_->ListJobs(/*with_specs=*/false));
-  std::vector<JobView> views;
+absl::StatusOr<JobManager::JobPage> JobManager::ListJobs(int page_size, absl::string_view page_token) {
+  if (page_size < 0) return absl::InvalidArgumentError(absl::StrCat("page_size must be >= 0; got ", page_size));
+  std::optional<JobStore::ListAfter> after;
+  if (!page_token.empty()) {  // "<created_unix_ms>:<job id>" of the last job of the page before
+    const size_t colon = page_token.find(':');
+    JobStore::ListAfter key;
+    if (colon == absl::string_view::npos || colon + 1 == page_token.size() ||
+        !absl::SimpleAtoi(page_token.substr(0, colon), &key.created_unix_ms)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("page_token '", page_token, "' is not one this coordinator gave (use next_page_token)"));
+    }
+    key.job_id = std::string(page_token.substr(colon + 1));
+    after = std::move(key);
+  }
+  ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored,
+                        store_->ListJobs(/*with_specs=*/false, after, page_size > 0 ? page_size + 1 : 0));
+  JobPage page;
+  if (page_size > 0 && static_cast<int>(stored.size()) > page_size) {
+    stored.resize(static_cast<size_t>(page_size));
+    page.next_page_token = absl::StrCat(stored.back().created_unix_ms, ":", stored.back().job_id);
+  }
+  std::vector<JobView>& views = page.jobs;
   views.reserve(stored.size());
   std::vector<size_t> older;  // stored without a summary: their specs are read below
   {
@@ -828,7 +848,7 @@ absl::StatusOr<std::vector<JobView>> JobManager::ListJobs() {
   for (const size_t i : older) {
     if (auto full = store_->GetJob(views[i].job_id); full.ok()) views[i] = ViewOfStored(*full);
   }
-  return views;
+  return page;
 }
 
 absl::StatusOr<JobView> JobManager::Cancel(absl::string_view job_id) {

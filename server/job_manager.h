@@ -157,8 +157,14 @@ class JobManager {
   // Client side.
   absl::StatusOr<std::string> Submit(JobRequest request);
   absl::StatusOr<JobView> GetJob(absl::string_view job_id);
-  // Every job, in submission order (ended ones from the store).
-  absl::StatusOr<std::vector<JobView>> ListJobs();
+  // Jobs in submission order (ended ones from the store): `page_size` of them (0: all) after
+  // the job `page_token` names (empty: from the first); `next_page_token` is empty on the last
+  // page. INVALID_ARGUMENT for a token this manager did not give.
+  struct JobPage {
+    std::vector<JobView> jobs;
+    std::string next_page_token;
+  };
+  absl::StatusOr<JobPage> ListJobs(int page_size = 0, absl::string_view page_token = {});
   absl::StatusOr<JobView> Cancel(absl::string_view job_id);
   // Committed iterations from `from_iteration` on, waiting up to `timeout` for at least one
   // new one unless the job is final; `job` is its state after them.

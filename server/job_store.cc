@@ -573,13 +573,20 @@ absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id, bool with_s
   return ReadJob(stmt);
 }
 
-absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs(bool with_specs) {
+absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs(bool with_specs, const std::optional<ListAfter>& after,
+                                                          int64_t limit) {
   std::lock_guard lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
       Statement::Prepare(db_, absl::StrCat("SELECT ", JobColumns(with_specs), kLastIterationJoin,
-                                           " ORDER BY j.created_unix_ms, j.job_id"),
+                                           " WHERE ?1 = 0 OR (j.created_unix_ms, j.job_id) > (?2, ?3)",
+                                           " ORDER BY j.created_unix_ms, j.job_id LIMIT ?4"),
                          "ListJobs"));
+  stmt.BindInt64(1, after.has_value() ? 1 : 0);
+  stmt.BindInt64(2, after.has_value() ? after->created_unix_ms : 0);
+  const absl::string_view after_id = after.has_value() ? absl::string_view(after->job_id) : absl::string_view();
+  stmt.BindText(3, after_id);  // bound without a copy: a view of the caller's string
+  stmt.BindInt64(4, limit > 0 ? limit : -1);  // SQLite: a negative LIMIT is none
   std::vector<StoredJob> jobs;
   while (true) {
     ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());

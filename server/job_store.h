@@ -108,8 +108,15 @@ class JobStore {
 
   // NOT_FOUND for an unknown job. Without `with_spec` the spec is left empty (it can be large).
   absl::StatusOr<StoredJob> GetJob(absl::string_view job_id, bool with_spec = true);
-  // Every job, by created time, then id.
-  absl::StatusOr<std::vector<StoredJob>> ListJobs(bool with_specs = true);
+  // Every job, by created time, then id. With `after` (a job's created time and id), only
+  // the jobs after it; with `limit` > 0, at most that many.
+  struct ListAfter {
+    int64_t created_unix_ms = 0;
+    std::string job_id;
+  };
+  absl::StatusOr<std::vector<StoredJob>> ListJobs(bool with_specs = true,
+                                                  const std::optional<ListAfter>& after = std::nullopt,
+                                                  int64_t limit = 0);
   // The committed iterations numbered from_iteration and above, in order. INVALID_ARGUMENT
   // for a negative from_iteration, NOT_FOUND for an unknown job.
   absl::StatusOr<std::vector<StoredIteration>> ListIterations(absl::string_view job_id,

@@ -155,12 +155,17 @@ grpc::Status ErpoServiceImpl::GetJob(grpc::ServerContext* context, const v1::Get
   return grpc::Status::OK;
 }
 
-grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest*,
+grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest* request,
                                        v1::ListJobsResponse* response) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
-  auto views = manager_->ListJobs();
-  if (!views.ok()) return ToGrpc(views.status());
-  for (const JobView& view : *views) JobViewToProto(view, response->add_jobs());
+  if (request->page_size() < 0 || request->page_size() > 10000) {
+    return ToGrpc(absl::InvalidArgumentError(
+        absl::StrCat("page_size must be in [0, 10000] (0: every job); got ", request->page_size())));
+  }
+  auto page = manager_->ListJobs(request->page_size(), request->page_token());
+  if (!page.ok()) return ToGrpc(page.status());
+  for (const JobView& view : page->jobs) JobViewToProto(view, response->add_jobs());
+  response->set_next_page_token(page->next_page_token);
   const ManagerCounters counters = manager_->counters();
   v1::ServiceCounters* out = response->mutable_counters();
   out->set_leases_offered(counters.leases_offered);

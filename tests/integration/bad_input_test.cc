@@ -105,6 +105,17 @@ TEST(IntegrationBadInput, SubmitJobInvalidArgumentNamesTheField) {
   EXPECT_EQ(list.jobs_size(), 0);
   IT_ASSERT_OK_AND_ASSIGN(const std::string good, SubmitJob(cluster.stub(), GoodSpec()));
   EXPECT_TRUE(absl::StartsWith(good, "job-") && good.size() == 20) << good;
+  // ListJobs paging: a page size out of range or a token it did not give is a bad request.
+  for (const auto& [size, token] : std::vector<std::pair<int, std::string>>{{-1, ""}, {10001, ""}, {10, "junk"}}) {
+    grpc::ClientContext page_context;
+    v1::ListJobsRequest page;
+    page.set_page_size(size);
+    page.set_page_token(token);
+    v1::ListJobsResponse answer;
+    const grpc::Status st = cluster.stub().ListJobs(&page_context, page, &answer);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << size << " '" << token << "'";
+    EXPECT_TRUE(absl::StrContains(st.error_message(), token.empty() ? "page_size" : "page_token")) << st.error_message();
+  }
 }
 
 // An unknown catalogue name is a bad request naming its field, not NOT_FOUND (which the API

@@ -170,7 +170,7 @@ TEST(JobManagerTest, BadRequestsAreRejectedAndNothingIsStored) {
   JobRequest no_base = FrozenLakeRequest(3);
   no_base.base_env.reset();
   EXPECT_EQ(manager->Submit(no_base).status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_TRUE(manager->ListJobs()->empty());
+  EXPECT_TRUE(manager->ListJobs()->jobs.empty());
   EXPECT_EQ(manager->GetJob("job-nope").status().code(), absl::StatusCode::kNotFound);
 }
 
@@ -326,7 +326,7 @@ TEST(JobManagerTest, EvictedEndedJobsAnswerFromTheStoreAsBefore) {
   }
   EXPECT_EQ(manager->counters().jobs_evicted, 2);  // the first two; the last stays
   auto expect_same_answers = [&](JobManager& m) {
-    const std::vector<JobView> listed = *m.ListJobs();
+    const std::vector<JobView> listed = m.ListJobs()->jobs;
     ASSERT_EQ(listed.size(), jobs.size());
     for (size_t k = 0; k < jobs.size(); ++k) {
       const Answers& a = jobs[k];
@@ -369,6 +369,23 @@ TEST(JobManagerTest, EvictedEndedJobsAnswerFromTheStoreAsBefore) {
     EXPECT_EQ(m.Watch("job-unknown", 0, absl::ZeroDuration()).status().code(), absl::StatusCode::kNotFound);
   };
   expect_same_answers(*manager);
+  // Pages of 2 give the same jobs in the same order; a token it did not give is refused.
+  auto first = manager->ListJobs(2);
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_EQ(first->jobs.size(), 2u);
+  EXPECT_EQ(first->jobs[0].job_id, jobs[0].id);
+  EXPECT_EQ(first->jobs[1].job_id, jobs[1].id);
+  ASSERT_FALSE(first->next_page_token.empty());
+  auto second = manager->ListJobs(2, first->next_page_token);
+  ASSERT_TRUE(second.ok()) << second.status();
+  ASSERT_EQ(second->jobs.size(), 1u);
+  EXPECT_EQ(second->jobs[0].job_id, jobs[2].id);
+  EXPECT_TRUE(second->next_page_token.empty());
+  EXPECT_EQ(manager->ListJobs(3)->next_page_token, "");
+  for (const std::string bad : {"nonsense", "12:", ":job-1", "x:job-1"}) {
+    EXPECT_EQ(manager->ListJobs(2, bad).status().code(), absl::StatusCode::kInvalidArgument) << bad;
+  }
+  EXPECT_EQ(manager->ListJobs(-1).status().code(), absl::StatusCode::kInvalidArgument);
   ExpectBitIdentical(jobs[0].train, InProcessPolicy(FrozenLakeRequest(6, 1)));
   manager.reset();
   auto reopened = *JobManager::Open(dir, options);
@@ -603,7 +620,7 @@ TEST(JobManagerTest, StateDirBecomingUnwritableFailsTheJobAndKeepsTheDatabaseInt
     EXPECT_THAT(refused.status().message(), HasSubstr("JobStore"));
     auto listed = manager->ListJobs();
     ASSERT_TRUE(listed.ok()) << listed.status();
-    EXPECT_EQ(listed->size(), 1u);
+    EXPECT_EQ(listed->jobs.size(), 1u);
     EXPECT_EQ(manager->GetJob(id)->state, JobState::kFailed);
     worker.Stop();
     for (const auto& p : paths) ASSERT_TRUE(SetImmutable(p, false)) << p;

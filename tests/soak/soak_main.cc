@@ -364,13 +364,20 @@ absl::Status Soak::PollJobs() {
   return absl::OkStatus();
 }
 
+// Lists every job, in pages of 1000 as a client of a long-lived coordinator would (the
+// latency is the whole listing's), and returns the counters of the last page.
 absl::StatusOr<v1::ServiceCounters> Soak::Counters() {
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-  v1::ListJobsResponse response;
   const absl::Time t = absl::Now();
-  ERPO_RETURN_IF_ERROR(integration::FromGrpc(
-      coordinator_->stub().ListJobs(&context, v1::ListJobsRequest(), &response)));
+  v1::ListJobsRequest request;
+  request.set_page_size(1000);
+  v1::ListJobsResponse response;
+  do {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    request.set_page_token(response.next_page_token());
+    response.Clear();
+    ERPO_RETURN_IF_ERROR(integration::FromGrpc(coordinator_->stub().ListJobs(&context, request, &response)));
+  } while (!response.next_page_token().empty());
   latency_.Add("ListJobs", absl::Now() - t);
   return response.counters();
 }
