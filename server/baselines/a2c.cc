@@ -14,7 +14,6 @@ namespace {
 
 using param_text::RangeError;
 
-constexpr int64_t kMaxBufferSize = 10'000'000;  // a rollout's samples must fit in memory
 
 // One A2C run: one gradient step over the whole rollout. Thread-compatible.
 class A2cLearner final : public RolloutLearner {
@@ -107,38 +106,14 @@ A2cParams DefaultA2cParams(envs::Family family) {
 }
 
 absl::Status ValidateA2cParams(const A2cParams& p) {
-  if (p.n_envs < 1 || p.n_envs > 1024)
-    return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
-  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0))
-    return RangeError("learning_rate", p.learning_rate, "(0, 1]");
-  if (p.n_steps < 1 || p.n_steps > 1'000'000)
-    return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
-  const int64_t buffer_size = static_cast<int64_t>(p.n_steps) * p.n_envs;
-  if (buffer_size > kMaxBufferSize) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("n_steps * n_envs = ", buffer_size,
-                     " is out of range; allowed: up to 1e7 samples a rollout"));
-  }
-  if (p.normalize_advantage && buffer_size < 2) {
+  ERPO_RETURN_IF_ERROR(ValidateRolloutParams(p));
+  if (p.normalize_advantage && p.n_steps * p.n_envs < 2) {
     return absl::InvalidArgumentError(
         "n_steps * n_envs = 1 is out of range with normalize_advantage; allowed: at least 2 "
         "samples a rollout");
   }
-  if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
-  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0))
-    return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
-  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0))
-    return RangeError("ent_coef", p.ent_coef, "[0, 100]");
-  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0))
-    return RangeError("vf_coef", p.vf_coef, "[0, 100]");
-  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12))
-    return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
   if (!(p.rms_prop_eps > 0.0 && p.rms_prop_eps <= 1.0))
     return RangeError("rms_prop_eps", p.rms_prop_eps, "(0, 1]");
-  if (p.total_timesteps < 1 || p.total_timesteps > 1'000'000'000'000) {
-    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps),
-                      "integers in [1, 1e12]");
-  }
   return absl::OkStatus();
 }
 

@@ -9,11 +9,13 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "envs/policy_table.h"
 #include "envs/random.h"
 #include "envs/tabular_mdp.h"
+#include "server/param_text.h"
 #include "server/baselines/learner.h"
 #include "server/baselines/table_optimizers.h"
 #include "server/baselines/vector_env.h"
@@ -127,6 +129,32 @@ class ActorCritic {
   std::vector<double> advantages_;  // one per sample of a minibatch
 };
 
+
+// The checks PPO's and A2C's parameters share (fields of the same names), with the errors of
+// param_text::RangeError; each adds its own after these.
+template <typename Params>
+absl::Status ValidateRolloutParams(const Params& p) {
+  using param_text::RangeError;
+  if (p.n_envs < 1 || p.n_envs > 1024) return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
+  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0)) return RangeError("learning_rate", p.learning_rate, "(0, 1]");
+  if (p.n_steps < 1 || p.n_steps > 1'000'000) return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
+  constexpr int64_t kMaxRolloutSamples = 10'000'000;  // a rollout's samples must fit in memory
+  if (const int64_t samples = int64_t{p.n_steps} * p.n_envs; samples > kMaxRolloutSamples) {
+    return absl::InvalidArgumentError(absl::StrCat("n_steps * n_envs = ", samples,
+                                                   " is out of range; allowed: up to 1e7 samples a rollout"));
+  }
+  if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
+  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0)) return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
+  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0)) return RangeError("ent_coef", p.ent_coef, "[0, 100]");
+  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0)) return RangeError("vf_coef", p.vf_coef, "[0, 100]");
+  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12)) {
+    return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
+  }
+  if (p.total_timesteps < 1 || p.total_timesteps > 1'000'000'000'000) {
+    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps), "integers in [1, 1e12]");
+  }
+  return absl::OkStatus();
+}
 
 // What PPO's and A2C's learners share: the actor-critic, a rollout buffer of n_steps x n_envs
 // and the loss settings. Train collects rollouts with their GAE advantages and hands each to

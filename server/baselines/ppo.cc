@@ -18,7 +18,6 @@ namespace {
 using param_text::RangeError;
 
 constexpr uint64_t kShuffleStream = 0x73687566;  // "shuf"
-constexpr int64_t kMaxBufferSize = 10'000'000;   // a rollout's samples must fit in memory
 
 // One PPO run. Thread-compatible.
 class PpoLearner final : public RolloutLearner {
@@ -121,18 +120,8 @@ PpoParams DefaultPpoParams(envs::Family family) {
 }
 
 absl::Status ValidatePpoParams(const PpoParams& p) {
-  if (p.n_envs < 1 || p.n_envs > 1024)
-    return RangeError("n_envs", p.n_envs, "integers in [1, 1024]");
-  if (!(p.learning_rate > 0.0 && p.learning_rate <= 1.0))
-    return RangeError("learning_rate", p.learning_rate, "(0, 1]");
-  if (p.n_steps < 1 || p.n_steps > 1'000'000)
-    return RangeError("n_steps", p.n_steps, "integers in [1, 1e6]");
+  ERPO_RETURN_IF_ERROR(ValidateRolloutParams(p));
   const int64_t buffer_size = static_cast<int64_t>(p.n_steps) * p.n_envs;
-  if (buffer_size > kMaxBufferSize) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("n_steps * n_envs = ", buffer_size,
-                     " is out of range; allowed: up to 1e7 samples a rollout"));
-  }
   const int min_batch =
       p.normalize_advantage ? 2 : 1;  // SB3: one sample has no std to normalise by
   if (p.batch_size < min_batch || p.batch_size > buffer_size) {
@@ -143,22 +132,9 @@ absl::Status ValidatePpoParams(const PpoParams& p) {
   }
   if (p.n_epochs < 1 || p.n_epochs > 1000)
     return RangeError("n_epochs", p.n_epochs, "integers in [1, 1000]");
-  if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
-  if (!(p.gae_lambda >= 0.0 && p.gae_lambda <= 1.0))
-    return RangeError("gae_lambda", p.gae_lambda, "[0, 1]");
   if (!(p.clip_range > 0.0 && p.clip_range <= 10.0))
     return RangeError("clip_range", p.clip_range, "(0, 10]");
-  if (!(p.ent_coef >= 0.0 && p.ent_coef <= 100.0))
-    return RangeError("ent_coef", p.ent_coef, "[0, 100]");
-  if (!(p.vf_coef >= 0.0 && p.vf_coef <= 100.0))
-    return RangeError("vf_coef", p.vf_coef, "[0, 100]");
-  if (!(p.max_grad_norm > 0.0 && p.max_grad_norm <= 1e12))
-    return RangeError("max_grad_norm", p.max_grad_norm, "(0, 1e12]");
   if (!(p.adam_eps > 0.0 && p.adam_eps <= 1.0)) return RangeError("adam_eps", p.adam_eps, "(0, 1]");
-  if (p.total_timesteps < 1 || p.total_timesteps > 1'000'000'000'000) {
-    return RangeError("total_timesteps", static_cast<double>(p.total_timesteps),
-                      "integers in [1, 1e12]");
-  }
   return absl::OkStatus();
 }
 

@@ -226,19 +226,24 @@ TEST(IntegrationBadInput, CliAgainstUnreachableCoordinatorExits3WithOneLine) {
 }
 
 }  // namespace
+// Runs erpo-coordinator on `state_dir` to its exit: its wait status and its stdout and stderr.
+std::pair<int, std::string> RunCoordinatorOn(const std::string& state_dir) {
+  const std::string command =
+      absl::StrCat(ERPO_COORDINATOR_BINARY, " --listen 127.0.0.1:0 --state-dir '", state_dir, "' 2>&1");
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return {-1, "popen failed"};
+  std::string output;
+  char buffer[256];
+  while (fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
+  return {pclose(pipe), output};
+}
+
 // Two coordinators on one state directory would run the same jobs twice; the second refuses
 // to start, and the first carries on.
 TEST(IntegrationBadInput, SecondCoordinatorOnTheSameStateDirIsRefused) {
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
-  const std::string command = absl::StrCat(ERPO_COORDINATOR_BINARY, " --listen 127.0.0.1:0 --state-dir '",
-                                           cluster.state_dir(), "' 2>&1");
-  FILE* pipe = popen(command.c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
-  std::string output;
-  char buffer[256];
-  while (fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
-  const int status = pclose(pipe);
+  const auto [status, output] = RunCoordinatorOn(cluster.state_dir());
   ASSERT_TRUE(WIFEXITED(status)) << output;
   EXPECT_EQ(WEXITSTATUS(status), 1) << output;
   EXPECT_TRUE(absl::StrContains(output, "in use by another coordinator")) << output;
@@ -253,14 +258,7 @@ TEST(IntegrationBadInput, UnwritableStateDirIsRefusedAtStart) {
   const std::string file = absl::StrCat(::testing::TempDir(), "/erpo-not-a-dir-", getpid());
   { std::ofstream(file) << "x"; }
   for (const std::string& dir : {file, file + "/state"}) {
-    const std::string command =
-        absl::StrCat(ERPO_COORDINATOR_BINARY, " --listen 127.0.0.1:0 --state-dir '", dir, "' 2>&1");
-    FILE* pipe = popen(command.c_str(), "r");
-    ASSERT_NE(pipe, nullptr);
-    std::string output;
-    char buffer[256];
-    while (fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
-    const int status = pclose(pipe);
+    const auto [status, output] = RunCoordinatorOn(dir);
     ASSERT_TRUE(WIFEXITED(status)) << output;
     EXPECT_EQ(WEXITSTATUS(status), 1) << output;
     EXPECT_TRUE(absl::StrContains(output, absl::StrCat("state directory '", dir, "' is not writable"))) << output;
