@@ -45,45 +45,60 @@ FirstVisitAccumulator::FirstVisitAccumulator(int num_states, int num_actions, Fi
       mode_(mode),
       gamma_(gamma),
       pairs_(static_cast<size_t>(num_states) * num_actions),
-      states_(num_states) {}
+      states_(static_cast<size_t>(num_states)) {}
 
-inline void FirstVisitAccumulator::Record(int32_t key, double x,
-                                          std::vector<KeyState>& key_states,
-                                          std::vector<Slot>& slots, std::vector<int32_t>& keys) {
-  int32_t slot = key_states[key].slot;
-  if (slot < 0) {
-    slot = static_cast<int32_t>(slots.size());
-    key_states[key].slot = slot;
-    slots.emplace_back();
-    keys.push_back(key);
+int32_t FirstVisitAccumulator::Keys::Open(int32_t key) {
+  const int32_t slot = static_cast<int32_t>(slots.size());
+  slot_of[key] = slot;
+  slots.emplace_back();
+  key_of.push_back(key);
+  return slot;
+}
+
+void FirstVisitAccumulator::Keys::Drain(std::vector<VisitStat>* out) {
+  out->clear();
+  out->reserve(slots.size());
+  for (size_t slot = 0; slot < slots.size(); ++slot) {
+    out->push_back(VisitStat{key_of[slot], slots[slot].count, slots[slot].sum});
+    slot_of[key_of[slot]] = -1;
   }
-  ++slots[slot].count;
-  slots[slot].sum.Add(x);
+  std::sort(out->begin(), out->end(),
+            [](const VisitStat& a, const VisitStat& b) { return a.key < b.key; });
+  slots.clear();
+  key_of.clear();
+}
+
+void FirstVisitAccumulator::GrowEpisodeScratch(int max_steps) {
+  const size_t n = static_cast<size_t>(max_steps);
+  first_steps_.resize(n);
+  first_pair_slots_.resize(n);
+  state_first_steps_.resize(n);
+  first_state_slots_.resize(n);
 }
 
 void FirstVisitAccumulator::AddEpisode(absl::Span<const int32_t> states,
                                        absl::Span<const int32_t> actions,
                                        absl::Span<const double> rewards, double episode_return) {
   const size_t n = states.size();
-  first_visit_steps_.resize(n);
-  size_t firsts = 0;
+  BeginEpisode(static_cast<int>(n));
   for (size_t j = 0; j < n; ++j) {
-    first_visit_steps_[firsts] = static_cast<int32_t>(j);
-    firsts += MarkVisit(states[j] * num_actions_ + actions[j]) ? 1 : 0;
+    MarkStep(static_cast<int32_t>(j), states[j], states[j] * num_actions_ + actions[j]);
   }
   double undiscounted_return = 0.0;
   for (const double reward : rewards) undiscounted_return += reward;
-  EndEpisode(states, actions, rewards, episode_return, undiscounted_return,
-             absl::MakeConstSpan(first_visit_steps_.data(), firsts));
+  EndEpisode(rewards, episode_return, undiscounted_return);
 }
 
-void FirstVisitAccumulator::EndEpisode(absl::Span<const int32_t> states,
-                                       absl::Span<const int32_t> actions,
-                                       absl::Span<const double> rewards, double episode_return,
-                                       double undiscounted_return,
-                                       absl::Span<const int32_t> first_visit_steps) {
-  const size_t n = states.size();
-  if (mode_ == FitnessMode::kReturnToGo) {
+double FirstVisitAccumulator::FitnessInput(double x) const {
+  // The exponent is clamped to +-20 so exp stays within FixedSum's range (e^20 < 2^30).
+  return exponential_ ? std::exp(std::clamp(exp_scale_ * (x - exp_mean_), -20.0, 20.0)) : x;
+}
+
+void FirstVisitAccumulator::EndEpisode(absl::Span<const double> rewards, double episode_return,
+                                       double undiscounted_return) {
+  const size_t n = rewards.size();
+  const bool to_go = mode_ == FitnessMode::kReturnToGo;
+  if (to_go) {
     to_go_.resize(n);
     double g = 0.0;
     for (size_t j = n; j-- > 0;) {
@@ -93,27 +108,23 @@ void FirstVisitAccumulator::EndEpisode(absl::Span<const int32_t> states,
   }
   double min_value = totals_.min_value;
   double max_value = totals_.max_value;
-  for (const int32_t j : first_visit_steps) {
-    const int32_t s = states[j];
-    double x = mode_ == FitnessMode::kReturnToGo ? to_go_[j] : episode_return;
-    // The exponent is clamped to +-20 so exp stays within FixedSum's range (e^20 < 2^30).
-    if (exponential_) x = std::exp(std::clamp(exp_scale_ * (x - exp_mean_), -20.0, 20.0));
-    Record(s * num_actions_ + actions[j], x, pairs_, pair_slots_, pair_keys_);
-    // A state's first visit is the first visit of the pair it starts, so checking states
-    // only at pairs' first visits finds them all.
-    if (states_[s].stamp != episode_) {
-      states_[s].stamp = episode_;
-      Record(s, x, states_, state_slots_, state_keys_);
-    }
+  for (int i = 0; i < num_pair_firsts_; ++i) {
+    const double x = FitnessInput(to_go ? to_go_[first_steps_[i]] : episode_return);
+    pairs_.Credit(first_pair_slots_[i], x);
+    // Every state's first visit is some pair's first visit, so the pairs' inputs bound all.
     min_value = std::min(min_value, x);
     max_value = std::max(max_value, x);
+  }
+  for (int i = 0; i < num_state_firsts_; ++i) {
+    states_.Credit(first_state_slots_[i],
+                   FitnessInput(to_go ? to_go_[state_first_steps_[i]] : episode_return));
   }
   totals_.min_value = min_value;
   totals_.max_value = max_value;
   if (++episode_ == std::numeric_limits<int32_t>::max()) {
-    // Once in 2^31 episodes: clear the stamps so old ones cannot match a reused number.
-    for (KeyState& k : pairs_) k.stamp = -1;
-    for (KeyState& k : states_) k.stamp = -1;
+    // After 2^31 episodes in one shard: clear the stamps so old ones cannot match a reused number.
+    for (Slot& slot : pairs_.slots) slot.last_episode = -1;
+    for (Slot& slot : states_.slots) slot.last_episode = -1;
     episode_ = 0;
   }
   ++totals_.episodes;
@@ -138,23 +149,11 @@ void FirstVisitAccumulator::SetExponentialTransform(double mean, double std, dou
 }
 
 BatchStatistics FirstVisitAccumulator::Take() {
-  auto drain = [](std::vector<int32_t>& keys, std::vector<KeyState>& key_states,
-                  std::vector<Slot>& slots, std::vector<VisitStat>* out) {
-    std::sort(keys.begin(), keys.end());
-    out->clear();
-    out->reserve(keys.size());
-    for (const int32_t key : keys) {
-      const Slot& slot = slots[key_states[key].slot];
-      out->push_back(VisitStat{key, slot.count, slot.sum});
-      key_states[key].slot = -1;
-    }
-    keys.clear();
-    slots.clear();
-  };
   BatchStatistics result = std::move(totals_);
-  drain(pair_keys_, pairs_, pair_slots_, &result.pairs);
-  drain(state_keys_, states_, state_slots_, &result.states);
+  pairs_.Drain(&result.pairs);
+  states_.Drain(&result.states);
   totals_ = BatchStatistics{};
+  episode_ = 0;
   return result;
 }
 

@@ -114,7 +114,9 @@ enum class FitnessMode {
 
 // Accumulates first-visit statistics of whole episodes, the same way the rollout engine does
 // when it streams statistics, so both forms of a batch give identical BatchStatistics.
-// Scratch memory is sized once for the MDP; no allocation per step. Thread-compatible.
+// Scratch memory is sized once for the MDP (4 bytes a pair and a state, which matters at 1e6
+// states) plus what the shard touches; no allocation per step once the shard has seen its
+// keys. Thread-compatible.
 class FirstVisitAccumulator {
  public:
   FirstVisitAccumulator(int num_states, int num_actions, FitnessMode mode, double gamma);
@@ -122,20 +124,32 @@ class FirstVisitAccumulator {
   // Adds one episode given as parallel arrays of its steps.
   void AddEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
                   absl::Span<const double> rewards, double episode_return);
-  // The same, for a caller that found the pairs' first visits while it sampled the episode
-  // (the rollout engine, where that work overlaps the sampling): before EndEpisode it
-  // calls MarkVisit for every step j in order and collects, branch-free, the
-  // steps where MarkVisit returned true.
-  bool MarkVisit(int32_t pair) {
-    const bool first = pairs_[pair].stamp != episode_;
-    pairs_[pair].stamp = episode_;
-    return first;
+
+  // The same in three parts, for a caller that samples the episode itself (the rollout
+  // engine, where marking overlaps the sampling): BeginEpisode, then MarkStep for every step
+  // in order, then EndEpisode with the steps' rewards.
+  void BeginEpisode(int max_steps) {
+    if (static_cast<size_t>(max_steps) > first_steps_.size()) GrowEpisodeScratch(max_steps);
+    num_pair_firsts_ = 0;
+    num_state_firsts_ = 0;
+  }
+  // Step t takes `pair` (state * num_actions + action) from `state`. Records, branch-free,
+  // whether t is the episode's first visit of the pair and of the state.
+  void MarkStep(int32_t t, int32_t state, int32_t pair) {
+    const int32_t pair_slot = pairs_.SlotFor(pair);
+    first_steps_[num_pair_firsts_] = t;
+    first_pair_slots_[num_pair_firsts_] = pair_slot;
+    num_pair_firsts_ += pairs_.Visit(pair_slot, episode_) ? 1 : 0;
+    const int32_t state_slot = states_.SlotFor(state);
+    state_first_steps_[num_state_firsts_] = t;
+    first_state_slots_[num_state_firsts_] = state_slot;
+    num_state_firsts_ += states_.Visit(state_slot, episode_) ? 1 : 0;
   }
   // `undiscounted_return` must be the rewards summed in step order from 0.0, as AddEpisode
   // sums them.
-  void EndEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
-                  absl::Span<const double> rewards, double episode_return,
-                  double undiscounted_return, absl::Span<const int32_t> first_visit_steps);
+  void EndEpisode(absl::Span<const double> rewards, double episode_return,
+                  double undiscounted_return);
+
   void AddBatch(const EpisodeBatch& batch);
   // From now on record exp(beta * (x - mean) / std) instead of x (the exponential fitness
   // transform, which is not affine and so is applied per visit). std <= 0 records 1.
@@ -145,31 +159,52 @@ class FirstVisitAccumulator {
 
  private:
   struct Slot {
+    int32_t last_episode = -1;  // the last episode of this shard that visited the key
     int32_t count = 0;
     FixedSum sum;
   };
-  // Per key of the whole MDP, 8 bytes (which matters at 1e6 states): the last episode that
-  // visited it, and its slot in this shard or -1.
-  struct KeyState {
-    int32_t stamp = -1;
-    int32_t slot = -1;
+  // The keys of one kind (pairs, or states) that this shard touched.
+  struct Keys {
+    explicit Keys(size_t num_keys) : slot_of(num_keys, -1) {}
+    int32_t SlotFor(int32_t key) {
+      const int32_t slot = slot_of[key];
+      return slot >= 0 ? slot : Open(key);
+    }
+    int32_t Open(int32_t key);
+    bool Visit(int32_t slot, int32_t episode) {
+      Slot& s = slots[slot];
+      const bool first = s.last_episode != episode;
+      s.last_episode = episode;
+      return first;
+    }
+    void Credit(int32_t slot, double x) {
+      ++slots[slot].count;
+      slots[slot].sum.Add(x);
+    }
+    // Moves the slots out sorted by key and forgets them.
+    void Drain(std::vector<VisitStat>* out);
+
+    std::vector<int32_t> slot_of;  // per key of the whole MDP: its slot, or -1
+    std::vector<Slot> slots;
+    std::vector<int32_t> key_of;   // per slot
   };
-  // Adds x to key's slot, opening the slot on the shard's first visit.
-  static void Record(int32_t key, double x, std::vector<KeyState>& key_states,
-                     std::vector<Slot>& slots, std::vector<int32_t>& keys);
+  void GrowEpisodeScratch(int max_steps);
+  double FitnessInput(double x) const;
 
   int num_actions_;
   FitnessMode mode_;
   double gamma_;
-  int32_t episode_ = 0;  // stamps; on wrap-around every stamp is cleared
-  std::vector<KeyState> pairs_;
-  std::vector<KeyState> states_;
-  std::vector<Slot> pair_slots_;
-  std::vector<Slot> state_slots_;
-  std::vector<int32_t> pair_keys_;    // keys touched, in first-touch order
-  std::vector<int32_t> state_keys_;
+  int32_t episode_ = 0;  // episodes of this shard so far; the slots' visit stamps
+  Keys pairs_;
+  Keys states_;
+  // This episode's first visits: of pairs (step, slot) and of states (step, slot).
+  std::vector<int32_t> first_steps_;
+  std::vector<int32_t> first_pair_slots_;
+  std::vector<int32_t> state_first_steps_;
+  std::vector<int32_t> first_state_slots_;
+  int num_pair_firsts_ = 0;
+  int num_state_firsts_ = 0;
   std::vector<double> to_go_;         // return-to-go per step of the current episode
-  std::vector<int32_t> first_visit_steps_;
   BatchStatistics totals_;
   bool exponential_ = false;
   double exp_mean_ = 0.0;

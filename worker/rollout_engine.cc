@@ -30,6 +30,8 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
   const auto offsets = mdp->outcome_offsets();
   uint32_t stride = 1;
   for (int p = 0; p < mdp->num_pairs(); ++p) stride = std::max(stride, offsets[p + 1] - offsets[p]);
+  // Rows of 2 to 4 outcomes are padded to 4, which the sampler unrolls.
+  if (stride > 1 && stride < 4) stride = 4;
   compiled->stride_ = static_cast<int>(stride);
   compiled->entries_.resize(static_cast<size_t>(mdp->num_pairs()) * stride);
   for (int p = 0; p < mdp->num_pairs(); ++p) {
@@ -93,7 +95,6 @@ RolloutEngine::RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const Rollo
   states_.resize(cap);
   actions_.resize(cap);
   rewards_.resize(cap);
-  first_visits_.resize(cap);
 }
 
 absl::StatusOr<std::unique_ptr<RolloutEngine>> RolloutEngine::Create(
@@ -124,19 +125,31 @@ template <bool kMarkVisits>
 double RolloutEngine::SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k) {
   // w = 0 (the schedule's end with w_floor 0) and w = 1 give the same thresholds as the general
   // w * old + (1 - w) * new (0 * x + y == y exactly), with half the loads.
-  if (policy.w == 0.0) return SampleOneWith<MixtureKind::kNewOnly, kMarkVisits>(policy, range, k);
-  if (policy.w == 1.0) return SampleOneWith<MixtureKind::kOldOnly, kMarkVisits>(policy, range, k);
-  return SampleOneWith<MixtureKind::kMixed, kMarkVisits>(policy, range, k);
+  if (policy.w == 0.0) return SampleOneWithStride<MixtureKind::kNewOnly, kMarkVisits>(policy, range, k);
+  if (policy.w == 1.0) return SampleOneWithStride<MixtureKind::kOldOnly, kMarkVisits>(policy, range, k);
+  return SampleOneWithStride<MixtureKind::kMixed, kMarkVisits>(policy, range, k);
 }
 
 template <RolloutEngine::MixtureKind kKind, bool kMarkVisits>
+double RolloutEngine::SampleOneWithStride(const PolicyMixture& policy, const EpisodeRange& range,
+                                          int64_t k) {
+  // A compile-time stride unrolls the outcome count: deterministic levels (1) and the padded
+  // rows of slippery ones (up to 4); any other branching takes the loop.
+  switch (mdp_->stride_) {
+    case 1: return SampleOneWith<kKind, kMarkVisits, 1>(policy, range, k);
+    case 4: return SampleOneWith<kKind, kMarkVisits, 4>(policy, range, k);
+    default: return SampleOneWith<kKind, kMarkVisits, 0>(policy, range, k);
+  }
+}
+
+template <RolloutEngine::MixtureKind kKind, bool kMarkVisits, int kStride>
 double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRange& range,
                                     int64_t k) {
   const envs::TabularMdp& mdp = mdp_->mdp();
   const int num_actions = mdp.num_actions();
   const int max_steps = mdp.max_steps();
   const CompiledMdp::Entry* entries = mdp_->entries_.data();
-  const int stride = mdp_->stride_;
+  const int stride = kStride > 0 ? kStride : mdp_->stride_;
   const double* old_cdf = policy.old_policy->row(0);
   const double* new_cdf = policy.new_policy->row(0);
   const double w_old = policy.w;
@@ -147,8 +160,7 @@ double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRa
   int32_t* states = states_.data();
   int32_t* actions = actions_.data();
   double* rewards = rewards_.data();
-  int32_t* first_visits = first_visits_.data();
-  int num_first_visits = 0;
+  if constexpr (kMarkVisits) accumulator_.BeginEpisode(max_steps);
 
   envs::CounterRng rng(envs::StreamKey(range.seed, static_cast<uint64_t>(range.iteration),
                                        static_cast<uint64_t>(k)));
@@ -193,10 +205,8 @@ double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRa
     const CompiledMdp::Entry& e = outcomes[i];
     states[t] = state;
     actions[t] = a;
-    if constexpr (kMarkVisits) {  // branch-free; off the state chain, so it overlaps it
-      first_visits[num_first_visits] = t;
-      num_first_visits += accumulator_.MarkVisit(pair) ? 1 : 0;
-    }
+    // Branch-free and off the state chain, so it overlaps it.
+    if constexpr (kMarkVisits) accumulator_.MarkStep(t, state, pair);
     ++t;
     // Same expression as envs::RewardTerm::At, so returns match the oracle's rewards exactly.
     const double reward = reward_constant[e.reward_id] + reward_per_step[e.reward_id] * t;
@@ -208,7 +218,6 @@ double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRa
     state = e.next_state;
   }
   length_ = t;
-  num_first_visits_ = num_first_visits;
   undiscounted_return_ = undiscounted_return;
   return episode_return;
 }
@@ -236,11 +245,7 @@ absl::StatusOr<envs::BatchStatistics> RolloutEngine::SampleStatistics(const Poli
   for (int64_t k = range.first; k < range.first + range.count; ++k) {
     const double g = SampleOne<true>(policy, range, k);
     const size_t n = static_cast<size_t>(length_);
-    accumulator_.EndEpisode(absl::MakeConstSpan(states_.data(), n),
-                            absl::MakeConstSpan(actions_.data(), n),
-                            absl::MakeConstSpan(rewards_.data(), n), g, undiscounted_return_,
-                            absl::MakeConstSpan(first_visits_.data(),
-                                                static_cast<size_t>(num_first_visits_)));
+    accumulator_.EndEpisode(absl::MakeConstSpan(rewards_.data(), n), g, undiscounted_return_);
   }
   return accumulator_.Take();
 }

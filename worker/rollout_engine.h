@@ -109,11 +109,14 @@ class RolloutEngine {
   RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options);
   absl::Status CheckPolicy(const PolicyMixture& policy) const;
   // Samples episode `k` into the scratch arrays; returns its (discounted) return.
-  // With kMarkVisits it also marks first visits in the accumulator (into first_visits_).
+  // With kMarkVisits it also marks first visits in the accumulator.
   template <bool kMarkVisits>
   double SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
   enum class MixtureKind { kNewOnly, kOldOnly, kMixed };
   template <MixtureKind kKind, bool kMarkVisits>
+  double SampleOneWithStride(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
+  // kStride: the compiled stride, or 0 to read it at run time.
+  template <MixtureKind kKind, bool kMarkVisits, int kStride>
   double SampleOneWith(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
 
   std::shared_ptr<const CompiledMdp> mdp_;
@@ -125,9 +128,7 @@ class RolloutEngine {
   std::vector<int32_t> states_;
   std::vector<int32_t> actions_;
   std::vector<double> rewards_;
-  std::vector<int32_t> first_visits_;  // steps that first visit their pair
   int length_ = 0;
-  int num_first_visits_ = 0;
   double undiscounted_return_ = 0.0;
 };
 
