@@ -68,25 +68,25 @@ void FirstVisitAccumulator::Keys::Drain(std::vector<VisitStat>* out) {
   key_of.clear();
 }
 
-void FirstVisitAccumulator::GrowEpisodeScratch(int max_steps) {
+void FirstVisitAccumulator::LaneMarks::Grow(int max_steps) {
   const size_t n = static_cast<size_t>(max_steps);
-  first_steps_.resize(n);
-  first_pair_slots_.resize(n);
-  state_first_steps_.resize(n);
-  first_state_slots_.resize(n);
+  pair_steps.resize(n);
+  pair_slots.resize(n);
+  state_steps.resize(n);
+  state_slots.resize(n);
 }
 
 void FirstVisitAccumulator::AddEpisode(absl::Span<const int32_t> states,
                                        absl::Span<const int32_t> actions,
                                        absl::Span<const double> rewards, double episode_return) {
   const size_t n = states.size();
-  BeginEpisode(static_cast<int>(n));
+  BeginEpisode(0, static_cast<int>(n));
   for (size_t j = 0; j < n; ++j) {
-    MarkStep(static_cast<int32_t>(j), states[j], states[j] * num_actions_ + actions[j]);
+    MarkStep(0, static_cast<int32_t>(j), states[j], states[j] * num_actions_ + actions[j]);
   }
   double undiscounted_return = 0.0;
   for (const double reward : rewards) undiscounted_return += reward;
-  EndEpisode(rewards, episode_return, undiscounted_return);
+  EndEpisode(0, rewards, episode_return, undiscounted_return);
 }
 
 double FirstVisitAccumulator::FitnessInput(double x) const {
@@ -94,8 +94,9 @@ double FirstVisitAccumulator::FitnessInput(double x) const {
   return exponential_ ? std::exp(std::clamp(exp_scale_ * (x - exp_mean_), -20.0, 20.0)) : x;
 }
 
-void FirstVisitAccumulator::EndEpisode(absl::Span<const double> rewards, double episode_return,
-                                       double undiscounted_return) {
+void FirstVisitAccumulator::EndEpisode(int lane, absl::Span<const double> rewards,
+                                       double episode_return, double undiscounted_return) {
+  LaneMarks& marks = lanes_[lane];
   const size_t n = rewards.size();
   const bool to_go = mode_ == FitnessMode::kReturnToGo;
   if (to_go) {
@@ -108,24 +109,24 @@ void FirstVisitAccumulator::EndEpisode(absl::Span<const double> rewards, double 
   }
   double min_value = totals_.min_value;
   double max_value = totals_.max_value;
-  for (int i = 0; i < num_pair_firsts_; ++i) {
-    const double x = FitnessInput(to_go ? to_go_[first_steps_[i]] : episode_return);
-    pairs_.Credit(first_pair_slots_[i], x);
+  for (int i = 0; i < marks.num_pairs; ++i) {
+    const double x = FitnessInput(to_go ? to_go_[marks.pair_steps[i]] : episode_return);
+    pairs_.Credit(marks.pair_slots[i], x);
     // Every state's first visit is some pair's first visit, so the pairs' inputs bound all.
     min_value = std::min(min_value, x);
     max_value = std::max(max_value, x);
   }
-  for (int i = 0; i < num_state_firsts_; ++i) {
-    states_.Credit(first_state_slots_[i],
-                   FitnessInput(to_go ? to_go_[state_first_steps_[i]] : episode_return));
+  for (int i = 0; i < marks.num_states; ++i) {
+    states_.Credit(marks.state_slots[i],
+                   FitnessInput(to_go ? to_go_[marks.state_steps[i]] : episode_return));
   }
   totals_.min_value = min_value;
   totals_.max_value = max_value;
-  if (++episode_ == std::numeric_limits<int32_t>::max()) {
+  if (++marks.episode == std::numeric_limits<int32_t>::max()) {
     // After 2^31 episodes in one shard: clear the stamps so old ones cannot match a reused number.
-    for (Slot& slot : pairs_.slots) slot.last_episode = -1;
-    for (Slot& slot : states_.slots) slot.last_episode = -1;
-    episode_ = 0;
+    for (Slot& slot : pairs_.slots) slot.last_episode[lane] = -1;
+    for (Slot& slot : states_.slots) slot.last_episode[lane] = -1;
+    marks.episode = 0;
   }
   ++totals_.episodes;
   totals_.steps += static_cast<int64_t>(n);
@@ -153,7 +154,7 @@ BatchStatistics FirstVisitAccumulator::Take() {
   pairs_.Drain(&result.pairs);
   states_.Drain(&result.states);
   totals_ = BatchStatistics{};
-  episode_ = 0;
+  for (LaneMarks& marks : lanes_) marks.episode = 0;
   return result;
 }
 

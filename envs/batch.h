@@ -125,29 +125,34 @@ class FirstVisitAccumulator {
   void AddEpisode(absl::Span<const int32_t> states, absl::Span<const int32_t> actions,
                   absl::Span<const double> rewards, double episode_return);
 
-  // The same in three parts, for a caller that samples the episode itself (the rollout
-  // engine, where marking overlaps the sampling): BeginEpisode, then MarkStep for every step
-  // in order, then EndEpisode with the steps' rewards.
-  void BeginEpisode(int max_steps) {
-    if (static_cast<size_t>(max_steps) > first_steps_.size()) GrowEpisodeScratch(max_steps);
-    num_pair_firsts_ = 0;
-    num_state_firsts_ = 0;
+  // The same in three parts, for a caller that samples episodes itself (the rollout engine,
+  // where marking overlaps the sampling): BeginEpisode, then MarkStep for every step in order,
+  // then EndEpisode with the steps' rewards. Up to kLanes episodes can be under way at once,
+  // one per lane, so a sampler can interleave independent episodes; the statistics do not
+  // depend on the order in which episodes end.
+  static constexpr int kLanes = 2;
+  void BeginEpisode(int lane, int max_steps) {
+    LaneMarks& marks = lanes_[lane];
+    if (static_cast<size_t>(max_steps) > marks.pair_steps.size()) marks.Grow(max_steps);
+    marks.num_pairs = 0;
+    marks.num_states = 0;
   }
   // Step t takes `pair` (state * num_actions + action) from `state`. Records, branch-free,
   // whether t is the episode's first visit of the pair and of the state.
-  void MarkStep(int32_t t, int32_t state, int32_t pair) {
+  void MarkStep(int lane, int32_t t, int32_t state, int32_t pair) {
+    LaneMarks& marks = lanes_[lane];
     const int32_t pair_slot = pairs_.SlotFor(pair);
-    first_steps_[num_pair_firsts_] = t;
-    first_pair_slots_[num_pair_firsts_] = pair_slot;
-    num_pair_firsts_ += pairs_.Visit(pair_slot, episode_) ? 1 : 0;
+    marks.pair_steps[marks.num_pairs] = t;
+    marks.pair_slots[marks.num_pairs] = pair_slot;
+    marks.num_pairs += pairs_.Visit(pair_slot, lane, marks.episode) ? 1 : 0;
     const int32_t state_slot = states_.SlotFor(state);
-    state_first_steps_[num_state_firsts_] = t;
-    first_state_slots_[num_state_firsts_] = state_slot;
-    num_state_firsts_ += states_.Visit(state_slot, episode_) ? 1 : 0;
+    marks.state_steps[marks.num_states] = t;
+    marks.state_slots[marks.num_states] = state_slot;
+    marks.num_states += states_.Visit(state_slot, lane, marks.episode) ? 1 : 0;
   }
   // `undiscounted_return` must be the rewards summed in step order from 0.0, as AddEpisode
   // sums them.
-  void EndEpisode(absl::Span<const double> rewards, double episode_return,
+  void EndEpisode(int lane, absl::Span<const double> rewards, double episode_return,
                   double undiscounted_return);
 
   void AddBatch(const EpisodeBatch& batch);
@@ -159,7 +164,10 @@ class FirstVisitAccumulator {
 
  private:
   struct Slot {
-    int32_t last_episode = -1;  // the last episode of this shard that visited the key
+    // Per lane, the last episode that visited the key (free: the FixedSum's alignment pads
+    // the slot to 32 bytes anyway).
+    static_assert(kLanes == 2, "one -1 per lane below");
+    int32_t last_episode[kLanes] = {-1, -1};
     int32_t count = 0;
     FixedSum sum;
   };
@@ -171,10 +179,10 @@ class FirstVisitAccumulator {
       return slot >= 0 ? slot : Open(key);
     }
     int32_t Open(int32_t key);
-    bool Visit(int32_t slot, int32_t episode) {
+    bool Visit(int32_t slot, int lane, int32_t episode) {
       Slot& s = slots[slot];
-      const bool first = s.last_episode != episode;
-      s.last_episode = episode;
+      const bool first = s.last_episode[lane] != episode;
+      s.last_episode[lane] = episode;
       return first;
     }
     void Credit(int32_t slot, double x) {
@@ -188,22 +196,26 @@ class FirstVisitAccumulator {
     std::vector<Slot> slots;
     std::vector<int32_t> key_of;   // per slot
   };
-  void GrowEpisodeScratch(int max_steps);
+  // One lane's episode under way: its number (the slots' visit stamps) and its first visits,
+  // of pairs (step, slot) and of states (step, slot).
+  struct LaneMarks {
+    void Grow(int max_steps);
+    int32_t episode = 0;
+    std::vector<int32_t> pair_steps;
+    std::vector<int32_t> pair_slots;
+    std::vector<int32_t> state_steps;
+    std::vector<int32_t> state_slots;
+    int num_pairs = 0;
+    int num_states = 0;
+  };
   double FitnessInput(double x) const;
 
   int num_actions_;
   FitnessMode mode_;
   double gamma_;
-  int32_t episode_ = 0;  // episodes of this shard so far; the slots' visit stamps
   Keys pairs_;
   Keys states_;
-  // This episode's first visits: of pairs (step, slot) and of states (step, slot).
-  std::vector<int32_t> first_steps_;
-  std::vector<int32_t> first_pair_slots_;
-  std::vector<int32_t> state_first_steps_;
-  std::vector<int32_t> first_state_slots_;
-  int num_pair_firsts_ = 0;
-  int num_state_firsts_ = 0;
+  LaneMarks lanes_[kLanes];
   std::vector<double> to_go_;         // return-to-go per step of the current episode
   BatchStatistics totals_;
   bool exponential_ = false;

@@ -92,9 +92,11 @@ RolloutEngine::RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const Rollo
     reward_per_step_.push_back(term.per_step);
   }
   const size_t cap = static_cast<size_t>(mdp_->mdp().max_steps());
-  states_.resize(cap);
-  actions_.resize(cap);
-  rewards_.resize(cap);
+  for (EpisodeScratch& scratch : scratch_) {
+    scratch.states.resize(cap);
+    scratch.actions.resize(cap);
+    scratch.rewards.resize(cap);
+  }
 }
 
 absl::StatusOr<std::unique_ptr<RolloutEngine>> RolloutEngine::Create(
@@ -121,105 +123,199 @@ absl::Status RolloutEngine::CheckPolicy(const PolicyMixture& policy) const {
   return absl::OkStatus();
 }
 
-template <bool kMarkVisits>
-double RolloutEngine::SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k) {
-  // w = 0 (the schedule's end with w_floor 0) and w = 1 give the same thresholds as the general
-  // w * old + (1 - w) * new (0 * x + y == y exactly), with half the loads.
-  if (policy.w == 0.0) return SampleOneWithStride<MixtureKind::kNewOnly, kMarkVisits>(policy, range, k);
-  if (policy.w == 1.0) return SampleOneWithStride<MixtureKind::kOldOnly, kMarkVisits>(policy, range, k);
-  return SampleOneWithStride<MixtureKind::kMixed, kMarkVisits>(policy, range, k);
-}
+struct RolloutEngine::StepTables {
+  const CompiledMdp::Entry* entries;
+  int stride;
+  int num_actions;
+  int max_steps;
+  const double* old_cdf;
+  const double* new_cdf;
+  double w_old;
+  double w_new;
+  double gamma;
+  const double* reward_constant;
+  const double* reward_per_step;
+};
 
-template <RolloutEngine::MixtureKind kKind, bool kMarkVisits>
-double RolloutEngine::SampleOneWithStride(const PolicyMixture& policy, const EpisodeRange& range,
-                                          int64_t k) {
-  // A compile-time stride unrolls the outcome count: deterministic levels (1) and the padded
-  // rows of slippery ones (up to 4); any other branching takes the loop.
-  switch (mdp_->stride_) {
-    case 1: return SampleOneWith<kKind, kMarkVisits, 1>(policy, range, k);
-    case 4: return SampleOneWith<kKind, kMarkVisits, 4>(policy, range, k);
-    default: return SampleOneWith<kKind, kMarkVisits, 0>(policy, range, k);
-  }
-}
-
-template <RolloutEngine::MixtureKind kKind, bool kMarkVisits, int kStride>
-double RolloutEngine::SampleOneWith(const PolicyMixture& policy, const EpisodeRange& range,
-                                    int64_t k) {
-  const envs::TabularMdp& mdp = mdp_->mdp();
-  const int num_actions = mdp.num_actions();
-  const int max_steps = mdp.max_steps();
-  const CompiledMdp::Entry* entries = mdp_->entries_.data();
-  const int stride = kStride > 0 ? kStride : mdp_->stride_;
-  const double* old_cdf = policy.old_policy->row(0);
-  const double* new_cdf = policy.new_policy->row(0);
-  const double w_old = policy.w;
-  const double w_new = 1.0 - policy.w;
-  const double gamma = options_.gamma;
-  const double* reward_constant = reward_constant_.data();
-  const double* reward_per_step = reward_per_step_.data();
-  int32_t* states = states_.data();
-  int32_t* actions = actions_.data();
-  double* rewards = rewards_.data();
-  if constexpr (kMarkVisits) accumulator_.BeginEpisode(max_steps);
-
-  envs::CounterRng rng(envs::StreamKey(range.seed, static_cast<uint64_t>(range.iteration),
-                                       static_cast<uint64_t>(k)));
-  const auto starts = mdp.start_states();
-  int32_t state = starts[0];
-  if (starts.size() > 1) {  // one draw for the start, only when there is a choice
-    const uint32_t u = static_cast<uint32_t>(rng.NextU64() >> 32);
-    size_t i = 0;
-    while (i + 1 < starts.size() && u >= mdp_->start_thresholds_[i]) ++i;
-    state = starts[i];
-  }
-  double episode_return = 0.0;
+struct RolloutEngine::Lane {
+  envs::CounterRng rng{0};
+  int32_t state = 0;
+  int t = 0;
+  double episode_return = 0.0;  // discounted
   double undiscounted_return = 0.0;
   double discount = 1.0;
-  int t = 0;
-  while (t < max_steps) {
-    // One 64-bit draw a step: the high half picks the action, the low half the outcome. Both
-    // picks count the cumulative thresholds at or below the draw instead of searching: the
-    // same index (the thresholds are non-decreasing) without a data-dependent branch, which a
-    // stochastic policy or slippery floor would mispredict every step.
-    const uint64_t r = rng.NextU64();
-    const double u = static_cast<double>(r >> 32) * 0x1.0p-32;
-    const size_t row = static_cast<size_t>(state) * num_actions;
-    int a = 0;
-    for (int j = 0; j + 1 < num_actions; ++j) {
-      double threshold;
-      if constexpr (kKind == MixtureKind::kNewOnly) {
-        threshold = new_cdf[row + j];
-      } else if constexpr (kKind == MixtureKind::kOldOnly) {
-        threshold = old_cdf[row + j];
-      } else {
-        threshold = w_old * old_cdf[row + j] + w_new * new_cdf[row + j];
-      }
-      a += static_cast<int>(u >= threshold);
+  int32_t* states = nullptr;
+  int32_t* actions = nullptr;
+  double* rewards = nullptr;
+};
+
+RolloutEngine::StepTables RolloutEngine::Tables(const PolicyMixture& policy) const {
+  return StepTables{mdp_->entries_.data(),     mdp_->stride_,
+                    mdp_->mdp().num_actions(), mdp_->mdp().max_steps(),
+                    policy.old_policy->row(0), policy.new_policy->row(0),
+                    policy.w,                  1.0 - policy.w,
+                    options_.gamma,            reward_constant_.data(),
+                    reward_per_step_.data()};
+}
+
+template <typename Sample>
+void RolloutEngine::Dispatch(const PolicyMixture& policy, Sample&& sample) {
+  // w = 0 (the schedule's end with w_floor 0) and w = 1 give the same thresholds as the general
+  // w * old + (1 - w) * new (0 * x + y == y exactly), with half the loads. A compile-time
+  // stride unrolls the outcome count: deterministic levels (1) and the padded rows of slippery
+  // ones (4); any other branching takes the loop.
+  auto with_kind = [&]<MixtureKind kKind>() {
+    switch (mdp_->stride_) {
+      case 1: return sample.template operator()<kKind, 1>();
+      case 4: return sample.template operator()<kKind, 4>();
+      default: return sample.template operator()<kKind, 0>();
     }
-    const int pair = state * num_actions + a;
-    // Fixed stride, so no offsets lookup on the state chain; the last outcome always matches.
-    const CompiledMdp::Entry* outcomes = entries + static_cast<size_t>(pair) * stride;
-    const uint32_t u_outcome = static_cast<uint32_t>(r);
-    int i = 0;
-    for (int j = 0; j + 1 < stride; ++j) i += static_cast<int>(u_outcome >= outcomes[j].threshold);
-    const CompiledMdp::Entry& e = outcomes[i];
-    states[t] = state;
-    actions[t] = a;
-    // Branch-free and off the state chain, so it overlaps it.
-    if constexpr (kMarkVisits) accumulator_.MarkStep(t, state, pair);
-    ++t;
-    // Same expression as envs::RewardTerm::At, so returns match the oracle's rewards exactly.
-    const double reward = reward_constant[e.reward_id] + reward_per_step[e.reward_id] * t;
-    rewards[t - 1] = reward;
-    episode_return += discount * reward;
-    undiscounted_return += reward;
-    discount *= gamma;
-    if (e.terminal) break;
-    state = e.next_state;
+  };
+  if (policy.w == 0.0) return with_kind.template operator()<MixtureKind::kNewOnly>();
+  if (policy.w == 1.0) return with_kind.template operator()<MixtureKind::kOldOnly>();
+  return with_kind.template operator()<MixtureKind::kMixed>();
+}
+
+void RolloutEngine::StartEpisode(const EpisodeRange& range, int64_t k, int lane_index, Lane* lane) {
+  *lane = Lane{};
+  lane->rng = envs::CounterRng(envs::StreamKey(range.seed, static_cast<uint64_t>(range.iteration),
+                                               static_cast<uint64_t>(k)));
+  const auto starts = mdp_->mdp().start_states();
+  lane->state = starts[0];
+  if (starts.size() > 1) {  // one draw for the start, only when there is a choice
+    const uint32_t u = static_cast<uint32_t>(lane->rng.NextU64() >> 32);
+    size_t i = 0;
+    while (i + 1 < starts.size() && u >= mdp_->start_thresholds_[i]) ++i;
+    lane->state = starts[i];
   }
-  length_ = t;
-  undiscounted_return_ = undiscounted_return;
-  return episode_return;
+  EpisodeScratch& scratch = scratch_[lane_index];
+  lane->states = scratch.states.data();
+  lane->actions = scratch.actions.data();
+  lane->rewards = scratch.rewards.data();
+  accumulator_.BeginEpisode(lane_index, mdp_->mdp().max_steps());
+}
+
+template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int kLane>
+[[gnu::always_inline]] inline bool RolloutEngine::Step(const StepTables& tables, Lane& lane) {
+  // One 64-bit draw a step: the high half picks the action, the low half the outcome. Both
+  // picks count the cumulative thresholds at or below the draw instead of searching: the same
+  // index (the thresholds are non-decreasing) without a data-dependent branch, which a
+  // stochastic policy or slippery floor would mispredict every step.
+  const uint64_t r = lane.rng.NextU64();
+  const double u = static_cast<double>(r >> 32) * 0x1.0p-32;
+  const int32_t state = lane.state;
+  const int num_actions = tables.num_actions;
+  const size_t row = static_cast<size_t>(state) * num_actions;
+  int a = 0;
+  for (int j = 0; j + 1 < num_actions; ++j) {
+    double threshold;
+    if constexpr (kKind == MixtureKind::kNewOnly) {
+      threshold = tables.new_cdf[row + j];
+    } else if constexpr (kKind == MixtureKind::kOldOnly) {
+      threshold = tables.old_cdf[row + j];
+    } else {
+      threshold = tables.w_old * tables.old_cdf[row + j] + tables.w_new * tables.new_cdf[row + j];
+    }
+    a += static_cast<int>(u >= threshold);
+  }
+  const int pair = state * num_actions + a;
+  // Fixed stride, so no offsets lookup on the state chain; the last outcome always matches.
+  const int stride = kStride > 0 ? kStride : tables.stride;
+  const CompiledMdp::Entry* outcomes = tables.entries + static_cast<size_t>(pair) * stride;
+  const uint32_t u_outcome = static_cast<uint32_t>(r);
+  int i = 0;
+  for (int j = 0; j + 1 < stride; ++j) i += static_cast<int>(u_outcome >= outcomes[j].threshold);
+  const CompiledMdp::Entry& e = outcomes[i];
+  const int t = lane.t;
+  lane.states[t] = state;
+  lane.actions[t] = a;
+  // Branch-free and off the state chain, so it overlaps it.
+  if constexpr (kMarkVisits) accumulator_.MarkStep(kLane, t, state, pair);
+  // Same expression as envs::RewardTerm::At (step t + 1), so returns match the oracle's
+  // rewards exactly.
+  const double reward = tables.reward_constant[e.reward_id] + tables.reward_per_step[e.reward_id] * (t + 1);
+  lane.rewards[t] = reward;
+  lane.episode_return += lane.discount * reward;
+  lane.undiscounted_return += reward;
+  lane.discount *= tables.gamma;
+  lane.t = t + 1;
+  lane.state = e.next_state;
+  return e.terminal || t + 1 == tables.max_steps;
+}
+
+template <RolloutEngine::MixtureKind kKind, int kStride>
+void RolloutEngine::SampleEpisodesWith(const StepTables& tables, const EpisodeRange& range,
+                                       envs::EpisodeBatch* out) {
+  Lane lane;
+  for (int64_t k = range.first; k < range.first + range.count; ++k) {
+    StartEpisode(range, k, 0, &lane);
+    while (!Step<kKind, kStride, false, 0>(tables, lane)) {
+    }
+    const size_t n = static_cast<size_t>(lane.t);
+    out->states.insert(out->states.end(), lane.states, lane.states + n);
+    out->actions.insert(out->actions.end(), lane.actions, lane.actions + n);
+    out->rewards.insert(out->rewards.end(), lane.rewards, lane.rewards + n);
+    out->episode_offsets.push_back(out->num_steps());
+    out->returns.push_back(lane.episode_return);
+  }
+}
+
+void RolloutEngine::EndEpisode(int lane_index, const Lane& lane) {
+  accumulator_.EndEpisode(lane_index,
+                          absl::MakeConstSpan(lane.rewards, static_cast<size_t>(lane.t)),
+                          lane.episode_return, lane.undiscounted_return);
+}
+
+template <RolloutEngine::MixtureKind kKind, int kStride>
+void RolloutEngine::SampleStatisticsWith(const StepTables& tables, const EpisodeRange& range) {
+  // Two episodes at a time while there are two to sample, then the last alone. Statistics do
+  // not depend on the order in which episodes end (FixedSum sums; counts; min and max).
+  const int64_t end = range.first + range.count;
+  int64_t next = range.first;
+  Lane lanes[2];
+  int remaining = -1;  // the lane left running once no episode is left to start, if any
+  if (range.count >= 2) {
+    StartEpisode(range, next++, 0, &lanes[0]);
+    StartEpisode(range, next++, 1, &lanes[1]);
+    for (;;) {
+      const bool done0 = Step<kKind, kStride, true, 0>(tables, lanes[0]);
+      const bool done1 = Step<kKind, kStride, true, 1>(tables, lanes[1]);
+      if (done0) {
+        EndEpisode(0, lanes[0]);
+        if (next < end) {
+          StartEpisode(range, next++, 0, &lanes[0]);
+        } else {
+          if (done1) {
+            EndEpisode(1, lanes[1]);
+          } else {
+            remaining = 1;
+          }
+          break;
+        }
+      }
+      if (done1) {
+        EndEpisode(1, lanes[1]);
+        if (next < end) {
+          StartEpisode(range, next++, 1, &lanes[1]);
+        } else {
+          remaining = 0;
+          break;
+        }
+      }
+    }
+  } else if (range.count == 1) {
+    StartEpisode(range, next++, 0, &lanes[0]);
+    remaining = 0;
+  }
+  if (remaining == 0) {
+    while (!Step<kKind, kStride, true, 0>(tables, lanes[0])) {
+    }
+    EndEpisode(0, lanes[0]);
+  } else if (remaining == 1) {
+    while (!Step<kKind, kStride, true, 1>(tables, lanes[1])) {
+    }
+    EndEpisode(1, lanes[1]);
+  }
 }
 
 absl::Status RolloutEngine::SampleEpisodes(const PolicyMixture& policy, const EpisodeRange& range,
@@ -228,25 +324,20 @@ absl::Status RolloutEngine::SampleEpisodes(const PolicyMixture& policy, const Ep
   out->Clear(range.first);
   out->returns.reserve(static_cast<size_t>(range.count));
   out->episode_offsets.reserve(static_cast<size_t>(range.count) + 1);
-  for (int64_t k = range.first; k < range.first + range.count; ++k) {
-    const double g = SampleOne<false>(policy, range, k);
-    out->states.insert(out->states.end(), states_.begin(), states_.begin() + length_);
-    out->actions.insert(out->actions.end(), actions_.begin(), actions_.begin() + length_);
-    out->rewards.insert(out->rewards.end(), rewards_.begin(), rewards_.begin() + length_);
-    out->episode_offsets.push_back(out->num_steps());
-    out->returns.push_back(g);
-  }
+  const StepTables tables = Tables(policy);
+  Dispatch(policy, [&]<MixtureKind kKind, int kStride>() {
+    SampleEpisodesWith<kKind, kStride>(tables, range, out);
+  });
   return absl::OkStatus();
 }
 
 absl::StatusOr<envs::BatchStatistics> RolloutEngine::SampleStatistics(const PolicyMixture& policy,
                                                                       const EpisodeRange& range) {
   if (absl::Status st = CheckPolicy(policy); !st.ok()) return st;
-  for (int64_t k = range.first; k < range.first + range.count; ++k) {
-    const double g = SampleOne<true>(policy, range, k);
-    const size_t n = static_cast<size_t>(length_);
-    accumulator_.EndEpisode(absl::MakeConstSpan(rewards_.data(), n), g, undiscounted_return_);
-  }
+  const StepTables tables = Tables(policy);
+  Dispatch(policy, [&]<MixtureKind kKind, int kStride>() {
+    SampleStatisticsWith<kKind, kStride>(tables, range);
+  });
   return accumulator_.Take();
 }
 

@@ -108,28 +108,41 @@ class RolloutEngine {
  private:
   RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options);
   absl::Status CheckPolicy(const PolicyMixture& policy) const;
-  // Samples episode `k` into the scratch arrays; returns its (discounted) return.
-  // With kMarkVisits it also marks first visits in the accumulator.
-  template <bool kMarkVisits>
-  double SampleOne(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
   enum class MixtureKind { kNewOnly, kOldOnly, kMixed };
-  template <MixtureKind kKind, bool kMarkVisits>
-  double SampleOneWithStride(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
-  // kStride: the compiled stride, or 0 to read it at run time.
-  template <MixtureKind kKind, bool kMarkVisits, int kStride>
-  double SampleOneWith(const PolicyMixture& policy, const EpisodeRange& range, int64_t k);
+  struct StepTables;  // what every step reads (rollout_engine.cc)
+  struct Lane;        // one episode under way (rollout_engine.cc)
+  StepTables Tables(const PolicyMixture& policy) const;
+  // Calls sample.template operator()<kKind, kStride>() with the policy's mixture kind and the
+  // compiled stride (0: read at run time) as compile-time constants.
+  template <typename Sample>
+  void Dispatch(const PolicyMixture& policy, Sample&& sample);
+  // Begins episode k of the range in `lane`, which writes into scratch lane `lane_index`.
+  void StartEpisode(const EpisodeRange& range, int64_t k, int lane_index, Lane* lane);
+  // One step of the lane; true when its episode has ended. With kMarkVisits it also marks
+  // first visits in the accumulator's lane kLane.
+  template <MixtureKind kKind, int kStride, bool kMarkVisits, int kLane>
+  bool Step(const StepTables& tables, Lane& lane);
+  template <MixtureKind kKind, int kStride>
+  void SampleEpisodesWith(const StepTables& tables, const EpisodeRange& range,
+                          envs::EpisodeBatch* out);
+  template <MixtureKind kKind, int kStride>
+  void SampleStatisticsWith(const StepTables& tables, const EpisodeRange& range);
+  void EndEpisode(int lane_index, const Lane& lane);
 
   std::shared_ptr<const CompiledMdp> mdp_;
   RolloutOptions options_;
   envs::FirstVisitAccumulator accumulator_;
   std::vector<double> reward_constant_;
   std::vector<double> reward_per_step_;
-  // Scratch for one episode, max_steps long.
-  std::vector<int32_t> states_;
-  std::vector<int32_t> actions_;
-  std::vector<double> rewards_;
-  int length_ = 0;
-  double undiscounted_return_ = 0.0;
+  // Scratch for one episode per lane, max_steps long: statistics interleave two episodes,
+  // whose state chains (state -> policy row -> outcome -> next state) are serial loads, so
+  // the core overlaps them.
+  struct EpisodeScratch {
+    std::vector<int32_t> states;
+    std::vector<int32_t> actions;
+    std::vector<double> rewards;
+  };
+  EpisodeScratch scratch_[envs::FirstVisitAccumulator::kLanes];
 };
 
 }  // namespace erpo::worker

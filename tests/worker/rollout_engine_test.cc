@@ -1,5 +1,6 @@
 #include "worker/rollout_engine.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -268,6 +269,71 @@ TEST(RolloutEngineTest, StatisticsEqualThoseOfWholeEpisodes) {
         merged.Merge(*part);
       }
       EXPECT_TRUE(merged == *streamed);
+    }
+  }
+}
+
+// Three live states, two actions, every pair with `branching` outcomes (next states cycling
+// through the live states and a terminal goal), step cap 9: the compiled stride is 1, padded
+// to 4, or read at run time (branching above 4).
+std::shared_ptr<const envs::TabularMdp> BranchingMdp(int branching) {
+  envs::MdpBuilder b(4, 2, 9);
+  for (int s = 0; s < 3; ++s) {
+    for (int a = 0; a < 2; ++a) {
+      for (int o = 0; o < branching; ++o) {
+        const int next = (s + a + o + 1) % 4;  // 3 is the goal
+        b.AddOutcome(s, a, 1.0 / branching, next,
+                     next == 3 ? testing_mdps::kGoal : envs::RewardTerm{-1.0 - o, 0.0}, next == 3);
+      }
+    }
+  }
+  b.AddDeadState(3);
+  b.AddStart(0, 1.0);
+  auto mdp = std::move(b).Build();
+  EXPECT_TRUE(mdp.ok()) << mdp.status();
+  return std::make_shared<const envs::TabularMdp>(mdp.ok() ? *std::move(mdp) : envs::TabularMdp{});
+}
+
+// Statistics interleave two episodes at a time; whatever the shard size (none, one, two, odd),
+// the mixture kind (w = 0, 1, or between) and the compiled stride, they equal those of the
+// same episodes sampled whole and accumulated one by one.
+TEST(RolloutEngineTest, StatisticsEqualWholeEpisodesForEveryShardSizeMixtureAndStride) {
+  for (const int branching : {1, 3, 6}) {
+    const auto mdp = BranchingMdp(branching);
+    const envs::PolicyTable old_table = TableOf({{0.7, 0.3}, {0.2, 0.8}, {0.5, 0.5}, {0.5, 0.5}});
+    const envs::PolicyTable new_table = TableOf({{0.1, 0.9}, {0.6, 0.4}, {0.3, 0.7}, {0.5, 0.5}});
+    const PolicyCdf old_cdf(old_table);
+    const PolicyCdf new_cdf(new_table);
+    auto engine = MakeEngine(mdp, RolloutOptions{envs::FitnessMode::kReturnToGo, 0.9});
+    ASSERT_NE(engine, nullptr);
+    for (const double w : {0.0, 0.4, 1.0}) {
+      for (int64_t count = 0; count <= 7; ++count) {
+        SCOPED_TRACE(testing::Message()
+                     << "branching=" << branching << " w=" << w << " count=" << count);
+        const EpisodeRange range{5, 2, 3, count};
+        const PolicyMixture mixture{&old_cdf, &new_cdf, w};
+        auto streamed = engine->SampleStatistics(mixture, range);
+        ASSERT_TRUE(streamed.ok()) << streamed.status();
+        envs::EpisodeBatch episodes;
+        ASSERT_TRUE(engine->SampleEpisodes(mixture, range, &episodes).ok());
+        envs::FirstVisitAccumulator accumulator(mdp->num_states(), mdp->num_actions(),
+                                                envs::FitnessMode::kReturnToGo, 0.9);
+        accumulator.AddBatch(episodes);
+        EXPECT_TRUE(*streamed == accumulator.Take());
+        EXPECT_EQ(streamed->episodes, count);
+        EXPECT_EQ(streamed->steps, episodes.num_steps());
+        for (int64_t j = 0; j + 1 < episodes.num_steps(); ++j) {  // the steps follow the MDP
+          if (std::find(episodes.episode_offsets.begin(), episodes.episode_offsets.end(), j + 1) !=
+              episodes.episode_offsets.end()) {
+            continue;
+          }
+          bool reachable = false;
+          for (const envs::Outcome& o : mdp->outcomes(episodes.states[j], episodes.actions[j])) {
+            reachable |= o.next_state == episodes.states[j + 1];
+          }
+          EXPECT_TRUE(reachable) << "step " << j;
+        }
+      }
     }
   }
 }
