@@ -33,18 +33,25 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
   // Rows of 2 to 4 outcomes are padded to 4, which the sampler unrolls.
   if (stride > 1 && stride < 4) stride = 4;
   compiled->stride_ = static_cast<int>(stride);
-  compiled->entries_.resize(static_cast<size_t>(mdp->num_pairs()) * stride);
+  const size_t size = static_cast<size_t>(mdp->num_pairs()) * stride;
+  compiled->entries_.resize(size);
+  if (stride > 1) compiled->thresholds_.resize(size);
   for (int p = 0; p < mdp->num_pairs(); ++p) {
     double cumulative = 0.0;
-    Entry* row = compiled->entries_.data() + static_cast<size_t>(p) * stride;
+    const size_t row = static_cast<size_t>(p) * stride;
+    Entry* entries = compiled->entries_.data() + row;
     uint32_t j = 0;
     for (uint32_t i = offsets[p]; i < offsets[p + 1]; ++i, ++j) {
       cumulative += outcomes[i].probability;
-      row[j] = Entry{Threshold(cumulative), outcomes[i].next_state, outcomes[i].reward_id,
-                     outcomes[i].terminal ? uint8_t{1} : uint8_t{0}};
+      entries[j] = Entry{outcomes[i].next_state, outcomes[i].reward_id,
+                         outcomes[i].terminal ? uint8_t{1} : uint8_t{0}};
+      if (stride > 1) compiled->thresholds_[row + j] = Threshold(cumulative);
     }
     // Pad with copies of the last outcome: a draw that counts past it lands on the same one.
-    for (; j < stride; ++j) row[j] = row[j - 1];
+    for (; j < stride; ++j) {
+      entries[j] = entries[j - 1];
+      compiled->thresholds_[row + j] = compiled->thresholds_[row + j - 1];
+    }
   }
   double cumulative = 0.0;
   for (const double p : mdp->start_probabilities()) {
@@ -125,6 +132,7 @@ absl::Status RolloutEngine::CheckPolicy(const PolicyMixture& policy) const {
 
 struct RolloutEngine::StepTables {
   const CompiledMdp::Entry* entries;
+  const uint32_t* thresholds;
   int stride;
   int num_actions;
   int max_steps;
@@ -150,7 +158,7 @@ struct RolloutEngine::Lane {
 };
 
 RolloutEngine::StepTables RolloutEngine::Tables(const PolicyMixture& policy) const {
-  return StepTables{mdp_->entries_.data(),     mdp_->stride_,
+  return StepTables{mdp_->entries_.data(),     mdp_->thresholds_.data(), mdp_->stride_,
                     mdp_->mdp().num_actions(), mdp_->mdp().max_steps(),
                     policy.old_policy->row(0), policy.new_policy->row(0),
                     policy.w,                  1.0 - policy.w,
@@ -221,11 +229,13 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   const int pair = state * num_actions + a;
   // Fixed stride, so no offsets lookup on the state chain; the last outcome always matches.
   const int stride = kStride > 0 ? kStride : tables.stride;
-  const CompiledMdp::Entry* outcomes = tables.entries + static_cast<size_t>(pair) * stride;
+  const size_t outcomes = static_cast<size_t>(pair) * stride;
   const uint32_t u_outcome = static_cast<uint32_t>(r);
   int i = 0;
-  for (int j = 0; j + 1 < stride; ++j) i += static_cast<int>(u_outcome >= outcomes[j].threshold);
-  const CompiledMdp::Entry& e = outcomes[i];
+  for (int j = 0; j + 1 < stride; ++j) {
+    i += static_cast<int>(u_outcome >= tables.thresholds[outcomes + j]);
+  }
+  const CompiledMdp::Entry& e = tables.entries[outcomes + i];
   const int t = lane.t;
   lane.states[t] = state;
   lane.actions[t] = a;

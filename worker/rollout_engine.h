@@ -13,10 +13,11 @@
 
 namespace erpo::worker {
 
-// Sampling tables of an MDP: per outcome a 32-bit cumulative threshold, so drawing an outcome
-// is one integer compare per candidate, with every pair's outcomes at a fixed stride (the
-// largest branching; shorter rows padded). Built once per environment; immutable; safe for
-// concurrent access.
+// Sampling tables of an MDP: every pair's outcomes at a fixed stride (the largest branching,
+// rows of 2 to 4 padded to 4; shorter rows padded with copies of their last outcome) and, when
+// the stride is above 1, a 32-bit cumulative threshold per outcome, so drawing an outcome is
+// one integer compare per candidate. A deterministic MDP stores no thresholds: 8 bytes an
+// outcome. Built once per environment; immutable; safe for concurrent access.
 class CompiledMdp {
  public:
   static absl::StatusOr<std::shared_ptr<const CompiledMdp>> Create(
@@ -27,7 +28,6 @@ class CompiledMdp {
  private:
   friend class RolloutEngine;
   struct Entry {
-    uint32_t threshold;  // draw u32 < threshold selects this outcome (the last always matches)
     int32_t next_state;
     uint16_t reward_id;
     uint8_t terminal;
@@ -36,6 +36,9 @@ class CompiledMdp {
 
   std::shared_ptr<const envs::TabularMdp> mdp_;
   std::vector<Entry> entries_;  // pair p's outcomes at [p * stride_, (p + 1) * stride_)
+  // Parallel to entries_ when stride_ > 1: a draw u32 < threshold selects the outcome (the
+  // last of a row always matches, so it is never compared).
+  std::vector<uint32_t> thresholds_;
   int stride_ = 1;
   std::vector<uint32_t> start_thresholds_;
 };
