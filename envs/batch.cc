@@ -109,16 +109,19 @@ void FirstVisitAccumulator::EndEpisode(int lane, absl::Span<const double> reward
   }
   double min_value = totals_.min_value;
   double max_value = totals_.max_value;
+  // Every state's first visit is some pair's first visit: the pairs' inputs, kept by step
+  // (the exponential transform costs an exp each), serve the states and bound them all.
+  inputs_.resize(n);
   for (int i = 0; i < marks.num_pairs; ++i) {
-    const double x = FitnessInput(to_go ? to_go_[marks.pair_steps[i]] : episode_return);
+    const int32_t j = marks.pair_steps[i];
+    const double x = FitnessInput(to_go ? to_go_[j] : episode_return);
+    inputs_[j] = x;
     pairs_.Credit(marks.pair_slots[i], x);
-    // Every state's first visit is some pair's first visit, so the pairs' inputs bound all.
     min_value = std::min(min_value, x);
     max_value = std::max(max_value, x);
   }
   for (int i = 0; i < marks.num_states; ++i) {
-    states_.Credit(marks.state_slots[i],
-                   FitnessInput(to_go ? to_go_[marks.state_steps[i]] : episode_return));
+    states_.Credit(marks.state_slots[i], inputs_[marks.state_steps[i]]);
   }
   totals_.min_value = min_value;
   totals_.max_value = max_value;

@@ -217,6 +217,7 @@ class FirstVisitAccumulator {
   Keys states_;
   LaneMarks lanes_[kLanes];
   std::vector<double> to_go_;         // return-to-go per step of the current episode
+  std::vector<double> inputs_;        // fitness input per step that first visits its pair
   BatchStatistics totals_;
   bool exponential_ = false;
   double exp_mean_ = 0.0;
