@@ -22,6 +22,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
+#include "envs/batch_memory.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -67,6 +68,7 @@ int UsageError(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  erpo::envs::KeepBatchMemoryForReuse();
   // Every job runs on a thread of its own, and glibc gives threads up to 8 malloc arenas per
   // core whose freed memory it seldom returns: the soak saw RSS grow ~20 KiB per job run with
   // the default and stay flat with 2 arenas (docs/RELIABILITY.md). MALLOC_ARENA_MAX overrides.

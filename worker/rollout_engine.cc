@@ -334,10 +334,20 @@ absl::Status RolloutEngine::SampleEpisodes(const PolicyMixture& policy, const Ep
   out->Clear(range.first);
   out->returns.reserve(static_cast<size_t>(range.count));
   out->episode_offsets.reserve(static_cast<size_t>(range.count) + 1);
+  // Room for the steps the last call's episodes took on average, and a tenth more: growing by
+  // doubling instead copied every step about once more and faulted in fresh pages each call.
+  const size_t expected = static_cast<size_t>(
+      static_cast<double>(range.count) * steps_per_episode_ * 1.1 + mdp_->mdp().max_steps());
+  out->states.reserve(expected);
+  out->actions.reserve(expected);
+  out->rewards.reserve(expected);
   const StepTables tables = Tables(policy);
   Dispatch(policy, [&]<MixtureKind kKind, int kStride>() {
     SampleEpisodesWith<kKind, kStride>(tables, range, out);
   });
+  if (range.count > 0) {
+    steps_per_episode_ = static_cast<double>(out->num_steps()) / static_cast<double>(range.count);
+  }
   return absl::OkStatus();
 }
 

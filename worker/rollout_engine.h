@@ -146,6 +146,7 @@ class RolloutEngine {
     std::vector<double> rewards;
   };
   EpisodeScratch scratch_[envs::FirstVisitAccumulator::kLanes];
+  double steps_per_episode_ = 0.0;  // of the last SampleEpisodes call, to size the next one
 };
 
 }  // namespace erpo::worker
