@@ -34,9 +34,11 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
   if (stride > 1 && stride < 4) stride = 4;
   compiled->stride_ = static_cast<int>(stride);
   const size_t size = static_cast<size_t>(mdp->num_pairs()) * stride;
-  compiled->entries_.resize(size);
-  if (stride > 1) compiled->thresholds_.resize(size);
-  for (int p = 0; p < mdp->num_pairs(); ++p) {
+  if (stride > 1) {
+    compiled->entries_.resize(size);
+    compiled->thresholds_.resize(size);
+  }
+  for (int p = 0; stride > 1 && p < mdp->num_pairs(); ++p) {
     double cumulative = 0.0;
     const size_t row = static_cast<size_t>(p) * stride;
     Entry* entries = compiled->entries_.data() + row;
@@ -45,7 +47,7 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
       cumulative += outcomes[i].probability;
       entries[j] = Entry{outcomes[i].next_state, outcomes[i].reward_id,
                          outcomes[i].terminal ? uint8_t{1} : uint8_t{0}};
-      if (stride > 1) compiled->thresholds_[row + j] = Threshold(cumulative);
+      compiled->thresholds_[row + j] = Threshold(cumulative);
     }
     // Pad with copies of the last outcome: a draw that counts past it lands on the same one.
     for (; j < stride; ++j) {
@@ -131,6 +133,7 @@ absl::Status RolloutEngine::CheckPolicy(const PolicyMixture& policy) const {
 }
 
 struct RolloutEngine::StepTables {
+  const envs::Outcome* single_outcomes;  // the MDP's, when the stride is 1
   const CompiledMdp::Entry* entries;
   const uint32_t* thresholds;
   int stride;
@@ -158,7 +161,8 @@ struct RolloutEngine::Lane {
 };
 
 RolloutEngine::StepTables RolloutEngine::Tables(const PolicyMixture& policy) const {
-  return StepTables{mdp_->entries_.data(),     mdp_->thresholds_.data(), mdp_->stride_,
+  return StepTables{mdp_->mdp().all_outcomes().data(),
+                    mdp_->entries_.data(),     mdp_->thresholds_.data(), mdp_->stride_,
                     mdp_->mdp().num_actions(), mdp_->mdp().max_steps(),
                     policy.old_policy->row(0), policy.new_policy->row(0),
                     policy.w,                  1.0 - policy.w,
@@ -229,13 +233,26 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   const int pair = state * num_actions + a;
   // Fixed stride, so no offsets lookup on the state chain; the last outcome always matches.
   const int stride = kStride > 0 ? kStride : tables.stride;
-  const size_t outcomes = static_cast<size_t>(pair) * stride;
-  const uint32_t u_outcome = static_cast<uint32_t>(r);
-  int i = 0;
-  for (int j = 0; j + 1 < stride; ++j) {
-    i += static_cast<int>(u_outcome >= tables.thresholds[outcomes + j]);
+  int32_t next_state;
+  uint16_t reward_id;
+  bool terminal;
+  if constexpr (kStride == 1) {  // one outcome a pair: pair p's is the MDP's outcome p
+    const envs::Outcome& o = tables.single_outcomes[pair];
+    next_state = o.next_state;
+    reward_id = o.reward_id;
+    terminal = o.terminal;
+  } else {
+    const size_t outcomes = static_cast<size_t>(pair) * stride;
+    const uint32_t u_outcome = static_cast<uint32_t>(r);
+    int i = 0;
+    for (int j = 0; j + 1 < stride; ++j) {
+      i += static_cast<int>(u_outcome >= tables.thresholds[outcomes + j]);
+    }
+    const CompiledMdp::Entry& e = tables.entries[outcomes + i];
+    next_state = e.next_state;
+    reward_id = e.reward_id;
+    terminal = e.terminal != 0;
   }
-  const CompiledMdp::Entry& e = tables.entries[outcomes + i];
   const int t = lane.t;
   lane.states[t] = state;
   lane.actions[t] = a;
@@ -243,14 +260,14 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   if constexpr (kMarkVisits) accumulator_.MarkStep(kLane, t, state, pair);
   // Same expression as envs::RewardTerm::At (step t + 1), so returns match the oracle's
   // rewards exactly.
-  const double reward = tables.reward_constant[e.reward_id] + tables.reward_per_step[e.reward_id] * (t + 1);
+  const double reward = tables.reward_constant[reward_id] + tables.reward_per_step[reward_id] * (t + 1);
   lane.rewards[t] = reward;
   lane.episode_return += lane.discount * reward;
   lane.undiscounted_return += reward;
   lane.discount *= tables.gamma;
   lane.t = t + 1;
-  lane.state = e.next_state;
-  return e.terminal || t + 1 == tables.max_steps;
+  lane.state = next_state;
+  return terminal || t + 1 == tables.max_steps;
 }
 
 template <RolloutEngine::MixtureKind kKind, int kStride>

@@ -13,11 +13,12 @@
 
 namespace erpo::worker {
 
-// Sampling tables of an MDP: every pair's outcomes at a fixed stride (the largest branching,
-// rows of 2 to 4 padded to 4; shorter rows padded with copies of their last outcome) and, when
-// the stride is above 1, a 32-bit cumulative threshold per outcome, so drawing an outcome is
-// one integer compare per candidate. A deterministic MDP stores no thresholds: 8 bytes an
-// outcome. Built once per environment; immutable; safe for concurrent access.
+// Sampling tables of an MDP. A deterministic MDP (one outcome a pair) is sampled from its own
+// outcome table, so it costs nothing more. Otherwise every pair's outcomes sit at a fixed
+// stride (the largest branching, rows of 2 to 4 padded to 4; shorter rows padded with copies
+// of their last outcome), each with a 32-bit cumulative threshold, so drawing an outcome is
+// one integer compare per candidate. Built once per environment; immutable; safe for
+// concurrent access.
 class CompiledMdp {
  public:
   static absl::StatusOr<std::shared_ptr<const CompiledMdp>> Create(
@@ -35,9 +36,10 @@ class CompiledMdp {
   CompiledMdp() = default;
 
   std::shared_ptr<const envs::TabularMdp> mdp_;
-  std::vector<Entry> entries_;  // pair p's outcomes at [p * stride_, (p + 1) * stride_)
-  // Parallel to entries_ when stride_ > 1: a draw u32 < threshold selects the outcome (the
-  // last of a row always matches, so it is never compared).
+  // When stride_ > 1: pair p's outcomes at [p * stride_, (p + 1) * stride_), and in parallel
+  // their thresholds: a draw u32 < threshold selects the outcome (the last of a row always
+  // matches, so it is never compared). Empty when stride_ is 1.
+  std::vector<Entry> entries_;
   std::vector<uint32_t> thresholds_;
   int stride_ = 1;
   std::vector<uint32_t> start_thresholds_;
