@@ -1120,6 +1120,31 @@ std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Durati
 
 absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int64_t policy_version,
                                       ShardBatch batch) {
+  // Checked outside the lock, which every RPC takes: a shard of whole episodes has millions of
+  // steps. What the check needs is immutable, and the lease is looked up again afterwards.
+  std::shared_ptr<const envs::TabularMdp> mdp;
+  int64_t first = 0;
+  int64_t count = 0;
+  bool want_episodes = false;
+  {
+    std::lock_guard lock(mu_);
+    auto it = leases_.find(lease_id);
+    if (it != leases_.end() && it->second->worker == worker_id) {
+      const Job& job = *it->second->job;
+      if (job.sampling && job.iteration == it->second->iteration) {
+        mdp = job.setup.mdp;
+        first = job.shards[it->second->shard].first;
+        count = job.shards[it->second->shard].count;
+        want_episodes = job.want_episodes;
+      }
+    }
+  }
+  const bool episodes = std::holds_alternative<envs::EpisodeBatch>(batch);
+  const absl::Status valid = mdp == nullptr ? absl::OkStatus()  // stale: dropped below
+                             : episodes != want_episodes
+                                 ? absl::InvalidArgumentError("result is in the wrong form for the lease")
+                                 : CheckBatch(batch, first, count, *mdp);
+
   std::lock_guard lock(mu_);
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second->worker != worker_id) {
@@ -1136,21 +1161,19 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
     ++counters_.results_stale;
     return absl::OkStatus();
   }
-  Job::Shard& shard = job.shards[lease->shard];
-  const bool episodes = std::holds_alternative<envs::EpisodeBatch>(batch);
-  absl::Status valid = episodes != job.want_episodes
-                           ? absl::InvalidArgumentError("result is in the wrong form for the lease")
-                           : CheckBatch(batch, shard.first, shard.count, *job.setup.mdp);
   if (!valid.ok()) {
     ++counters_.results_rejected;
     OfferAgain(*lease);
     return valid;
   }
+  Job::Shard& shard = job.shards[lease->shard];
   shard.result = std::move(batch);
   ++job.done_shards;
   job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
-  job_progress_.notify_all();
+  // The job thread waits for the whole iteration; waking it for every shard cost a context
+  // switch each.
+  if (job.done_shards == static_cast<int>(job.shards.size())) job_progress_.notify_all();
   return absl::OkStatus();
 }
 
