@@ -57,12 +57,15 @@ class FixedSum {
 };
 
 // Whole episodes in flat form. Episode e's steps are [episode_offsets[e], episode_offsets[e+1]).
-// Step j is (states[j], actions[j]) followed by rewards[j]. Thread-compatible.
+// Step j is (states[j], actions[j]) followed by rewards[j], which is the MDP's reward term
+// reward_ids[j] at the step's 1-based time in its episode (the wire carries the ids only).
+// Thread-compatible.
 struct EpisodeBatch {
   int64_t first_episode = 0;  // global index k of the first episode in this batch
   std::vector<int32_t> states;
   std::vector<int32_t> actions;
   std::vector<double> rewards;
+  std::vector<uint16_t> reward_ids;
   std::vector<int64_t> episode_offsets = {0};
   std::vector<double> returns;  // per episode, discounted with the job's gamma
 
@@ -73,6 +76,7 @@ struct EpisodeBatch {
     states.clear();
     actions.clear();
     rewards.clear();
+    reward_ids.clear();
     episode_offsets.assign(1, 0);
     returns.clear();
   }

@@ -65,7 +65,7 @@ void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out) {
   out->set_first_episode(batch.first_episode);
   out->mutable_states()->Add(batch.states.begin(), batch.states.end());
   out->mutable_actions()->Add(batch.actions.begin(), batch.actions.end());
-  out->mutable_rewards()->Add(batch.rewards.begin(), batch.rewards.end());
+  out->mutable_reward_ids()->Add(batch.reward_ids.begin(), batch.reward_ids.end());
   out->mutable_episode_offsets()->Add(batch.episode_offsets.begin(), batch.episode_offsets.end());
   out->mutable_returns()->Add(batch.returns.begin(), batch.returns.end());
 }
@@ -75,7 +75,10 @@ envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch) {
   out.first_episode = batch.first_episode();
   out.states.assign(batch.states().begin(), batch.states().end());
   out.actions.assign(batch.actions().begin(), batch.actions().end());
-  out.rewards.assign(batch.rewards().begin(), batch.rewards().end());
+  out.reward_ids.reserve(static_cast<size_t>(batch.reward_ids_size()));
+  for (const uint32_t id : batch.reward_ids()) {  // beyond uint16: no palette has it, rejected later
+    out.reward_ids.push_back(static_cast<uint16_t>(std::min<uint32_t>(id, 0xFFFF)));
+  }
   out.episode_offsets.assign(batch.episode_offsets().begin(), batch.episode_offsets().end());
   out.returns.assign(batch.returns().begin(), batch.returns().end());
   return out;

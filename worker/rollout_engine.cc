@@ -105,6 +105,7 @@ RolloutEngine::RolloutEngine(std::shared_ptr<const CompiledMdp> mdp, const Rollo
     scratch.states.resize(cap);
     scratch.actions.resize(cap);
     scratch.rewards.resize(cap);
+    scratch.reward_ids.resize(cap);
   }
 }
 
@@ -158,6 +159,7 @@ struct RolloutEngine::Lane {
   int32_t* states = nullptr;
   int32_t* actions = nullptr;
   double* rewards = nullptr;
+  uint16_t* reward_ids = nullptr;
 };
 
 RolloutEngine::StepTables RolloutEngine::Tables(const PolicyMixture& policy) const {
@@ -204,6 +206,7 @@ void RolloutEngine::StartEpisode(const EpisodeRange& range, int64_t k, int lane_
   lane->states = scratch.states.data();
   lane->actions = scratch.actions.data();
   lane->rewards = scratch.rewards.data();
+  lane->reward_ids = scratch.reward_ids.data();
   accumulator_.BeginEpisode(lane_index, mdp_->mdp().max_steps());
 }
 
@@ -262,6 +265,7 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   // rewards exactly.
   const double reward = tables.reward_constant[reward_id] + tables.reward_per_step[reward_id] * (t + 1);
   lane.rewards[t] = reward;
+  if constexpr (!kMarkVisits) lane.reward_ids[t] = reward_id;  // whole episodes carry the ids
   lane.episode_return += lane.discount * reward;
   lane.undiscounted_return += reward;
   lane.discount *= tables.gamma;
@@ -282,6 +286,7 @@ void RolloutEngine::SampleEpisodesWith(const StepTables& tables, const EpisodeRa
     out->states.insert(out->states.end(), lane.states, lane.states + n);
     out->actions.insert(out->actions.end(), lane.actions, lane.actions + n);
     out->rewards.insert(out->rewards.end(), lane.rewards, lane.rewards + n);
+    out->reward_ids.insert(out->reward_ids.end(), lane.reward_ids, lane.reward_ids + n);
     out->episode_offsets.push_back(out->num_steps());
     out->returns.push_back(lane.episode_return);
   }
@@ -358,6 +363,7 @@ absl::Status RolloutEngine::SampleEpisodes(const PolicyMixture& policy, const Ep
   out->states.reserve(expected);
   out->actions.reserve(expected);
   out->rewards.reserve(expected);
+  out->reward_ids.reserve(expected);
   const StepTables tables = Tables(policy);
   Dispatch(policy, [&]<MixtureKind kKind, int kStride>() {
     SampleEpisodesWith<kKind, kStride>(tables, range, out);

@@ -146,6 +146,7 @@ class RolloutEngine {
     std::vector<int32_t> states;
     std::vector<int32_t> actions;
     std::vector<double> rewards;
+    std::vector<uint16_t> reward_ids;
   };
   EpisodeScratch scratch_[envs::FirstVisitAccumulator::kLanes];
   double steps_per_episode_ = 0.0;  // of the last SampleEpisodes call, to size the next one

@@ -664,29 +664,42 @@ TEST(JobManagerTest, ResumeReplaysIterationsCommittedWithoutASnapshot) {
   ExpectBitIdentical(policy, InProcessPolicy(request));
 }
 
-// Regression (found by tests/fuzz worker_message): a worker's reward or return outside the
+// Regression (found by tests/fuzz worker_message): a worker's return outside the
 // environment's return bounds (1e300, infinite, NaN) passed CheckBatch and overflowed the
 // coordinator's fixed-point sums (undefined behaviour; a NaN pi_new served to every worker).
-TEST(CheckBatchTest, RewardsAndReturnsOutsideTheReturnBoundsAreRejected) {
+// Rewards no longer come from the worker: CheckBatch computes each from its reward id, which
+// must name one of the environment's rewards.
+TEST(CheckBatchTest, ReturnsOutsideTheBoundsAndUnknownRewardIdsAreRejected) {
   // Paper FrozenLake 8x8: returns in [0, 249500] (500 - t at the goal, cap 500).
   auto env = BuildEnvironmentFrom(EnvironmentSource{"frozenlake/base", ""});
   ASSERT_TRUE(env.ok()) << env.status();
   const envs::TabularMdp& mdp = (*env)->mdp;
+  const auto terms = mdp.reward_terms();
+  ASSERT_GE(terms.size(), 2u);
   envs::EpisodeBatch good;
-  good.states = {0, 1};
-  good.actions = {2, 2};
-  good.rewards = {0.0, 0.0};
-  good.episode_offsets = {0, 1, 2};
+  good.states = {0, 1, 2};
+  good.actions = {2, 2, 2};
+  good.reward_ids = {1, 0, static_cast<uint16_t>(terms.size() - 1)};
+  good.episode_offsets = {0, 1, 3};
   good.returns = {0.0, 0.0};
-  ASSERT_TRUE(CheckBatch(good, 0, 2, mdp).ok());
+  ShardBatch checked = good;
+  ASSERT_TRUE(CheckBatch(&checked, 0, 2, mdp).ok());
+  // Each reward is its term at the step's 1-based time in its episode.
+  EXPECT_EQ(std::get<envs::EpisodeBatch>(checked).rewards,
+            (std::vector<double>{terms[1].At(1), terms[0].At(1), terms[terms.size() - 1].At(2)}));
+  for (const uint16_t bad : {static_cast<uint16_t>(terms.size()), uint16_t{0xFFFF}}) {
+    ShardBatch batch = good;
+    std::get<envs::EpisodeBatch>(batch).reward_ids[1] = bad;
+    EXPECT_FALSE(CheckBatch(&batch, 0, 2, mdp).ok()) << "reward id " << bad;
+  }
+  ShardBatch missing = good;
+  std::get<envs::EpisodeBatch>(missing).reward_ids.pop_back();
+  EXPECT_FALSE(CheckBatch(&missing, 0, 2, mdp).ok());
   for (const double bad : {1e300, -1e300, -1.0, 3e5, std::numeric_limits<double>::infinity(),
                            std::numeric_limits<double>::quiet_NaN()}) {
-    envs::EpisodeBatch batch = good;
-    batch.rewards[1] = bad;
-    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "reward " << bad;
-    batch = good;
-    batch.returns[1] = bad;
-    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "return " << bad;
+    ShardBatch batch = good;
+    std::get<envs::EpisodeBatch>(batch).returns[1] = bad;
+    EXPECT_FALSE(CheckBatch(&batch, 0, 2, mdp).ok()) << "return " << bad;
   }
 }
 
@@ -702,13 +715,14 @@ TEST(CheckBatchTest, StatisticsMinMaxOutsideTheReturnBoundsAreRejected) {
   good.steps = 1;
   good.min_value = 0.0;
   good.max_value = 1.0;
-  ASSERT_TRUE(CheckBatch(good, 0, 1, mdp).ok());
-  envs::BatchStatistics batch = good;
-  batch.max_value = std::numeric_limits<double>::infinity();
-  EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok());
-  batch = good;
-  batch.min_value = -std::numeric_limits<double>::infinity();
-  EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok());
+  ShardBatch checked = good;
+  ASSERT_TRUE(CheckBatch(&checked, 0, 1, mdp).ok());
+  for (const double infinite : {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
+    envs::BatchStatistics stats = good;
+    (infinite > 0 ? stats.max_value : stats.min_value) = infinite;
+    ShardBatch batch = stats;
+    EXPECT_FALSE(CheckBatch(&batch, 0, 1, mdp).ok()) << infinite;
+  }
 }
 
 // Regression (found by tests/fuzz job_spec): a stored job request with a field of the wrong
