@@ -58,12 +58,23 @@ int32_t FirstVisitAccumulator::Keys::Open(int32_t key) {
 void FirstVisitAccumulator::Keys::Drain(std::vector<VisitStat>* out) {
   out->clear();
   out->reserve(slots.size());
-  for (size_t slot = 0; slot < slots.size(); ++slot) {
-    out->push_back(VisitStat{key_of[slot], slots[slot].count, slots[slot].sum});
-    slot_of[key_of[slot]] = -1;
+  auto emit = [&](int32_t key) {
+    const Slot& slot = slots[slot_of[key]];
+    out->push_back(VisitStat{key, slot.count, slot.sum});
+    slot_of[key] = -1;
+  };
+  // In key order. Sorting the 32-byte stats themselves was a seventh of an in-process run on
+  // gridworld/100x100; sorting the keys is cheaper, and where the shard touched a 64th of all
+  // keys or more, a scan of the dense index in key order (4 bytes a key, read in order) is
+  // cheaper still.
+  if (slots.size() * 64 >= slot_of.size()) {
+    for (size_t key = 0; key < slot_of.size(); ++key) {
+      if (slot_of[key] >= 0) emit(static_cast<int32_t>(key));
+    }
+  } else {
+    std::sort(key_of.begin(), key_of.end());
+    for (const int32_t key : key_of) emit(key);
   }
-  std::sort(out->begin(), out->end(),
-            [](const VisitStat& a, const VisitStat& b) { return a.key < b.key; });
   slots.clear();
   key_of.clear();
 }

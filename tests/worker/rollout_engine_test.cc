@@ -428,6 +428,44 @@ TEST(RolloutEngineTest, MeanReturnMatchesTheOracle) {
   EXPECT_GT(stderr_of_mean, 0.0);
 }
 
+// Take lists keys in increasing order whichever way it finds them: by sorting the keys a
+// shard touched (few of the MDP's) or by scanning the dense index (many).
+TEST(FirstVisitAccumulatorTest, StatisticsAreInKeyOrderWhetherTheShardTouchedFewOrManyKeys) {
+  for (const int num_states : {5000, 40}) {  // 3 of 20000 pairs touched; 3 of 160
+    SCOPED_TRACE(testing::Message() << "states=" << num_states);
+    const int far = num_states == 5000 ? 4000 : 30;
+    envs::FirstVisitAccumulator accumulator(num_states, 4, envs::FitnessMode::kEpisodeReturn, 1.0);
+    const std::vector<int32_t> states = {far, 7, far, 12};
+    const std::vector<int32_t> actions = {3, 1, 3, 0};
+    const std::vector<double> rewards = {1.0, 2.0, 3.0, 4.0};
+    accumulator.AddEpisode(states, actions, rewards, 10.0);
+    accumulator.AddEpisode(std::vector<int32_t>{12}, std::vector<int32_t>{0}, std::vector<double>{5.0}, 5.0);
+    const envs::BatchStatistics stats = accumulator.Take();
+    std::vector<int32_t> pair_keys;
+    std::vector<int32_t> pair_counts;
+    std::vector<double> pair_sums;
+    for (const envs::VisitStat& v : stats.pairs) {
+      pair_keys.push_back(v.key);
+      pair_counts.push_back(v.count);
+      pair_sums.push_back(v.sum.value());
+    }
+    EXPECT_THAT(pair_keys, ElementsAre(7 * 4 + 1, 12 * 4 + 0, far * 4 + 3));
+    EXPECT_THAT(pair_counts, ElementsAre(1, 2, 1));
+    EXPECT_THAT(pair_sums, ElementsAre(10.0, 15.0, 10.0));
+    std::vector<int32_t> state_keys;
+    for (const envs::VisitStat& v : stats.states) state_keys.push_back(v.key);
+    EXPECT_THAT(state_keys, ElementsAre(7, 12, far));
+    EXPECT_EQ(stats.episodes, 2);
+    EXPECT_EQ(stats.steps, 5);
+    // Take forgot every key: the next shard starts empty.
+    accumulator.AddEpisode(std::vector<int32_t>{7}, std::vector<int32_t>{1}, std::vector<double>{1.0}, 1.0);
+    const envs::BatchStatistics next = accumulator.Take();
+    ASSERT_EQ(next.pairs.size(), 1u);
+    EXPECT_EQ(next.pairs[0].key, 7 * 4 + 1);
+    EXPECT_EQ(next.pairs[0].count, 1);
+  }
+}
+
 TEST(PolicyCdfTest, RowsAreCumulativeAndEndAtExactlyOne) {
   const PolicyCdf cdf{TableOf({{0.1, 0.2, 0.7}, {0.0, 0.0, 1.0}, {2.0, 1.0, 1.0}})};
   EXPECT_EQ(cdf.num_states(), 3);
