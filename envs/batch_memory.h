@@ -13,7 +13,7 @@ namespace erpo::envs {
 // allocated and freed every iteration, several MB each. glibc serves blocks above its mmap
 // threshold with fresh mappings and returns heap tops above its trim threshold, so every
 // iteration faulted its batches' pages in again: page faults and copies into fresh pages were
-// a quarter of an in-process whole-episode run (docs/BENCHMARKS.md). Fixed thresholds keep
+// a fifth of an in-process whole-episode run (docs/BENCHMARKS.md). Fixed thresholds keep
 // freed blocks for the next iteration. MALLOC_MMAP_THRESHOLD_ and MALLOC_TRIM_THRESHOLD_ in
 // the environment override them.
 inline void KeepBatchMemoryForReuse() {

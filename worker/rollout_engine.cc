@@ -257,15 +257,19 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
     terminal = e.terminal != 0;
   }
   const int t = lane.t;
-  lane.states[t] = state;
-  lane.actions[t] = a;
-  // Branch-free and off the state chain, so it overlaps it.
-  if constexpr (kMarkVisits) accumulator_.MarkStep(kLane, t, state, pair);
+  if constexpr (kMarkVisits) {
+    // Branch-free and off the state chain, so it overlaps it. Statistics keep no states or
+    // actions: the marks hold what the episode's end needs.
+    accumulator_.MarkStep(kLane, t, state, pair);
+  } else {
+    lane.states[t] = state;
+    lane.actions[t] = a;
+  }
   // Same expression as envs::RewardTerm::At (step t + 1), so returns match the oracle's
   // rewards exactly.
   const double reward = tables.reward_constant[reward_id] + tables.reward_per_step[reward_id] * (t + 1);
   lane.rewards[t] = reward;
-  if constexpr (!kMarkVisits) lane.reward_ids[t] = reward_id;  // whole episodes carry the ids
+  if constexpr (!kMarkVisits) lane.reward_ids[t] = reward_id;  // the wire carries the ids
   lane.episode_return += lane.discount * reward;
   lane.undiscounted_return += reward;
   lane.discount *= tables.gamma;
@@ -305,45 +309,30 @@ void RolloutEngine::SampleStatisticsWith(const StepTables& tables, const Episode
   const int64_t end = range.first + range.count;
   int64_t next = range.first;
   Lane lanes[2];
-  int remaining = -1;  // the lane left running once no episode is left to start, if any
-  if (range.count >= 2) {
-    StartEpisode(range, next++, 0, &lanes[0]);
-    StartEpisode(range, next++, 1, &lanes[1]);
-    for (;;) {
-      const bool done0 = Step<kKind, kStride, true, 0>(tables, lanes[0]);
-      const bool done1 = Step<kKind, kStride, true, 1>(tables, lanes[1]);
-      if (done0) {
-        EndEpisode(0, lanes[0]);
-        if (next < end) {
-          StartEpisode(range, next++, 0, &lanes[0]);
-        } else {
-          if (done1) {
-            EndEpisode(1, lanes[1]);
-          } else {
-            remaining = 1;
-          }
-          break;
-        }
-      }
-      if (done1) {
-        EndEpisode(1, lanes[1]);
-        if (next < end) {
-          StartEpisode(range, next++, 1, &lanes[1]);
-        } else {
-          remaining = 0;
-          break;
-        }
-      }
-    }
-  } else if (range.count == 1) {
-    StartEpisode(range, next++, 0, &lanes[0]);
-    remaining = 0;
+  bool running[2] = {false, false};
+  for (int i = 0; i < 2 && next < end; ++i) {
+    StartEpisode(range, next++, i, &lanes[i]);
+    running[i] = true;
   }
-  if (remaining == 0) {
+  // Ends lane i's episode; starts the next one in it, if any is left.
+  auto finish = [&](int i) {
+    EndEpisode(i, lanes[i]);
+    if (next == end) return false;
+    StartEpisode(range, next++, i, &lanes[i]);
+    return true;
+  };
+  while (running[0] && running[1]) {
+    const bool done0 = Step<kKind, kStride, true, 0>(tables, lanes[0]);
+    const bool done1 = Step<kKind, kStride, true, 1>(tables, lanes[1]);
+    if (done0) running[0] = finish(0);
+    if (done1) running[1] = finish(1);
+  }
+  if (running[0]) {
     while (!Step<kKind, kStride, true, 0>(tables, lanes[0])) {
     }
     EndEpisode(0, lanes[0]);
-  } else if (remaining == 1) {
+  }
+  if (running[1]) {
     while (!Step<kKind, kStride, true, 1>(tables, lanes[1])) {
     }
     EndEpisode(1, lanes[1]);
