@@ -35,8 +35,7 @@ std::vector<double> BackwardInduction(const TabularMdp& mdp, StateValue state_va
   std::vector<double> next(mdp.num_states(), 0.0);
   std::vector<double> current(mdp.num_states(), 0.0);
   std::vector<double> rewards(mdp.reward_terms().size());
-  const uint32_t* offsets = mdp.outcome_offsets().data();
-  const Outcome* outcomes = mdp.all_outcomes().data();
+  const Transition* transitions = mdp.transitions().data();
   for (int t = mdp.max_steps() - 1; t >= 0; --t) {
     // The step taken at time t is the episode's (t + 1)-th.
     for (size_t i = 0; i < rewards.size(); ++i) rewards[i] = mdp.reward_terms()[i].At(t + 1);
@@ -44,9 +43,9 @@ std::vector<double> BackwardInduction(const TabularMdp& mdp, StateValue state_va
       auto q = [&](int a) {
         const int pair = s * A + a;
         double value = 0.0;
-        for (uint32_t i = offsets[pair]; i < offsets[pair + 1]; ++i) {
-          const Outcome& o = outcomes[i];
-          value += o.probability * (rewards[o.reward_id] + (o.terminal ? 0.0 : next[o.next_state]));
+        for (uint32_t i = mdp.outcome_begin(pair); i < mdp.outcome_end(pair); ++i) {
+          const Transition& o = transitions[i];
+          value += mdp.probability(i) * (rewards[o.reward_id] + (o.terminal ? 0.0 : next[o.next_state]));
         }
         return value;
       };
@@ -69,10 +68,9 @@ double StartValue(const TabularMdp& mdp, const std::vector<double>& values) {
 
 int64_t OracleWork(const TabularMdp& mdp) {
   int64_t outcomes = 0;
-  const auto offsets = mdp.outcome_offsets();
   const int A = mdp.num_actions();
   for (int s = 0; s < mdp.num_states(); ++s) {
-    if (mdp.is_live(s)) outcomes += offsets[(s + 1) * A] - offsets[s * A];
+    if (mdp.is_live(s)) outcomes += mdp.outcome_end((s + 1) * A - 1) - mdp.outcome_begin(s * A);
   }
   return outcomes * mdp.max_steps();
 }

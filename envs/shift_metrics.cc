@@ -15,7 +15,7 @@ namespace {
 using Key = int64_t;
 Key KeyOf(const Outcome& o) { return int64_t{o.next_state} * 2 + (o.terminal ? 1 : 0); }
 
-void Distribution(absl::Span<const Outcome> outcomes, std::vector<std::pair<Key, double>>* out) {
+void Distribution(const OutcomeRange& outcomes, std::vector<std::pair<Key, double>>* out) {
   out->clear();
   for (const Outcome& o : outcomes) out->emplace_back(KeyOf(o), o.probability);
   std::sort(out->begin(), out->end());

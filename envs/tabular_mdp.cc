@@ -38,11 +38,16 @@ double TabularMdp::return_upper_bound() const {
 }
 
 int TabularMdp::max_branching() const {
-  uint32_t most = 0;
+  uint32_t most = 1;
   for (size_t p = 0; p + 1 < outcome_offsets_.size(); ++p) {
     most = std::max(most, outcome_offsets_[p + 1] - outcome_offsets_[p]);
   }
   return static_cast<int>(most);
+}
+
+size_t TabularMdp::TableBytes() const {
+  return outcome_offsets_.capacity() * sizeof(uint32_t) + transitions_.capacity() * sizeof(Transition) +
+         probabilities_.capacity() * sizeof(double) + live_.capacity();
 }
 
 MdpBuilder::MdpBuilder(int num_states, int num_actions, int max_steps) {
@@ -72,7 +77,7 @@ void MdpBuilder::AdvanceTo(int pair) {
   }
   while (current_pair_ < pair) {
     if (current_pair_ >= 0) {
-      mdp_.outcome_offsets_.push_back(static_cast<uint32_t>(mdp_.outcomes_.size()));
+      mdp_.outcome_offsets_.push_back(static_cast<uint32_t>(mdp_.transitions_.size()));
     }
     ++current_pair_;
   }
@@ -87,14 +92,15 @@ void MdpBuilder::AddOutcome(int state, int action, double probability, int next_
   AdvanceTo(state * mdp_.num_actions_ + action);
   const uint16_t reward_id = RewardId(reward);
   const size_t begin = mdp_.outcome_offsets_.back();
-  for (size_t i = begin; i < mdp_.outcomes_.size(); ++i) {
-    Outcome& o = mdp_.outcomes_[i];
-    if (o.next_state == next_state && o.reward_id == reward_id && o.terminal == terminal) {
-      o.probability += probability;
+  for (size_t i = begin; i < mdp_.transitions_.size(); ++i) {
+    const Transition& t = mdp_.transitions_[i];
+    if (t.next_state == next_state && t.reward_id == reward_id && t.terminal == terminal) {
+      mdp_.probabilities_[i] += probability;
       return;
     }
   }
-  mdp_.outcomes_.push_back(Outcome{probability, next_state, reward_id, terminal});
+  mdp_.transitions_.push_back(Transition{next_state, reward_id, terminal});
+  mdp_.probabilities_.push_back(probability);
 }
 
 void MdpBuilder::AddDeadState(int state) {
@@ -138,12 +144,12 @@ absl::StatusOr<TabularMdp> MdpBuilder::Build() && {
   for (int p = 0; p < m.num_pairs(); ++p) {
     double sum = 0.0;
     for (uint32_t i = m.outcome_offsets_[p]; i < m.outcome_offsets_[p + 1]; ++i) {
-      const Outcome& o = m.outcomes_[i];
-      if (!(o.probability > 0.0) || o.next_state < 0 || o.next_state >= m.num_states_) {
+      const Transition& t = m.transitions_[i];
+      if (!(m.probabilities_[i] > 0.0) || t.next_state < 0 || t.next_state >= m.num_states_) {
         return absl::InternalError(absl::StrCat("state ", p / m.num_actions_, " action ",
                                                 p % m.num_actions_, ": bad outcome"));
       }
-      sum += o.probability;
+      sum += m.probabilities_[i];
     }
     if (std::abs(sum - 1.0) > kRowSumTolerance) {
       return absl::InternalError(absl::StrCat("state ", p / m.num_actions_, " action ",
@@ -162,6 +168,14 @@ absl::StatusOr<TabularMdp> MdpBuilder::Build() && {
   if (std::abs(start_sum - 1.0) > kRowSumTolerance) {
     return absl::InternalError(absl::StrCat("start probabilities sum to ", start_sum));
   }
+  // Drop what a deterministic MDP does not need: offsets when every pair has one outcome
+  // (pair p's is then outcome p), probabilities when all are exactly 1.
+  if (m.transitions_.size() == static_cast<size_t>(m.num_pairs())) std::vector<uint32_t>().swap(m.outcome_offsets_);
+  if (std::all_of(m.probabilities_.begin(), m.probabilities_.end(), [](double p) { return p == 1.0; })) {
+    std::vector<double>().swap(m.probabilities_);
+  }
+  m.transitions_.shrink_to_fit();
+  m.probabilities_.shrink_to_fit();
   return std::move(mdp_);
 }
 

@@ -1,7 +1,9 @@
 #ifndef ERPO_ENVS_TABULAR_MDP_H_
 #define ERPO_ENVS_TABULAR_MDP_H_
 
+#include <cstddef>
 #include <cstdint>
+#include <iterator>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -20,6 +22,14 @@ struct RewardTerm {
   friend bool operator==(const RewardTerm&, const RewardTerm&) = default;
 };
 
+// Where an outcome leads, without its probability: 8 bytes, as samplers read it.
+struct Transition {
+  int32_t next_state = 0;
+  uint16_t reward_id = 0;  // index into TabularMdp::reward_terms()
+  bool terminal = false;   // the episode ends after this transition
+};
+static_assert(sizeof(Transition) == 8, "samplers stream transitions; keep them at 8 bytes");
+
 // One possible result of taking an action in a state.
 struct Outcome {
   double probability = 0.0;
@@ -28,9 +38,60 @@ struct Outcome {
   bool terminal = false;   // the episode ends after this transition
 };
 
+// The outcomes of one (state, action), read as Outcome values (the MDP stores transitions and
+// probabilities apart). Valid while its MDP is.
+class OutcomeRange {
+ public:
+  class Iterator {
+   public:
+    using iterator_category = std::forward_iterator_tag;
+    using value_type = Outcome;
+    using difference_type = ptrdiff_t;
+    using pointer = void;
+    using reference = Outcome;
+    Iterator() = default;
+    Iterator(const OutcomeRange* range, size_t i) : range_(range), i_(i) {}
+    Outcome operator*() const { return (*range_)[i_]; }
+    Iterator& operator++() {
+      ++i_;
+      return *this;
+    }
+    Iterator operator++(int) {
+      Iterator before = *this;
+      ++i_;
+      return before;
+    }
+    friend bool operator==(const Iterator& a, const Iterator& b) { return a.i_ == b.i_; }
+
+   private:
+    const OutcomeRange* range_ = nullptr;
+    size_t i_ = 0;
+  };
+
+  // `probabilities` null: every outcome is certain (probability 1).
+  OutcomeRange(const Transition* transitions, const double* probabilities, size_t size)
+      : transitions_(transitions), probabilities_(probabilities), size_(size) {}
+  size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  Outcome operator[](size_t i) const {
+    const Transition& t = transitions_[i];
+    return Outcome{probabilities_ != nullptr ? probabilities_[i] : 1.0, t.next_state, t.reward_id, t.terminal};
+  }
+  Iterator begin() const { return Iterator(this, 0); }
+  Iterator end() const { return Iterator(this, size_); }
+
+ private:
+  const Transition* transitions_;
+  const double* probabilities_;
+  size_t size_;
+};
+
 // A compiled finite MDP with a step cap: for every (state, action) its outcomes, the start
 // distribution, and a small palette of (possibly time-dependent) rewards. Outcomes are stored
-// flat (CSR by pair s * A + a) so samplers and the oracle walk contiguous memory.
+// flat (CSR by pair s * A + a) so samplers and the oracle walk contiguous memory: 8-byte
+// transitions, and their probabilities apart. A deterministic MDP (every pair one outcome of
+// probability 1, as GridWorld's) keeps neither offsets nor probabilities, so a 10^6-state
+// level costs 8 bytes a pair, not 20.
 //
 // States where the agent can never stand when it must act (holes, goals, lava, walls, cliffs)
 // are "dead": they keep a single terminal self-loop with reward 0 so that every row is a
@@ -46,18 +107,31 @@ class TabularMdp {
   // Episodes are truncated after this many steps.
   int max_steps() const { return max_steps_; }
 
-  absl::Span<const Outcome> outcomes(int state, int action) const {
+  OutcomeRange outcomes(int state, int action) const {
     const int pair = state * num_actions_ + action;
-    return absl::MakeConstSpan(outcomes_.data() + outcome_offsets_[pair],
-                               outcome_offsets_[pair + 1] - outcome_offsets_[pair]);
+    const uint32_t begin = outcome_begin(pair);
+    return OutcomeRange(transitions_.data() + begin, certain() ? nullptr : probabilities_.data() + begin,
+                        outcome_end(pair) - begin);
   }
-  // Offsets into all_outcomes() by pair, size num_pairs() + 1.
-  absl::Span<const uint32_t> outcome_offsets() const { return outcome_offsets_; }
-  absl::Span<const Outcome> all_outcomes() const { return outcomes_; }
+  // The flat table: pair p's outcomes are [outcome_begin(p), outcome_end(p)) of transitions()
+  // and, unless certain(), of probabilities().
+  bool deterministic() const { return outcome_offsets_.empty(); }  // one outcome a pair
+  bool certain() const { return probabilities_.empty(); }           // every probability is 1
+  uint32_t outcome_begin(int pair) const {
+    return deterministic() ? static_cast<uint32_t>(pair) : outcome_offsets_[pair];
+  }
+  uint32_t outcome_end(int pair) const {
+    return deterministic() ? static_cast<uint32_t>(pair) + 1 : outcome_offsets_[pair + 1];
+  }
+  absl::Span<const Transition> transitions() const { return transitions_; }
+  absl::Span<const double> probabilities() const { return probabilities_; }
+  double probability(uint32_t outcome) const { return certain() ? 1.0 : probabilities_[outcome]; }
   absl::Span<const RewardTerm> reward_terms() const { return reward_terms_; }
   double Reward(const Outcome& outcome, int step) const {
     return reward_terms_[outcome.reward_id].At(step);
   }
+  // Bytes the tables take (for memory reports).
+  size_t TableBytes() const;
 
   // The start distribution as parallel arrays; probabilities sum to 1.
   absl::Span<const int32_t> start_states() const { return start_states_; }
@@ -82,8 +156,10 @@ class TabularMdp {
   int num_states_ = 0;
   int num_actions_ = 0;
   int max_steps_ = 0;
+  // Empty when deterministic(): pair p's outcome is then outcome p.
   std::vector<uint32_t> outcome_offsets_;
-  std::vector<Outcome> outcomes_;
+  std::vector<Transition> transitions_;
+  std::vector<double> probabilities_;  // empty when certain()
   std::vector<RewardTerm> reward_terms_;
   std::vector<int32_t> start_states_;
   std::vector<double> start_probabilities_;

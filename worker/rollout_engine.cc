@@ -26,10 +26,8 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
     return absl::InvalidArgumentError("CompiledMdp needs a built MDP");
   }
   auto compiled = std::shared_ptr<CompiledMdp>(new CompiledMdp());
-  const auto outcomes = mdp->all_outcomes();
-  const auto offsets = mdp->outcome_offsets();
-  uint32_t stride = 1;
-  for (int p = 0; p < mdp->num_pairs(); ++p) stride = std::max(stride, offsets[p + 1] - offsets[p]);
+  const auto transitions = mdp->transitions();
+  uint32_t stride = static_cast<uint32_t>(mdp->max_branching());
   // Rows of 2 to 4 outcomes are padded to 4, which the sampler unrolls.
   if (stride > 1 && stride < 4) stride = 4;
   compiled->stride_ = static_cast<int>(stride);
@@ -41,12 +39,11 @@ absl::StatusOr<std::shared_ptr<const CompiledMdp>> CompiledMdp::Create(
   for (int p = 0; stride > 1 && p < mdp->num_pairs(); ++p) {
     double cumulative = 0.0;
     const size_t row = static_cast<size_t>(p) * stride;
-    Entry* entries = compiled->entries_.data() + row;
+    envs::Transition* entries = compiled->entries_.data() + row;
     uint32_t j = 0;
-    for (uint32_t i = offsets[p]; i < offsets[p + 1]; ++i, ++j) {
-      cumulative += outcomes[i].probability;
-      entries[j] = Entry{outcomes[i].next_state, outcomes[i].reward_id,
-                         outcomes[i].terminal ? uint8_t{1} : uint8_t{0}};
+    for (uint32_t i = mdp->outcome_begin(p); i < mdp->outcome_end(p); ++i, ++j) {
+      cumulative += mdp->probability(i);
+      entries[j] = transitions[i];
       compiled->thresholds_[row + j] = Threshold(cumulative);
     }
     // Pad with copies of the last outcome: a draw that counts past it lands on the same one.
@@ -134,8 +131,8 @@ absl::Status RolloutEngine::CheckPolicy(const PolicyMixture& policy) const {
 }
 
 struct RolloutEngine::StepTables {
-  const envs::Outcome* single_outcomes;  // the MDP's, when the stride is 1
-  const CompiledMdp::Entry* entries;
+  const envs::Transition* single_outcomes;  // the MDP's, when the stride is 1
+  const envs::Transition* entries;
   const uint32_t* thresholds;
   int stride;
   int num_actions;
@@ -163,7 +160,7 @@ struct RolloutEngine::Lane {
 };
 
 RolloutEngine::StepTables RolloutEngine::Tables(const PolicyMixture& policy) const {
-  return StepTables{mdp_->mdp().all_outcomes().data(),
+  return StepTables{mdp_->mdp().transitions().data(),
                     mdp_->entries_.data(),     mdp_->thresholds_.data(), mdp_->stride_,
                     mdp_->mdp().num_actions(), mdp_->mdp().max_steps(),
                     policy.old_policy->row(0), policy.new_policy->row(0),
@@ -240,7 +237,7 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   uint16_t reward_id;
   bool terminal;
   if constexpr (kStride == 1) {  // one outcome a pair: pair p's is the MDP's outcome p
-    const envs::Outcome& o = tables.single_outcomes[pair];
+    const envs::Transition& o = tables.single_outcomes[pair];
     next_state = o.next_state;
     reward_id = o.reward_id;
     terminal = o.terminal;
@@ -251,10 +248,10 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
     for (int j = 0; j + 1 < stride; ++j) {
       i += static_cast<int>(u_outcome >= tables.thresholds[outcomes + j]);
     }
-    const CompiledMdp::Entry& e = tables.entries[outcomes + i];
+    const envs::Transition& e = tables.entries[outcomes + i];
     next_state = e.next_state;
     reward_id = e.reward_id;
-    terminal = e.terminal != 0;
+    terminal = e.terminal;
   }
   const int t = lane.t;
   if constexpr (kMarkVisits) {

@@ -25,21 +25,21 @@ class CompiledMdp {
       std::shared_ptr<const envs::TabularMdp> mdp);
 
   const envs::TabularMdp& mdp() const { return *mdp_; }
+  // Bytes of this object's own tables (the MDP's not included).
+  size_t TableBytes() const {
+    return entries_.capacity() * sizeof(envs::Transition) + thresholds_.capacity() * sizeof(uint32_t) +
+           start_thresholds_.capacity() * sizeof(uint32_t);
+  }
 
  private:
   friend class RolloutEngine;
-  struct Entry {
-    int32_t next_state;
-    uint16_t reward_id;
-    uint8_t terminal;
-  };
   CompiledMdp() = default;
 
   std::shared_ptr<const envs::TabularMdp> mdp_;
   // When stride_ > 1: pair p's outcomes at [p * stride_, (p + 1) * stride_), and in parallel
   // their thresholds: a draw u32 < threshold selects the outcome (the last of a row always
   // matches, so it is never compared). Empty when stride_ is 1.
-  std::vector<Entry> entries_;
+  std::vector<envs::Transition> entries_;
   std::vector<uint32_t> thresholds_;
   int stride_ = 1;
   std::vector<uint32_t> start_thresholds_;

@@ -61,13 +61,13 @@ constexpr size_t kMaxJobs = 256;
 constexpr int64_t kMaxTableBytes = int64_t{2} << 30;
 constexpr size_t kVersionsKept = 3;
 
-// About what a job's tables take: its environment and their compiled copy (some 32 bytes a
-// state-action pair together, docs/BENCHMARKS.md) and 8 bytes a pair per policy table.
+// What a job's tables take: its MDP, their compiled form, and 8 bytes a pair per policy table.
 int64_t TableBytes(const JobTables& t) {
   if (t.env == nullptr) return 0;
   const int64_t pairs = int64_t{t.env->mdp.num_states()} * t.env->mdp.num_actions();
   const int64_t tables = (t.old_cdf ? 1 : 0) + static_cast<int64_t>(t.new_cdfs.size()) + (t.receiving ? 1 : 0);
-  return pairs * (32 + 8 * tables);
+  const int64_t compiled = t.compiled != nullptr ? static_cast<int64_t>(t.compiled->TableBytes()) : 0;
+  return static_cast<int64_t>(t.env->mdp.TableBytes()) + compiled + pairs * 8 * tables;
 }
 
 }  // namespace

@@ -36,7 +36,8 @@ TEST(MdpBuilderTest, BuildsAValidMdp) {
   EXPECT_EQ(mdp->num_actions(), 2);
   EXPECT_EQ(mdp->num_pairs(), 4);
   EXPECT_EQ(mdp->max_steps(), 10);
-  EXPECT_EQ(mdp->outcome_offsets().size(), 5u);
+  EXPECT_FALSE(mdp->deterministic());
+  EXPECT_FALSE(mdp->certain());
   EXPECT_THAT(OutcomesOf(*mdp, 0, 0), UnorderedElementsAre(IsOutcome(0, 0.5, false),
                                                            IsOutcome(1, 0.5, true)));
   EXPECT_THAT(OutcomesOf(*mdp, 0, 1), UnorderedElementsAre(IsOutcome(0, 1.0, false)));
@@ -96,6 +97,49 @@ TEST(MdpBuilderTest, MergesOutcomesWithSameNextStateRewardAndTermination) {
   // Two distinct rewards in the palette, each stored once.
   EXPECT_EQ(mdp->reward_terms().size(), 2u);
   EXPECT_EQ(mdp->max_branching(), 3);
+}
+
+TEST(MdpBuilderTest, ADeterministicMdpKeepsNeitherOffsetsNorProbabilities) {
+  // Every pair one outcome of probability 1 (GridWorld's shape): pair p's outcome is
+  // transition p, and every outcome reads as certain.
+  MdpBuilder b(3, 2, 10);
+  b.AddOutcome(0, 0, 1.0, 1, kStep, false);
+  b.AddOutcome(0, 1, 1.0, 0, kStep, false);
+  b.AddOutcome(1, 0, 1.0, 2, kGoal, true);
+  b.AddOutcome(1, 1, 1.0, 0, kStep, false);
+  b.AddDeadState(2);
+  b.AddStart(0, 1.0);
+  auto mdp = std::move(b).Build();
+  ASSERT_TRUE(mdp.ok()) << mdp.status();
+  EXPECT_TRUE(mdp->deterministic());
+  EXPECT_TRUE(mdp->certain());
+  EXPECT_EQ(mdp->transitions().size(), 6u);
+  EXPECT_TRUE(mdp->probabilities().empty());
+  EXPECT_EQ(mdp->max_branching(), 1);
+  EXPECT_THAT(OutcomesOf(*mdp, 0, 0), UnorderedElementsAre(IsOutcome(1, 1.0, false)));
+  EXPECT_THAT(OutcomesOf(*mdp, 1, 0), UnorderedElementsAre(IsOutcome(2, 1.0, true)));
+  EXPECT_THAT(OutcomesOf(*mdp, 2, 1), UnorderedElementsAre(IsOutcome(2, 1.0, true)));
+  EXPECT_EQ(mdp->Reward(mdp->outcomes(1, 0)[0], 3), 497.0);
+  for (int p = 0; p < mdp->num_pairs(); ++p) {
+    EXPECT_EQ(mdp->outcome_begin(p), static_cast<uint32_t>(p));
+    EXPECT_EQ(mdp->outcome_end(p), static_cast<uint32_t>(p) + 1);
+  }
+}
+
+TEST(MdpBuilderTest, OneOutcomeAPairWithAProbabilityShortOfOneKeepsItsProbabilities) {
+  // Within the row-sum tolerance of 1 but not 1: still one outcome a pair (no offsets), and
+  // the probability read back is the one given.
+  constexpr double kAlmostOne = 1.0 - 1e-12;
+  MdpBuilder b(2, 1, 10);
+  b.AddOutcome(0, 0, kAlmostOne, 1, kGoal, true);
+  b.AddDeadState(1);
+  b.AddStart(0, 1.0);
+  auto mdp = std::move(b).Build();
+  ASSERT_TRUE(mdp.ok()) << mdp.status();
+  EXPECT_TRUE(mdp->deterministic());
+  EXPECT_FALSE(mdp->certain());
+  EXPECT_EQ(mdp->outcomes(0, 0)[0].probability, kAlmostOne);
+  EXPECT_EQ(mdp->outcomes(1, 0)[0].probability, 1.0);
 }
 
 TEST(MdpBuilderTest, ProbabilitiesNotSummingToOneAreAnError) {
