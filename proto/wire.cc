@@ -1,6 +1,11 @@
 #include "proto/wire.h"
 
 #include <algorithm>
+#include <bit>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <type_traits>
 
 #include "absl/strings/str_cat.h"
 
@@ -34,6 +39,57 @@ std::vector<envs::VisitStat> FromProto(const v1::VisitStats& stats) {
   return out;
 }
 
+static_assert(std::endian::native == std::endian::little,
+              "the wire's fixed-width step arrays are little-endian, copied as they are in memory");
+
+// Writes `values` as unsigned integers of the narrowest width (1, 2 or 4 bytes) that holds
+// them all and returns the width. (A negative value takes 4 bytes and comes back as itself.)
+template <typename T>
+uint32_t Pack(absl::Span<const T> values, std::string* out) {
+  uint32_t bits = 0;  // the OR of all values: its highest bit is the largest value's
+  for (const T v : values) bits |= static_cast<uint32_t>(v);
+  const uint32_t width = bits < (1u << 8) ? 1 : bits < (1u << 16) ? 2 : 4;
+  out->resize(values.size() * width);
+  char* p = out->data();
+  auto put = [&]<typename U>(U) {
+    for (size_t i = 0; i < values.size(); ++i) {
+      const U u = static_cast<U>(values[i]);
+      std::memcpy(p + i * sizeof(U), &u, sizeof(U));
+    }
+  };
+  if (width == 1) put(uint8_t{});
+  if (width == 2) put(uint16_t{});
+  if (width == 4) put(uint32_t{});
+  return width;
+}
+
+// The inverse of Pack. A width other than 1, 2 or 4 gives no values, and bytes past the last
+// whole value are dropped: the coordinator's checks then reject a batch whose arrays do not
+// match its step count. Values beyond T are clamped to its largest (uint16 reward ids: no
+// palette has that many, so the check rejects them too).
+template <typename T>
+void Unpack(uint32_t width, const std::string& bytes, std::vector<T>* out) {
+  out->clear();
+  if (width != 1 && width != 2 && width != 4) return;
+  const size_t n = bytes.size() / width;
+  out->resize(n);
+  const char* p = bytes.data();
+  auto get = [&]<typename U>(U) {
+    for (size_t i = 0; i < n; ++i) {
+      U u;
+      std::memcpy(&u, p + i * sizeof(U), sizeof(U));
+      if constexpr (std::is_unsigned_v<T> && sizeof(T) < sizeof(U)) {
+        (*out)[i] = static_cast<T>(std::min<U>(u, std::numeric_limits<T>::max()));
+      } else {
+        (*out)[i] = static_cast<T>(u);
+      }
+    }
+  };
+  if (width == 1) get(uint8_t{});
+  if (width == 2) get(uint16_t{});
+  if (width == 4) get(uint32_t{});
+}
+
 }  // namespace
 
 void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out) {
@@ -63,9 +119,9 @@ envs::BatchStatistics FromProto(const v1::BatchStatistics& stats) {
 void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out) {
   out->Clear();
   out->set_first_episode(batch.first_episode);
-  out->mutable_states()->Add(batch.states.begin(), batch.states.end());
-  out->mutable_actions()->Add(batch.actions.begin(), batch.actions.end());
-  out->mutable_reward_ids()->Add(batch.reward_ids.begin(), batch.reward_ids.end());
+  out->set_state_width(Pack(absl::MakeConstSpan(batch.states), out->mutable_states()));
+  out->set_action_width(Pack(absl::MakeConstSpan(batch.actions), out->mutable_actions()));
+  out->set_reward_id_width(Pack(absl::MakeConstSpan(batch.reward_ids), out->mutable_reward_ids()));
   out->mutable_episode_offsets()->Add(batch.episode_offsets.begin(), batch.episode_offsets.end());
   out->mutable_returns()->Add(batch.returns.begin(), batch.returns.end());
 }
@@ -73,12 +129,9 @@ void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out) {
 envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch) {
   envs::EpisodeBatch out;
   out.first_episode = batch.first_episode();
-  out.states.assign(batch.states().begin(), batch.states().end());
-  out.actions.assign(batch.actions().begin(), batch.actions().end());
-  out.reward_ids.reserve(static_cast<size_t>(batch.reward_ids_size()));
-  for (const uint32_t id : batch.reward_ids()) {  // beyond uint16: no palette has it, rejected later
-    out.reward_ids.push_back(static_cast<uint16_t>(std::min<uint32_t>(id, 0xFFFF)));
-  }
+  Unpack(batch.state_width(), batch.states(), &out.states);
+  Unpack(batch.action_width(), batch.actions(), &out.actions);
+  Unpack(batch.reward_id_width(), batch.reward_ids(), &out.reward_ids);
   out.episode_offsets.assign(batch.episode_offsets().begin(), batch.episode_offsets().end());
   out.returns.assign(batch.returns().begin(), batch.returns().end());
   return out;

@@ -17,6 +17,7 @@ envs::BatchStatistics FromProto(const v1::BatchStatistics& stats);
 
 // The wire carries reward ids, not rewards: FromProto leaves `rewards` empty, and the
 // coordinator's CheckBatch computes them from the environment once the ids are checked.
+// States, actions and ids travel as fixed-width little-endian arrays (worker.proto).
 void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out);
 envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch);
 

@@ -1,6 +1,7 @@
 include(GoogleTest)
 add_subdirectory(envs)
 add_subdirectory(worker)
+add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(baselines)
 add_subdirectory(client)
