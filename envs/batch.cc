@@ -147,13 +147,16 @@ void FirstVisitAccumulator::EndEpisode(int lane, absl::Span<const double> reward
   totals_.return_sum.Add(undiscounted_return);
 }
 
-void FirstVisitAccumulator::AddBatch(const EpisodeBatch& batch) {
+void FirstVisitAccumulator::AddBatch(const EpisodeBatch& batch, absl::Span<const RewardTerm> reward_terms) {
   for (int64_t e = 0; e < batch.num_episodes(); ++e) {
     const size_t begin = static_cast<size_t>(batch.episode_offsets[e]);
     const size_t length = static_cast<size_t>(batch.episode_offsets[e + 1]) - begin;
+    episode_rewards_.resize(length);
+    for (size_t j = 0; j < length; ++j) {
+      episode_rewards_[j] = reward_terms[batch.reward_ids[begin + j]].At(static_cast<int>(j + 1));
+    }
     AddEpisode(absl::MakeConstSpan(batch.states).subspan(begin, length),
-               absl::MakeConstSpan(batch.actions).subspan(begin, length),
-               absl::MakeConstSpan(batch.rewards).subspan(begin, length), batch.returns[e]);
+               absl::MakeConstSpan(batch.actions).subspan(begin, length), episode_rewards_, batch.returns[e]);
   }
 }
 

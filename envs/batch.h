@@ -9,6 +9,7 @@
 #include "absl/status/status.h"
 #include "absl/types/span.h"
 #include "envs/random.h"
+#include "envs/tabular_mdp.h"
 
 namespace erpo::envs {
 
@@ -57,14 +58,14 @@ class FixedSum {
 };
 
 // Whole episodes in flat form. Episode e's steps are [episode_offsets[e], episode_offsets[e+1]).
-// Step j is (states[j], actions[j]) followed by rewards[j], which is the MDP's reward term
-// reward_ids[j] at the step's 1-based time in its episode (the wire carries the ids only).
+// Step j is (states[j], actions[j]) and earns the MDP's reward term reward_ids[j] at the step's
+// 1-based time in its episode: rewards are not stored (8 bytes a step), but computed from the
+// MDP by whoever needs them, bit for bit the sampler's.
 // Thread-compatible.
 struct EpisodeBatch {
   int64_t first_episode = 0;  // global index k of the first episode in this batch
   std::vector<int32_t> states;
   std::vector<int32_t> actions;
-  std::vector<double> rewards;
   std::vector<uint16_t> reward_ids;
   std::vector<int64_t> episode_offsets = {0};
   std::vector<double> returns;  // per episode, discounted with the job's gamma
@@ -75,7 +76,6 @@ struct EpisodeBatch {
     first_episode = first;
     states.clear();
     actions.clear();
-    rewards.clear();
     reward_ids.clear();
     episode_offsets.assign(1, 0);
     returns.clear();
@@ -159,7 +159,9 @@ class FirstVisitAccumulator {
   void EndEpisode(int lane, absl::Span<const double> rewards, double episode_return,
                   double undiscounted_return);
 
-  void AddBatch(const EpisodeBatch& batch);
+  // Whole episodes of an MDP whose reward palette is `reward_terms` (ids already checked
+  // against it).
+  void AddBatch(const EpisodeBatch& batch, absl::Span<const RewardTerm> reward_terms);
   // From now on record exp(beta * (x - mean) / std) instead of x (the exponential fitness
   // transform, which is not affine and so is applied per visit). std <= 0 records 1.
   void SetExponentialTransform(double mean, double std, double beta);
@@ -222,6 +224,7 @@ class FirstVisitAccumulator {
   LaneMarks lanes_[kLanes];
   std::vector<double> to_go_;         // return-to-go per step of the current episode
   std::vector<double> inputs_;        // fitness input per step that first visits its pair
+  std::vector<double> episode_rewards_;  // AddBatch: the rewards of the episode being added
   BatchStatistics totals_;
   bool exponential_ = false;
   double exp_mean_ = 0.0;

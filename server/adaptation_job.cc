@@ -194,7 +194,7 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(BatchSource& source)
     envs::FirstVisitAccumulator accumulator(options_.mdp->num_states(), options_.mdp->num_actions(),
                                             params.fitness_mode, params.gamma);
     accumulator.SetExponentialTransform(mean, stddev, params.beta);
-    for (const auto& shard : shards) accumulator.AddBatch(shard);
+    for (const auto& shard : shards) accumulator.AddBatch(shard, options_.mdp->reward_terms());
     stats = accumulator.Take();
   }
   if (stats.episodes != params.batch_size) {

@@ -151,22 +151,22 @@ PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64
 
 }  // namespace
 
-absl::Status CheckBatch(ShardBatch* batch, int64_t first, int64_t count,
+absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
                         const envs::TabularMdp& mdp) {
   const int64_t pairs = mdp.num_pairs();
   const int64_t max_steps = count * mdp.max_steps();
   // Every return and fitness input of an honest batch lies within the MDP's return bounds, and
   // within FixedSum's range (|x| < 2^30), as the worker summed them. Outside, or not finite, a
   // value would overflow the coordinator's fixed-point sums or turn pi_new into NaN. The
-  // slack covers rounding in a worker's summed returns. (Rewards are computed here from
-  // their ids, so they are the environment's own.)
+  // slack covers rounding in a worker's summed returns. (Rewards are not sent: the
+  // accumulator computes them from the checked ids, so they are the environment's own.)
   const double slack = 1e-9 * (std::abs(mdp.return_lower_bound()) + std::abs(mdp.return_upper_bound()) + 1.0);
   const double lowest = mdp.return_lower_bound() - slack;
   const double highest = mdp.return_upper_bound() + slack;
   auto in_bounds = [&](double x) {  // false for NaN
     return x >= lowest && x <= highest && std::abs(x) < envs::FixedSum::kMaxMagnitude;
   };
-  if (const auto* stats = std::get_if<envs::BatchStatistics>(batch)) {
+  if (const auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
     if (stats->episodes != count) {
       return absl::InvalidArgumentError(absl::StrCat("batch has ", stats->episodes, " episodes; the lease has ", count));
     }
@@ -189,7 +189,7 @@ absl::Status CheckBatch(ShardBatch* batch, int64_t first, int64_t count,
     }
     return absl::OkStatus();
   }
-  auto& episodes = std::get<envs::EpisodeBatch>(*batch);
+  const auto& episodes = std::get<envs::EpisodeBatch>(batch);
   if (episodes.first_episode != first || episodes.num_episodes() != count ||
       static_cast<int64_t>(episodes.episode_offsets.size()) != count + 1) {
     return absl::InvalidArgumentError("episode batch does not match its lease's episode range");
@@ -212,14 +212,6 @@ absl::Status CheckBatch(ShardBatch* batch, int64_t first, int64_t count,
     if (episodes.reward_ids[j] >= terms.size()) {
       return absl::InvalidArgumentError(absl::StrCat("episode batch has reward id ", episodes.reward_ids[j],
                                                      "; the environment has ", terms.size(), " rewards"));
-    }
-  }
-  // Each step's reward, as the worker computed it: its term at the step's time in its episode.
-  episodes.rewards.resize(steps);
-  for (int64_t e = 0; e < count; ++e) {
-    const int64_t begin = episodes.episode_offsets[e];
-    for (int64_t j = begin; j < episodes.episode_offsets[e + 1]; ++j) {
-      episodes.rewards[j] = terms[episodes.reward_ids[j]].At(static_cast<int>(j - begin + 1));
     }
   }
   for (const double g : episodes.returns) {
@@ -1153,7 +1145,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   const absl::Status valid = mdp == nullptr ? absl::OkStatus()  // stale: dropped below
                              : episodes != want_episodes
                                  ? absl::InvalidArgumentError("result is in the wrong form for the lease")
-                                 : CheckBatch(&batch, first, count, *mdp);
+                                 : CheckBatch(batch, first, count, *mdp);
 
   std::lock_guard lock(mu_);
   auto it = leases_.find(lease_id);

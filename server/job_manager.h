@@ -104,10 +104,10 @@ using ShardBatch = std::variant<envs::BatchStatistics, envs::EpisodeBatch>;
 
 // Checks a worker's batch for episodes [first, first + count) against the job's MDP (episode
 // count, steps, keys sorted and in range, counts, arrays consistent, states, actions and
-// reward ids in range), so nothing a worker sends can corrupt a job, and fills in whole
-// episodes' rewards from their reward ids. SubmitResult's check; a free function so
-// tests/fuzz drives it without a manager.
-absl::Status CheckBatch(ShardBatch* batch, int64_t first, int64_t count,
+// reward ids in range, returns within the environment's bounds), so nothing a worker sends
+// can corrupt a job. SubmitResult's check; a free function so tests/fuzz drives it without a
+// manager.
+absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
                         const envs::TabularMdp& mdp);
 
 // What Submit checks before anything is stored: builds the request's environments, applies

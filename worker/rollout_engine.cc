@@ -265,8 +265,13 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   // Same expression as envs::RewardTerm::At (step t + 1), so returns match the oracle's
   // rewards exactly.
   const double reward = tables.reward_constant[reward_id] + tables.reward_per_step[reward_id] * (t + 1);
-  lane.rewards[t] = reward;
-  if constexpr (!kMarkVisits) lane.reward_ids[t] = reward_id;  // the wire carries the ids
+  // Statistics need the rewards at the episode's end (returns-to-go); whole episodes keep
+  // the ids, from which anyone computes the same rewards.
+  if constexpr (kMarkVisits) {
+    lane.rewards[t] = reward;
+  } else {
+    lane.reward_ids[t] = reward_id;
+  }
   lane.episode_return += lane.discount * reward;
   lane.undiscounted_return += reward;
   lane.discount *= tables.gamma;
@@ -286,7 +291,6 @@ void RolloutEngine::SampleEpisodesWith(const StepTables& tables, const EpisodeRa
     const size_t n = static_cast<size_t>(lane.t);
     out->states.insert(out->states.end(), lane.states, lane.states + n);
     out->actions.insert(out->actions.end(), lane.actions, lane.actions + n);
-    out->rewards.insert(out->rewards.end(), lane.rewards, lane.rewards + n);
     out->reward_ids.insert(out->reward_ids.end(), lane.reward_ids, lane.reward_ids + n);
     out->episode_offsets.push_back(out->num_steps());
     out->returns.push_back(lane.episode_return);
@@ -348,7 +352,6 @@ absl::Status RolloutEngine::SampleEpisodes(const PolicyMixture& policy, const Ep
       static_cast<double>(range.count) * steps_per_episode_ * 1.1 + mdp_->mdp().max_steps());
   out->states.reserve(expected);
   out->actions.reserve(expected);
-  out->rewards.reserve(expected);
   out->reward_ids.reserve(expected);
   const StepTables tables = Tables(policy);
   Dispatch(policy, [&]<MixtureKind kKind, int kStride>() {

@@ -56,9 +56,9 @@ struct SeenRequest {
   bool all_states_changed;
 };
 
-// A BatchSource that returns, for iteration i, a batch whose mean return is returns[i] (the
+// A BatchSource that returns, for iteration i, statistics whose mean return is returns[i] (the
 // last one repeated) and whose visits are `visits` (state 0 with actions 0 and 1, with returns
-// 1 and 3, unless told otherwise); can fail on chosen calls.
+// 1 and 3, unless told otherwise; whole episodes are described below); can fail on chosen calls.
 class ScriptedSource final : public BatchSource {
  public:
   explicit ScriptedSource(std::vector<double> returns) : returns_(std::move(returns)) {}
@@ -72,17 +72,15 @@ class ScriptedSource final : public BatchSource {
     ++episode_calls;
     auto stats = Respond(request);
     if (!stats.ok()) return stats.status();
-    // Whole episodes: one-step episodes in state 0, alternating actions, returns averaging
-    // the scripted mean (mean +- 1).
+    // Whole episodes: one-step episodes in state 0, alternating actions 0 and 1, earning
+    // TinyMdp's rewards 1 (id 0) and 10 (id 1): returns 1 and 10, not the scripted mean.
     envs::EpisodeBatch batch;
-    const double mean = stats->return_sum.Mean(stats->episodes);
     for (int64_t e = 0; e < request.batch_size; ++e) {
-      const double g = mean + (e % 2 == 0 ? -1.0 : 1.0) * (request.batch_size % 2 == 0 ? 1.0 : 0.0);
       batch.states.push_back(0);
       batch.actions.push_back(static_cast<int32_t>(e % 2));
-      batch.rewards.push_back(g);
+      batch.reward_ids.push_back(static_cast<uint16_t>(e % 2));
       batch.episode_offsets.push_back(batch.num_steps());
-      batch.returns.push_back(g);
+      batch.returns.push_back(e % 2 == 0 ? 1.0 : 10.0);
     }
     return std::vector<envs::EpisodeBatch>{batch};
   }
@@ -380,7 +378,8 @@ TEST(AdaptationJobTest, ExponentialTransformAsksForWholeEpisodes) {
   ASSERT_TRUE(record.ok()) << record.status();
   EXPECT_EQ(source.episode_calls, 1);
   EXPECT_EQ(source.statistics_calls, 0);
-  EXPECT_DOUBLE_EQ(record->mean_return, 5.0);  // eta_i is the mean return, not the mean of phi
+  // eta_i is the mean return (of 1 and 10, alternately), not the mean of phi.
+  EXPECT_DOUBLE_EQ(record->mean_return, 5.5);
   EXPECT_GT(job->pi_new()(0, 1), job->pi_new()(0, 0));
 }
 
@@ -415,7 +414,7 @@ TEST(AdaptationJobTest, ExponentialTransformWithReturnsFarApartKeepsPiNewAPolicy
       envs::EpisodeBatch batch;  // 3 episodes returning 0, one returning 1e5: 75000 off the mean
       batch.states = {0, 0, 0, 0};
       batch.actions = {1, 1, 1, 0};
-      batch.rewards = {0.0, 0.0, 0.0, 1e5};
+      batch.reward_ids = {1, 1, 1, 0};  // the MDP's rewards: 1e5 is term 0, 0 term 1
       batch.episode_offsets = {0, 1, 2, 3, 4};
       batch.returns = {0.0, 0.0, 0.0, 1e5};
       return std::vector<envs::EpisodeBatch>{batch};

@@ -683,23 +683,20 @@ TEST(CheckBatchTest, ReturnsOutsideTheBoundsAndUnknownRewardIdsAreRejected) {
   good.episode_offsets = {0, 1, 3};
   good.returns = {0.0, 0.0};
   ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(&checked, 0, 2, mdp).ok());
-  // Each reward is its term at the step's 1-based time in its episode.
-  EXPECT_EQ(std::get<envs::EpisodeBatch>(checked).rewards,
-            (std::vector<double>{terms[1].At(1), terms[0].At(1), terms[terms.size() - 1].At(2)}));
+  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp).ok());
   for (const uint16_t bad : {static_cast<uint16_t>(terms.size()), uint16_t{0xFFFF}}) {
     ShardBatch batch = good;
     std::get<envs::EpisodeBatch>(batch).reward_ids[1] = bad;
-    EXPECT_FALSE(CheckBatch(&batch, 0, 2, mdp).ok()) << "reward id " << bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "reward id " << bad;
   }
   ShardBatch missing = good;
   std::get<envs::EpisodeBatch>(missing).reward_ids.pop_back();
-  EXPECT_FALSE(CheckBatch(&missing, 0, 2, mdp).ok());
+  EXPECT_FALSE(CheckBatch(missing, 0, 2, mdp).ok());
   for (const double bad : {1e300, -1e300, -1.0, 3e5, std::numeric_limits<double>::infinity(),
                            std::numeric_limits<double>::quiet_NaN()}) {
     ShardBatch batch = good;
     std::get<envs::EpisodeBatch>(batch).returns[1] = bad;
-    EXPECT_FALSE(CheckBatch(&batch, 0, 2, mdp).ok()) << "return " << bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "return " << bad;
   }
 }
 
@@ -716,12 +713,12 @@ TEST(CheckBatchTest, StatisticsMinMaxOutsideTheReturnBoundsAreRejected) {
   good.min_value = 0.0;
   good.max_value = 1.0;
   ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(&checked, 0, 1, mdp).ok());
+  ASSERT_TRUE(CheckBatch(checked, 0, 1, mdp).ok());
   for (const double infinite : {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
     envs::BatchStatistics stats = good;
     (infinite > 0 ? stats.max_value : stats.min_value) = infinite;
     ShardBatch batch = stats;
-    EXPECT_FALSE(CheckBatch(&batch, 0, 1, mdp).ok()) << infinite;
+    EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok()) << infinite;
   }
 }
 

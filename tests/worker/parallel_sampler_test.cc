@@ -151,7 +151,7 @@ TEST(ParallelSamplerTest, EpisodesComeBackInShardOrder) {
     EXPECT_EQ(got.num_episodes(), shards[i].count);
     EXPECT_EQ(got.states, expected.states) << "shard " << i;
     EXPECT_EQ(got.actions, expected.actions) << "shard " << i;
-    EXPECT_EQ(got.rewards, expected.rewards) << "shard " << i;
+    EXPECT_EQ(got.reward_ids, expected.reward_ids) << "shard " << i;
     EXPECT_EQ(got.episode_offsets, expected.episode_offsets) << "shard " << i;
     EXPECT_EQ(got.returns, expected.returns) << "shard " << i;
   }

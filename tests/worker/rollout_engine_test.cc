@@ -57,7 +57,7 @@ void Append(const envs::EpisodeBatch& part, envs::EpisodeBatch* all) {
   const int64_t base = all->num_steps();
   all->states.insert(all->states.end(), part.states.begin(), part.states.end());
   all->actions.insert(all->actions.end(), part.actions.begin(), part.actions.end());
-  all->rewards.insert(all->rewards.end(), part.rewards.begin(), part.rewards.end());
+  all->reward_ids.insert(all->reward_ids.end(), part.reward_ids.begin(), part.reward_ids.end());
   for (size_t e = 1; e < part.episode_offsets.size(); ++e) {
     all->episode_offsets.push_back(base + part.episode_offsets[e]);
   }
@@ -68,7 +68,7 @@ void ExpectSameEpisodes(const envs::EpisodeBatch& a, const envs::EpisodeBatch& b
   EXPECT_EQ(a.first_episode, b.first_episode);
   EXPECT_EQ(a.states, b.states);
   EXPECT_EQ(a.actions, b.actions);
-  EXPECT_EQ(a.rewards, b.rewards);  // doubles compared with ==: bit for bit
+  EXPECT_EQ(a.reward_ids, b.reward_ids);
   EXPECT_EQ(a.episode_offsets, b.episode_offsets);
   EXPECT_EQ(a.returns, b.returns);
 }
@@ -153,17 +153,19 @@ TEST(RolloutEngineTest, EpisodesAreTrajectoriesOfTheMdp) {
       const int step = static_cast<int>(j - begin) + 1;
       const bool last = j + 1 == end;
       // Some outcome of (s, a) explains the reward and what follows.
+      ASSERT_LT(batch.reward_ids[j], mdp->reward_terms().size());
+      const double reward = mdp->reward_terms()[batch.reward_ids[j]].At(step);
       bool explained = false;
       for (const envs::Outcome& o : mdp->outcomes(s, a)) {
-        if (mdp->Reward(o, step) != batch.rewards[j]) continue;
+        if (o.reward_id != batch.reward_ids[j]) continue;
         if (last ? (o.terminal || step == mdp->max_steps())
                  : (!o.terminal && o.next_state == batch.states[j + 1])) {
           explained = true;
         }
       }
       EXPECT_TRUE(explained) << "episode " << e << " step " << step << ": (" << s << ", " << a
-                             << ") reward " << batch.rewards[j];
-      expected_return += discount * batch.rewards[j];
+                             << ") reward " << reward;
+      expected_return += discount * reward;
       discount *= gamma;
     }
     EXPECT_DOUBLE_EQ(batch.returns[e], expected_return) << "episode " << e;
@@ -212,8 +214,8 @@ TEST(RolloutEngineTest, EpisodeKIsTheSameWhicheverShardDrawsIt) {
   const auto end = static_cast<size_t>(whole.episode_offsets[18]);
   EXPECT_EQ(single.states,
             std::vector<int32_t>(whole.states.begin() + begin, whole.states.begin() + end));
-  EXPECT_EQ(single.rewards,
-            std::vector<double>(whole.rewards.begin() + begin, whole.rewards.begin() + end));
+  EXPECT_EQ(single.reward_ids,
+            std::vector<uint16_t>(whole.reward_ids.begin() + begin, whole.reward_ids.begin() + end));
   EXPECT_THAT(single.returns, ElementsAre(whole.returns[17]));
 }
 
@@ -253,7 +255,7 @@ TEST(RolloutEngineTest, StatisticsEqualThoseOfWholeEpisodes) {
       envs::EpisodeBatch episodes;
       ASSERT_TRUE(engine->SampleEpisodes(policies.Mixture(0.25), range, &episodes).ok());
       envs::FirstVisitAccumulator accumulator(mdp->num_states(), mdp->num_actions(), mode, gamma);
-      accumulator.AddBatch(episodes);
+      accumulator.AddBatch(episodes, mdp->reward_terms());
       const envs::BatchStatistics from_episodes = accumulator.Take();
       EXPECT_TRUE(*streamed == from_episodes);
       EXPECT_EQ(streamed->episodes, 50);
@@ -318,7 +320,7 @@ TEST(RolloutEngineTest, StatisticsEqualWholeEpisodesForEveryShardSizeMixtureAndS
         ASSERT_TRUE(engine->SampleEpisodes(mixture, range, &episodes).ok());
         envs::FirstVisitAccumulator accumulator(mdp->num_states(), mdp->num_actions(),
                                                 envs::FitnessMode::kReturnToGo, 0.9);
-        accumulator.AddBatch(episodes);
+        accumulator.AddBatch(episodes, mdp->reward_terms());
         EXPECT_TRUE(*streamed == accumulator.Take());
         EXPECT_EQ(streamed->episodes, count);
         EXPECT_EQ(streamed->steps, episodes.num_steps());
@@ -385,7 +387,7 @@ TEST(RolloutEngineTest, SamplesOutcomesWithTheirProbabilities) {
                                    EpisodeRange{11, 4, 0, kEpisodes}, &batch)
                   .ok());
   std::vector<int> counts(4, 0);
-  for (const double r : batch.rewards) ++counts[static_cast<int>(r)];
+  for (const uint16_t id : batch.reward_ids) ++counts[static_cast<int>(engine->compiled().mdp().reward_terms()[id].At(1))];
   EXPECT_EQ(counts[0], 0);
   const double expected[] = {0.0, 0.1, 0.2, 0.7};
   for (int r = 1; r <= 3; ++r) {
