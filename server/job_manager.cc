@@ -305,8 +305,6 @@ struct JobManager::Job {
   bool cancel_requested = false;
   absl::Time started = absl::Now();
 
-  // What one lease covers: a shard of the spec, or, for statistics, a run of consecutive
-  // shards (LeaseUnits).
   struct Shard {
     int64_t first = 0;
     int64_t count = 0;
@@ -348,37 +346,6 @@ struct JobManager::Lease {
   absl::Time deadline;
 };
 
-namespace {
-
-// Statistics are leased in runs of consecutive shards, kLeasesPerSlot runs for each worker
-// slot connected when the iteration starts. A run's statistics are the merge of its shards'
-// bit for bit (exact sums), so results do not change; the number of leases and results does,
-// and each costs the coordinator and the worker system time and thread wake-ups (a job of
-// many small shards had one of each per shard). Two runs a slot leave the scheduler something
-// to balance and to copy for a straggler. Whole episodes are leased shard by shard: their
-// messages are large, and a run of them could pass gRPC's 64 MB message limit.
-constexpr int kLeasesPerSlot = 2;
-
-// `shards` grouped into at most `units` runs of consecutive shards, as even in shard count as
-// they can be; every shard by itself when `units` is 0 or at least the number of shards.
-std::vector<worker::Shard> LeaseUnits(const std::vector<worker::Shard>& shards, int units) {
-  const int n = static_cast<int>(shards.size());
-  if (units <= 0 || units >= n) return shards;
-  std::vector<worker::Shard> out;
-  out.reserve(static_cast<size_t>(units));
-  int next = 0;
-  for (int u = 0; u < units; ++u) {
-    const int size = n / units + (u < n % units ? 1 : 0);
-    const worker::Shard& first = shards[next];
-    const worker::Shard& last = shards[next + size - 1];
-    out.push_back(worker::Shard{first.first, last.first + last.count - first.first});
-    next += size;
-  }
-  return out;
-}
-
-}  // namespace
-
 // The job thread's batch source: puts the iteration's shards up for lease and waits for them.
 class JobManager::RemoteSource : public BatchSource {
  public:
@@ -416,9 +383,7 @@ class JobManager::RemoteSource : public BatchSource {
       job.pending.clear();
       job.done_shards = 0;
       job.done_time = absl::ZeroDuration();
-      std::vector<worker::Shard> units = worker::CutShards(request.batch_size, request.shard_size);
-      if (!episodes) units = LeaseUnits(units, kLeasesPerSlot * manager_->TotalSlots());
-      for (const worker::Shard& s : units) {
+      for (const worker::Shard& s : worker::CutShards(request.batch_size, request.shard_size)) {
         job.pending.push_back(static_cast<int>(job.shards.size()));
         job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true, 0, absl::Time()});
       }
@@ -1039,12 +1004,6 @@ void JobManager::RequeueExpired() {
     }
     it = leases_.erase(it);
   }
-}
-
-int JobManager::TotalSlots() const {
-  int slots = 0;
-  for (const auto& [id, worker] : workers_) slots += worker->slots;
-  return slots;
 }
 
 std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& worker) {

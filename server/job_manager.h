@@ -223,8 +223,6 @@ class JobManager {
   // The view of a job that is not in memory (it has ended), from the store.
   absl::StatusOr<JobView> StoredView(absl::string_view job_id);
   void RequeueExpired() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Slots of the workers connected now.
-  int TotalSlots() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Puts the lease's shard back at the front of its job's queue if it still needs a result.
   void OfferAgain(const Lease& lease) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   std::optional<LeaseOffer> TakeLease(uint64_t worker_id, Worker& worker)

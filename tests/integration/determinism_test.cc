@@ -17,8 +17,7 @@ JobParams Level1Job() {
   job.env = "frozenlake/level1";
   job.base = "frozenlake/base";
   // 200 episodes an iteration in shards of 20: ten shards, a count no worker number divides
-  // evenly, so shards really do land on different workers in different orders; leased in 2, 4
-  // and 8 runs of shards with 1, 2 and 4 workers.
+  // evenly, so shards really do land on different workers in different orders.
   job.params = {{"max_iterations", "30"}, {"shard_size", "20"}};
   job.seed = 7;
   return job;

@@ -282,30 +282,6 @@ TEST(JobManagerTest, LeasesAlternateBetweenJobs) {
   EXPECT_EQ(WaitFinal(*manager, b).state, JobState::kDone);
 }
 
-// Statistics are leased in runs of consecutive shards, two a connected slot; a run's
-// statistics merge to the same batch, so the policy is the in-process one bit for bit.
-TEST(JobManagerTest, StatisticsAreLeasedInRunsOfShardsAndGiveTheSamePolicy) {
-  auto manager = *JobManager::Open(FreshDir("runs"), {});
-  const uint64_t w = manager->RegisterWorker("one slot", 1);  // connected before the job starts
-  const JobRequest request = FrozenLakeRequest(3);
-  const std::string id = *manager->Submit(request);
-  // 40 episodes in shards of 7 are six shards (the last of 5): two runs of three.
-  std::vector<std::pair<int64_t, int64_t>> ranges;
-  for (int i = 0; i < 2; ++i) {
-    auto offer = manager->NextLease(w, absl::Seconds(5));
-    ASSERT_TRUE(offer.has_value());
-    EXPECT_FALSE(offer->whole_episodes);
-    ranges.emplace_back(offer->first_episode, offer->count);
-  }
-  EXPECT_THAT(ranges, ::testing::ElementsAre(::testing::Pair(0, 21), ::testing::Pair(21, 19)));
-  EXPECT_FALSE(manager->NextLease(w, absl::Milliseconds(50)).has_value());  // nothing else this iteration
-  manager->UnregisterWorker(w);  // its runs are offered again
-  ThreadWorker worker(manager.get());
-  EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
-  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
-  ExpectBitIdentical(policy, InProcessPolicy(request));
-}
-
 TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
   auto manager = *JobManager::Open(FreshDir("cancel"), {});
   const std::string id = *manager->Submit(FrozenLakeRequest(100000));
