@@ -39,9 +39,13 @@ struct Outcome {
 };
 
 // The outcomes of one (state, action), read as Outcome values (the MDP stores transitions and
-// probabilities apart). Valid while its MDP is.
+// probabilities apart). It and its iterators are valid while its MDP is.
 class OutcomeRange {
  public:
+  // `probabilities` null: every outcome is certain (probability 1).
+  OutcomeRange(const Transition* transitions, const double* probabilities, size_t size)
+      : transitions_(transitions), probabilities_(probabilities), size_(size) {}
+
   class Iterator {
    public:
     using iterator_category = std::forward_iterator_tag;
@@ -50,8 +54,9 @@ class OutcomeRange {
     using pointer = void;
     using reference = Outcome;
     Iterator() = default;
-    Iterator(const OutcomeRange* range, size_t i) : range_(range), i_(i) {}
-    Outcome operator*() const { return (*range_)[i_]; }
+    Iterator(const Transition* transitions, const double* probabilities, size_t i)
+        : transitions_(transitions), probabilities_(probabilities), i_(i) {}
+    Outcome operator*() const { return At(transitions_, probabilities_, i_); }
     Iterator& operator++() {
       ++i_;
       return *this;
@@ -64,23 +69,23 @@ class OutcomeRange {
     friend bool operator==(const Iterator& a, const Iterator& b) { return a.i_ == b.i_; }
 
    private:
-    const OutcomeRange* range_ = nullptr;
+    const Transition* transitions_ = nullptr;
+    const double* probabilities_ = nullptr;
     size_t i_ = 0;
   };
 
-  // `probabilities` null: every outcome is certain (probability 1).
-  OutcomeRange(const Transition* transitions, const double* probabilities, size_t size)
-      : transitions_(transitions), probabilities_(probabilities), size_(size) {}
   size_t size() const { return size_; }
   bool empty() const { return size_ == 0; }
-  Outcome operator[](size_t i) const {
-    const Transition& t = transitions_[i];
-    return Outcome{probabilities_ != nullptr ? probabilities_[i] : 1.0, t.next_state, t.reward_id, t.terminal};
-  }
-  Iterator begin() const { return Iterator(this, 0); }
-  Iterator end() const { return Iterator(this, size_); }
+  Outcome operator[](size_t i) const { return At(transitions_, probabilities_, i); }
+  Iterator begin() const { return Iterator(transitions_, probabilities_, 0); }
+  Iterator end() const { return Iterator(transitions_, probabilities_, size_); }
 
  private:
+  static Outcome At(const Transition* transitions, const double* probabilities, size_t i) {
+    const Transition& t = transitions[i];
+    return Outcome{probabilities != nullptr ? probabilities[i] : 1.0, t.next_state, t.reward_id, t.terminal};
+  }
+
   const Transition* transitions_;
   const double* probabilities_;
   size_t size_;
@@ -130,7 +135,7 @@ class TabularMdp {
   double Reward(const Outcome& outcome, int step) const {
     return reward_terms_[outcome.reward_id].At(step);
   }
-  // Bytes the tables take (for memory reports).
+  // Bytes the outcome tables take (a worker's budget for the jobs it keeps).
   size_t TableBytes() const;
 
   // The start distribution as parallel arrays; probabilities sum to 1.
