@@ -15,9 +15,8 @@ namespace erpo::wire {
 void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out);
 envs::BatchStatistics FromProto(const v1::BatchStatistics& stats);
 
-// The wire carries reward ids, not rewards: FromProto leaves `rewards` empty, and the
-// coordinator's CheckBatch computes them from the environment once the ids are checked.
-// States, actions and ids travel as fixed-width little-endian arrays (worker.proto).
+// States, actions and reward ids travel as fixed-width little-endian arrays (worker.proto);
+// rewards are not sent (an EpisodeBatch holds none: they follow from the ids).
 void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out);
 envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch);
 

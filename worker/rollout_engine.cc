@@ -131,8 +131,7 @@ absl::Status RolloutEngine::CheckPolicy(const PolicyMixture& policy) const {
 }
 
 struct RolloutEngine::StepTables {
-  const envs::Transition* single_outcomes;  // the MDP's, when the stride is 1
-  const envs::Transition* entries;
+  const envs::Transition* outcomes;  // CompiledMdp::outcomes()
   const uint32_t* thresholds;
   int stride;
   int num_actions;
@@ -160,8 +159,7 @@ struct RolloutEngine::Lane {
 };
 
 RolloutEngine::StepTables RolloutEngine::Tables(const PolicyMixture& policy) const {
-  return StepTables{mdp_->mdp().transitions().data(),
-                    mdp_->entries_.data(),     mdp_->thresholds_.data(), mdp_->stride_,
+  return StepTables{mdp_->outcomes(),           mdp_->thresholds_.data(), mdp_->stride_,
                     mdp_->mdp().num_actions(), mdp_->mdp().max_steps(),
                     policy.old_policy->row(0), policy.new_policy->row(0),
                     policy.w,                  1.0 - policy.w,
@@ -233,26 +231,16 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
   const int pair = state * num_actions + a;
   // Fixed stride, so no offsets lookup on the state chain; the last outcome always matches.
   const int stride = kStride > 0 ? kStride : tables.stride;
-  int32_t next_state;
-  uint16_t reward_id;
-  bool terminal;
-  if constexpr (kStride == 1) {  // one outcome a pair: pair p's is the MDP's outcome p
-    const envs::Transition& o = tables.single_outcomes[pair];
-    next_state = o.next_state;
-    reward_id = o.reward_id;
-    terminal = o.terminal;
-  } else {
-    const size_t outcomes = static_cast<size_t>(pair) * stride;
-    const uint32_t u_outcome = static_cast<uint32_t>(r);
-    int i = 0;
-    for (int j = 0; j + 1 < stride; ++j) {
-      i += static_cast<int>(u_outcome >= tables.thresholds[outcomes + j]);
-    }
-    const envs::Transition& e = tables.entries[outcomes + i];
-    next_state = e.next_state;
-    reward_id = e.reward_id;
-    terminal = e.terminal;
-  }
+  // With stride 1 (a deterministic MDP) the loop is empty and pair p's outcome is the MDP's
+  // transition p.
+  const size_t outcome_row = static_cast<size_t>(pair) * stride;
+  const uint32_t u_outcome = static_cast<uint32_t>(r);
+  int i = 0;
+  for (int j = 0; j + 1 < stride; ++j) i += static_cast<int>(u_outcome >= tables.thresholds[outcome_row + j]);
+  const envs::Transition& e = tables.outcomes[outcome_row + i];
+  const int32_t next_state = e.next_state;
+  const uint16_t reward_id = e.reward_id;
+  const bool terminal = e.terminal;
   const int t = lane.t;
   if constexpr (kMarkVisits) {
     // Branch-free and off the state chain, so it overlaps it. Statistics keep no states or

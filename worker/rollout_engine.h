@@ -36,9 +36,12 @@ class CompiledMdp {
   CompiledMdp() = default;
 
   std::shared_ptr<const envs::TabularMdp> mdp_;
-  // When stride_ > 1: pair p's outcomes at [p * stride_, (p + 1) * stride_), and in parallel
-  // their thresholds: a draw u32 < threshold selects the outcome (the last of a row always
-  // matches, so it is never compared). Empty when stride_ is 1.
+  // Pair p's outcomes at [p * stride_, (p + 1) * stride_): the MDP's own transitions when
+  // stride_ is 1, else entries_.
+  const envs::Transition* outcomes() const { return stride_ == 1 ? mdp_->transitions().data() : entries_.data(); }
+  // When stride_ > 1: the padded outcome rows, and in parallel their thresholds: a draw u32 <
+  // threshold selects the outcome (the last of a row always matches, so it is never
+  // compared). Empty when stride_ is 1.
   std::vector<envs::Transition> entries_;
   std::vector<uint32_t> thresholds_;
   int stride_ = 1;

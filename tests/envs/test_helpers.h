@@ -1,8 +1,8 @@
 #ifndef ERPO_TESTS_ENVS_TEST_HELPERS_H_
 #define ERPO_TESTS_ENVS_TEST_HELPERS_H_
 
-// Small helpers shared by the envs tests: reading a pair's outcomes, matching them, and
-// building environments from spec text or the catalogue.
+// Small helpers shared by the envs tests (and others): reading a pair's outcomes, matching
+// them, building environments from spec text or the catalogue, comparing episode batches.
 
 #include <map>
 #include <memory>
@@ -12,11 +12,13 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "envs/batch.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/environment_spec.h"
 #include "envs/tabular_mdp.h"
 #include "gmock/gmock.h"
+#include "gtest/gtest.h"
 
 namespace erpo::envs {
 
@@ -80,6 +82,16 @@ inline const Environment* CatalogueEnvironment(const std::string& name) {
   auto& slot = (*cache)[name];
   slot = std::make_unique<Environment>(*std::move(env));
   return slot.get();
+}
+
+// Two batches hold the same episodes, bit for bit.
+inline void ExpectSameEpisodes(const EpisodeBatch& a, const EpisodeBatch& b) {
+  EXPECT_EQ(a.first_episode, b.first_episode);
+  EXPECT_EQ(a.states, b.states);
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.reward_ids, b.reward_ids);
+  EXPECT_EQ(a.episode_offsets, b.episode_offsets);
+  EXPECT_EQ(a.returns, b.returns);  // doubles compared with ==: bit for bit
 }
 
 }  // namespace testing_helpers

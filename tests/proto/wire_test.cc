@@ -6,9 +6,12 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/envs/test_helpers.h"
 
 namespace erpo::wire {
 namespace {
+
+using envs::testing_helpers::ExpectSameEpisodes;
 
 envs::EpisodeBatch TwoEpisodes(int32_t largest_state, int32_t largest_action, uint16_t largest_id) {
   envs::EpisodeBatch batch;
@@ -19,15 +22,6 @@ envs::EpisodeBatch TwoEpisodes(int32_t largest_state, int32_t largest_action, ui
   batch.episode_offsets = {0, 2, 3};
   batch.returns = {-3.5, 1e5};
   return batch;
-}
-
-void ExpectSameSteps(const envs::EpisodeBatch& a, const envs::EpisodeBatch& b) {
-  EXPECT_EQ(a.first_episode, b.first_episode);
-  EXPECT_EQ(a.states, b.states);
-  EXPECT_EQ(a.actions, b.actions);
-  EXPECT_EQ(a.reward_ids, b.reward_ids);
-  EXPECT_EQ(a.episode_offsets, b.episode_offsets);
-  EXPECT_EQ(a.returns, b.returns);
 }
 
 TEST(EpisodeBatchWireTest, StepsTravelAtTheNarrowestWidthThatHoldsThemAndComeBackUnchanged) {
@@ -50,7 +44,7 @@ TEST(EpisodeBatchWireTest, StepsTravelAtTheNarrowestWidthThatHoldsThemAndComeBac
     // Through bytes, as the stream carries it.
     v1::EpisodeBatch parsed;
     ASSERT_TRUE(parsed.ParseFromString(proto.SerializeAsString()));
-    ExpectSameSteps(FromProto(parsed), batch);
+    ExpectSameEpisodes(FromProto(parsed), batch);
   }
 }
 
@@ -85,7 +79,7 @@ TEST(EpisodeBatchWireTest, AnEmptyBatchRoundTrips) {
   empty.first_episode = 3;
   v1::EpisodeBatch proto;
   ToProto(empty, &proto);
-  ExpectSameSteps(FromProto(proto), empty);
+  ExpectSameEpisodes(FromProto(proto), empty);
 }
 
 }  // namespace

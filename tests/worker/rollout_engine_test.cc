@@ -12,6 +12,7 @@
 #include "envs/policy_table.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/envs/test_helpers.h"
 #include "tests/worker/test_mdps.h"
 
 namespace erpo::worker {
@@ -19,6 +20,7 @@ namespace {
 
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
+using envs::testing_helpers::ExpectSameEpisodes;
 using testing_mdps::OneStepMdp;
 using testing_mdps::SmallMdp;
 using testing_mdps::TableOf;
@@ -62,15 +64,6 @@ void Append(const envs::EpisodeBatch& part, envs::EpisodeBatch* all) {
     all->episode_offsets.push_back(base + part.episode_offsets[e]);
   }
   all->returns.insert(all->returns.end(), part.returns.begin(), part.returns.end());
-}
-
-void ExpectSameEpisodes(const envs::EpisodeBatch& a, const envs::EpisodeBatch& b) {
-  EXPECT_EQ(a.first_episode, b.first_episode);
-  EXPECT_EQ(a.states, b.states);
-  EXPECT_EQ(a.actions, b.actions);
-  EXPECT_EQ(a.reward_ids, b.reward_ids);
-  EXPECT_EQ(a.episode_offsets, b.episode_offsets);
-  EXPECT_EQ(a.returns, b.returns);
 }
 
 TEST(CompiledMdpTest, RejectsMissingOrEmptyMdp) {
