@@ -387,7 +387,7 @@ class JobManager::RemoteSource : public BatchSource {
         job.pending.push_back(static_cast<int>(job.shards.size()));
         job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true, 0, absl::Time()});
       }
-      manager_->work_available_.notify_all();
+      manager_->WorkChanged();
       const int total = static_cast<int>(job.shards.size());
       while (job.done_shards < total && !job.cancel_requested && !manager_->shutdown_) {
         manager_->job_progress_.wait_for(lock, std::chrono::milliseconds(100));
@@ -958,7 +958,7 @@ uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
   worker->slots = std::clamp(slots, 1, 256);
   workers_[id] = std::move(worker);
   counters_.workers = static_cast<int>(workers_.size());
-  work_available_.notify_all();
+  WorkChanged();
   return id;
 }
 
@@ -970,7 +970,7 @@ void JobManager::OfferAgain(const Lease& lease) {
   shard.pending = true;
   job.pending.push_front(lease.shard);
   ++counters_.leases_reoffered;
-  work_available_.notify_all();
+  WorkChanged();
 }
 
 void JobManager::UnregisterWorker(uint64_t worker) {
@@ -986,7 +986,7 @@ void JobManager::UnregisterWorker(uint64_t worker) {
   }
   workers_.erase(worker);
   counters_.workers = static_cast<int>(workers_.size());
-  work_available_.notify_all();
+  WorkChanged();
 }
 
 void JobManager::RequeueExpired() {
@@ -1108,16 +1108,34 @@ LeaseOffer JobManager::MakeOffer(uint64_t worker_id, Worker& worker, const std::
   return offer;
 }
 
-std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Duration timeout) {
+void JobManager::WorkChanged() {
+  ++work_generation_;
+  work_available_.notify_all();
+}
+
+std::optional<LeaseOffer> JobManager::TryLease(uint64_t worker_id, uint64_t* generation) {
+  std::lock_guard lock(mu_);
+  *generation = work_generation_;
+  auto w = workers_.find(worker_id);
+  if (shutdown_ || w == workers_.end()) return std::nullopt;
+  return TakeLease(worker_id, *w->second);
+}
+
+void JobManager::WaitForWork(uint64_t generation, absl::Duration timeout) {
   std::unique_lock lock(mu_);
-  const auto deadline = std::chrono::steady_clock::now() + absl::ToChronoMilliseconds(timeout);
-  while (!shutdown_) {
-    auto w = workers_.find(worker_id);
-    if (w == workers_.end()) return std::nullopt;
-    if (auto offer = TakeLease(worker_id, *w->second)) return offer;
-    if (work_available_.wait_until(lock, deadline) == std::cv_status::timeout) break;
+  work_available_.wait_for(lock, absl::ToChronoMilliseconds(timeout),
+                           [&] { return shutdown_ || work_generation_ != generation; });
+}
+
+std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Duration timeout) {
+  const absl::Time deadline = absl::Now() + timeout;
+  while (true) {
+    uint64_t generation = 0;
+    if (auto offer = TryLease(worker_id, &generation)) return offer;
+    const absl::Duration left = deadline - absl::Now();
+    if (left <= absl::ZeroDuration() || shutting_down()) return std::nullopt;
+    WaitForWork(generation, left);
   }
-  return std::nullopt;
 }
 
 absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int64_t policy_version,
@@ -1156,8 +1174,10 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   std::unique_ptr<Lease> lease = std::move(it->second);
   leases_.erase(it);
   if (auto w = workers_.find(worker_id); w != workers_.end()) --w->second->outstanding;
-  work_available_.notify_all();
   Job& job = *lease->job;
+  // The worker's stream takes its next lease itself once this returns. Others are woken only
+  // where a result can give them work: copies of stragglers, once nothing is pending.
+  if (job.pending.empty()) WorkChanged();
   if (!job.sampling || job.iteration != lease->iteration || job.version != policy_version ||
       job.shards[lease->shard].result) {
     ++counters_.results_stale;
@@ -1190,14 +1210,14 @@ void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string
     w->second->known.erase(lease.job->id);  // resend its policies: the worker may have lost them
   }
   leases_.erase(it);
-  work_available_.notify_all();
+  WorkChanged();
 }
 
 void JobManager::Heard(uint64_t worker) {
   std::lock_guard lock(mu_);
   if (auto w = workers_.find(worker); w != workers_.end() && w->second->silent) {
     w->second->silent = false;
-    work_available_.notify_all();
+    WorkChanged();
   }
 }
 
@@ -1209,7 +1229,7 @@ bool JobManager::shutting_down() {
 void JobManager::Shutdown() {
   std::lock_guard lock(mu_);
   shutdown_ = true;
-  work_available_.notify_all();
+  WorkChanged();
   job_progress_.notify_all();
 }
 

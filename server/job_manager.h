@@ -183,8 +183,15 @@ class JobManager {
   uint64_t RegisterWorker(absl::string_view name, int slots);
   // Its outstanding leases are offered again.
   void UnregisterWorker(uint64_t worker);
-  // A lease for the worker, waiting up to `timeout`; nullopt when there is none (or the
-  // worker is at its slot limit).
+  // A lease for the worker if one can be taken now; nullopt when there is none (or the worker
+  // is at its slot limit). `*generation` gets the work generation this answer holds for.
+  std::optional<LeaseOffer> TryLease(uint64_t worker, uint64_t* generation);
+  // Waits until the work generation differs from `generation` (a shard became pending, a
+  // worker was heard or left, shutdown), or `timeout`. With TryLease, a stream's thread can
+  // take leases and write them under one lock of its own, so leases and the policy rows they
+  // need leave in the order they were offered, whichever thread offered them.
+  void WaitForWork(uint64_t generation, absl::Duration timeout);
+  // TryLease, waiting up to `timeout` for one.
   std::optional<LeaseOffer> NextLease(uint64_t worker, absl::Duration timeout);
   // A result; OK also when it is dropped as stale (that is counted); INVALID_ARGUMENT when it
   // does not fit its lease (the shard is offered again).
@@ -196,7 +203,7 @@ class JobManager {
   // swallowing the shards offered again.
   void Heard(uint64_t worker);
   bool shutting_down();
-  // Wakes NextLease waiters (shutdown of the RPC layer).
+  // Wakes WaitForWork and NextLease waiters (shutdown of the RPC layer).
   void Shutdown();
 
   ManagerCounters counters();
@@ -229,6 +236,8 @@ class JobManager {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   LeaseOffer MakeOffer(uint64_t worker_id, Worker& worker, const std::shared_ptr<Job>& job,
                        int shard_index) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A new work generation: wakes WaitForWork.
+  void WorkChanged() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   std::unique_ptr<JobStore> store_;
   ManagerOptions options_;
@@ -236,7 +245,8 @@ class JobManager {
   // std::mutex, not absl::Mutex, here and below: ThreadSanitizer sees its locks (Debian's
   // Abseil is not built with it, so absl::Mutex looks like no synchronisation at all).
   std::mutex mu_;
-  std::condition_variable work_available_;  // a shard became pending, or shutdown
+  std::condition_variable work_available_;  // work_generation_ changed
+  uint64_t work_generation_ ABSL_GUARDED_BY(mu_) = 0;
   std::condition_variable job_progress_;    // a shard finished, a job committed or ended, or cancel
   std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);
   std::vector<std::string> job_order_ ABSL_GUARDED_BY(mu_);  // submission order

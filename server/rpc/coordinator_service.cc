@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <mutex>
 #include <thread>
 #include <utility>
 
@@ -263,6 +264,54 @@ grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, con
   return grpc::Status::OK;
 }
 
+namespace {
+
+// Writes a lease, after the policy rows the worker lacks for it; false once the stream broke.
+bool WriteOffer(grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream,
+                const LeaseOffer& offer) {
+  bool written = true;
+  for (const PolicyRowsUpdate& update : offer.policy_updates) {
+    const int per_chunk = RowsPerChunk(update.num_actions);
+    const int total = static_cast<int>(update.rows.size());
+    for (int begin = 0; written && (begin < total || (total == 0 && begin == 0)); begin += per_chunk) {
+      const int end = std::min(total, begin + per_chunk);
+      v1::CoordinatorMessage message;
+      v1::PolicyRows* rows = message.mutable_policy_rows();
+      rows->set_job_id(offer.job_id);
+      rows->set_kind(update.old_policy ? v1::POLICY_KIND_OLD : v1::POLICY_KIND_NEW);
+      rows->set_version(update.version);
+      rows->set_from_version(update.from_version);
+      rows->set_states(update.num_states);
+      rows->set_actions(update.num_actions);
+      rows->mutable_rows()->Add(update.rows.begin() + begin, update.rows.begin() + end);
+      const auto values = update.probabilities.begin() + static_cast<ptrdiff_t>(begin) * update.num_actions;
+      rows->mutable_probabilities()->Add(values, values + static_cast<ptrdiff_t>(end - begin) * update.num_actions);
+      rows->set_last(end == total);
+      written = stream->Write(message);
+      if (total == 0) break;
+    }
+  }
+  v1::CoordinatorMessage message;
+  v1::Lease* lease = message.mutable_lease();
+  lease->set_lease_id(offer.lease_id);
+  lease->set_job_id(offer.job_id);
+  SourceToProto(offer.env, lease->mutable_env());
+  lease->set_iteration(offer.iteration);
+  lease->set_first_episode(offer.first_episode);
+  lease->set_count(offer.count);
+  lease->set_seed(offer.seed);
+  lease->set_w(offer.w);
+  lease->set_policy_version(offer.policy_version);
+  lease->set_fitness_mode(offer.fitness_mode == envs::FitnessMode::kReturnToGo ? v1::FITNESS_MODE_RETURN_TO_GO
+                                                                             : v1::FITNESS_MODE_EPISODE_RETURN);
+  lease->set_gamma(offer.gamma);
+  lease->set_whole_episodes(offer.whole_episodes);
+  lease->set_deadline_ms(offer.deadline_ms);
+  return written && stream->Write(message);
+}
+
+}  // namespace
+
 grpc::Status WorkerServiceImpl::Connect(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kWorker); !st.ok()) return st;
@@ -276,6 +325,24 @@ grpc::Status WorkerServiceImpl::Connect(
 
   std::atomic<bool> reading{true};
   std::atomic<bool> draining{false};
+  // Leases are taken and written under send_mu, by the reader as soon as a result frees a slot
+  // (no wake-up of another thread for it) and by this thread when new work appears, so each
+  // worker gets its policy rows before the leases that need them.
+  std::mutex send_mu;
+  bool broken = false;  // a write failed; guarded by send_mu
+  absl::Time last_write = absl::Now();  // guarded by send_mu
+  // Writes every lease the worker can take now; returns the work generation that held for.
+  auto send_leases = [&] {
+    std::lock_guard<std::mutex> lock(send_mu);
+    uint64_t generation = 0;
+    while (!broken && !draining) {
+      std::optional<LeaseOffer> offer = manager_->TryLease(worker, &generation);
+      if (!offer) break;
+      broken = !WriteOffer(stream, *offer);
+      last_write = absl::Now();
+    }
+    return generation;
+  };
   std::thread reader([&] {
     v1::WorkerMessage message;
     while (stream->Read(&message)) {
@@ -299,12 +366,14 @@ grpc::Status WorkerServiceImpl::Connect(
             reading = false;
             return;
           }
+          send_leases();
           break;
         }
         case v1::WorkerMessage::kLeaseFailed:
           spdlog::warn("worker {}: lease {} failed: {}", name, message.lease_failed().lease_id(),
                        message.lease_failed().message());
           manager_->LeaseFailed(worker, message.lease_failed().lease_id(), message.lease_failed().message());
+          send_leases();
           break;
         case v1::WorkerMessage::kDrain:
           draining = true;
@@ -316,60 +385,23 @@ grpc::Status WorkerServiceImpl::Connect(
     reading = false;
   });
 
-  absl::Time last_write = absl::Now();
   while (reading && !context->IsCancelled() && !manager_->shutting_down()) {
-    std::optional<LeaseOffer> offer;
-    if (!draining) offer = manager_->NextLease(worker, absl::Milliseconds(200));
-    else absl::SleepFor(absl::Milliseconds(50));
-    if (!offer) {
+    const uint64_t generation = send_leases();
+    {
+      std::lock_guard<std::mutex> lock(send_mu);
+      if (broken) break;
       if (absl::Now() - last_write > absl::Seconds(5)) {
         v1::CoordinatorMessage beat;
         beat.mutable_heartbeat();
         if (!stream->Write(beat)) break;
         last_write = absl::Now();
       }
-      continue;
     }
-    bool written = true;
-    for (const PolicyRowsUpdate& update : offer->policy_updates) {
-      const int per_chunk = RowsPerChunk(update.num_actions);
-      const int total = static_cast<int>(update.rows.size());
-      for (int begin = 0; written && (begin < total || (total == 0 && begin == 0)); begin += per_chunk) {
-        const int end = std::min(total, begin + per_chunk);
-        v1::CoordinatorMessage message;
-        v1::PolicyRows* rows = message.mutable_policy_rows();
-        rows->set_job_id(offer->job_id);
-        rows->set_kind(update.old_policy ? v1::POLICY_KIND_OLD : v1::POLICY_KIND_NEW);
-        rows->set_version(update.version);
-        rows->set_from_version(update.from_version);
-        rows->set_states(update.num_states);
-        rows->set_actions(update.num_actions);
-        rows->mutable_rows()->Add(update.rows.begin() + begin, update.rows.begin() + end);
-        const auto values = update.probabilities.begin() + static_cast<ptrdiff_t>(begin) * update.num_actions;
-        rows->mutable_probabilities()->Add(values, values + static_cast<ptrdiff_t>(end - begin) * update.num_actions);
-        rows->set_last(end == total);
-        written = stream->Write(message);
-        if (total == 0) break;
-      }
+    if (draining) {
+      absl::SleepFor(absl::Milliseconds(50));  // it takes no more leases; wait for it to close
+    } else {
+      manager_->WaitForWork(generation, absl::Milliseconds(200));
     }
-    v1::CoordinatorMessage message;
-    v1::Lease* lease = message.mutable_lease();
-    lease->set_lease_id(offer->lease_id);
-    lease->set_job_id(offer->job_id);
-    SourceToProto(offer->env, lease->mutable_env());
-    lease->set_iteration(offer->iteration);
-    lease->set_first_episode(offer->first_episode);
-    lease->set_count(offer->count);
-    lease->set_seed(offer->seed);
-    lease->set_w(offer->w);
-    lease->set_policy_version(offer->policy_version);
-    lease->set_fitness_mode(offer->fitness_mode == envs::FitnessMode::kReturnToGo ? v1::FITNESS_MODE_RETURN_TO_GO
-                                                                               : v1::FITNESS_MODE_EPISODE_RETURN);
-    lease->set_gamma(offer->gamma);
-    lease->set_whole_episodes(offer->whole_episodes);
-    lease->set_deadline_ms(offer->deadline_ms);
-    if (!written || !stream->Write(message)) break;
-    last_write = absl::Now();
   }
   context->TryCancel();  // ends the reader's Read if the worker is still there
   reader.join();

@@ -282,6 +282,35 @@ TEST(JobManagerTest, LeasesAlternateBetweenJobs) {
   EXPECT_EQ(WaitFinal(*manager, b).state, JobState::kDone);
 }
 
+// The RPC layer's lease loop: TryLease, and when it finds none, WaitForWork on the generation
+// it saw. Work that appears between the two (here a job submitted in between) must not be
+// missed until the timeout, and nothing new must not wake it.
+TEST(JobManagerTest, WaitForWorkWakesForWorkThatAppearedAfterTryLeaseFoundNone) {
+  auto manager = *JobManager::Open(FreshDir("generation"), {});
+  const uint64_t w = manager->RegisterWorker("w", 1);
+  uint64_t generation = 0;
+  EXPECT_FALSE(manager->TryLease(w, &generation).has_value());  // no job yet
+
+  absl::Time started = absl::Now();
+  manager->WaitForWork(generation, absl::Milliseconds(300));
+  EXPECT_GE(absl::Now() - started, absl::Milliseconds(250)) << "woke with nothing new";
+
+  const std::string id = *manager->Submit(FrozenLakeRequest(1));  // posts shards: a new generation
+  absl::SleepFor(absl::Milliseconds(200));
+  started = absl::Now();
+  manager->WaitForWork(generation, absl::Seconds(10));
+  EXPECT_LT(absl::Now() - started, absl::Seconds(5)) << "missed the shards posted after TryLease";
+  std::optional<LeaseOffer> offer = manager->TryLease(w, &generation);
+  ASSERT_TRUE(offer.has_value());
+  EXPECT_EQ(offer->job_id, id);
+  // At its slot limit (one lease a slot, four queued at most) the worker gets no more.
+  for (int i = 1; i < 4; ++i) EXPECT_TRUE(manager->TryLease(w, &generation).has_value());
+  EXPECT_FALSE(manager->TryLease(w, &generation).has_value());
+  manager->UnregisterWorker(w);
+  ThreadWorker worker(manager.get());
+  EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+}
+
 TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
   auto manager = *JobManager::Open(FreshDir("cancel"), {});
   const std::string id = *manager->Submit(FrozenLakeRequest(100000));
