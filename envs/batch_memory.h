@@ -1,7 +1,9 @@
 #ifndef ERPO_ENVS_BATCH_MEMORY_H_
 #define ERPO_ENVS_BATCH_MEMORY_H_
 
+#include <cstddef>
 #include <cstdlib>
+#include <vector>
 
 #if defined(__GLIBC__)
 #include <malloc.h>
@@ -20,6 +22,32 @@ inline void KeepBatchMemoryForReuse() {
 #if defined(__GLIBC__)
   if (std::getenv("MALLOC_MMAP_THRESHOLD_") == nullptr) mallopt(M_MMAP_THRESHOLD, 32 << 20);
   if (std::getenv("MALLOC_TRIM_THRESHOLD_") == nullptr) mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
+}
+
+// For the long-lived service processes (coordinator, worker), once their flags are read: one
+// malloc arena, and its first `bytes` faulted in at start and kept. A page fault costs about
+// 13 us on the development VM (docs/BENCHMARKS.md), and a job's first iteration faulted some
+// 9 MB in the coordinator and 5 MB in each worker (policy tables, messages, sampling tables)
+// that an in-process run faults before its clock starts. ERPO_WARM_HEAP_MB overrides the size
+// (0: none), MALLOC_ARENA_MAX the arena count. Returns the bytes faulted in.
+inline size_t WarmHeapForService(size_t bytes = size_t{32} << 20) {
+#if defined(__GLIBC__)
+  if (std::getenv("MALLOC_ARENA_MAX") == nullptr) mallopt(M_ARENA_MAX, 1);
+  if (const char* mb = std::getenv("ERPO_WARM_HEAP_MB")) bytes = std::strtoull(mb, nullptr, 10) << 20;
+  // In blocks below the mmap threshold, so they come from the heap top and go back to it.
+  constexpr size_t kBlock = size_t{4} << 20;
+  std::vector<void*> blocks;
+  for (size_t done = 0; done < bytes; done += kBlock) {
+    auto* block = static_cast<volatile char*>(std::malloc(kBlock));
+    if (block == nullptr) break;
+    for (size_t i = 0; i < kBlock; i += 4096) block[i] = 0;
+    blocks.push_back(const_cast<char*>(block));
+  }
+  for (void* block : blocks) std::free(block);
+  return blocks.size() * kBlock;
+#else
+  return 0;
 #endif
 }
 

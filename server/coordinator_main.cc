@@ -69,10 +69,6 @@ int UsageError(const std::string& message) {
 
 int main(int argc, char** argv) {
   erpo::envs::KeepBatchMemoryForReuse();
-  // Every job runs on a thread of its own, and glibc gives threads up to 8 malloc arenas per
-  // core whose freed memory it seldom returns: the soak saw RSS grow ~20 KiB per job run with
-  // the default and stay flat with 2 arenas (docs/RELIABILITY.md). MALLOC_ARENA_MAX overrides.
-  if (std::getenv("MALLOC_ARENA_MAX") == nullptr) mallopt(M_ARENA_MAX, 2);
   // Signals are taken by one thread with sigwait, so shutdown runs outside a signal handler.
   // Blocked first of all: threads started later (gRPC starts some as soon as credentials are
   // made) inherit the mask, so none of them can take a SIGTERM's default action.
@@ -127,6 +123,11 @@ int main(int argc, char** argv) {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }
   }
+  // Before any thread starts (gRPC starts some as soon as credentials are made), so all of
+  // them share the one arena. It also keeps RSS flat: with glibc's default of up to 8 arenas
+  // a core, whose freed memory it seldom returns, the soak saw RSS grow ~20 KiB per job run
+  // (docs/RELIABILITY.md).
+  const size_t warm_heap_bytes = erpo::envs::WarmHeapForService();
 
   auto auth = erpo::server::rpc::Authenticator::FromFiles(client_token_file, worker_token_file);
   if (!auth.ok()) return UsageError(std::string(auth.status().message()));
@@ -181,14 +182,15 @@ int main(int argc, char** argv) {
   spdlog::info("state in {}; {}, {}", state_dir, auth->enabled() ? "bearer tokens required" : "no tokens",
                tls_cert.empty() ? "plaintext" : (tls_client_ca.empty() ? "TLS" : "mutual TLS"));
 
-  // Even with 2 arenas, free memory between live blocks stays mapped: the soak's RSS grew
-  // some 4.6 KiB a job while the live heap did not grow. Every 10 s it is given back.
+  // Even with one arena, free memory between live blocks stays mapped: the soak's RSS grew
+  // some 4.6 KiB a job while the live heap did not grow. Every 10 s it is given back, all but
+  // the warm top of the heap.
   std::mutex trim_mu;
   std::condition_variable trim_stop;
   bool stopping = false;
   std::thread trimmer([&] {
     std::unique_lock lock(trim_mu);
-    while (!trim_stop.wait_for(lock, std::chrono::seconds(10), [&] { return stopping; })) malloc_trim(0);
+    while (!trim_stop.wait_for(lock, std::chrono::seconds(10), [&] { return stopping; })) malloc_trim(warm_heap_bytes);
   });
   std::thread waiter([&] {
     int signal = 0;

@@ -83,6 +83,7 @@ int main(int argc, char** argv) {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }
   }
+  erpo::envs::WarmHeapForService();  // before any thread starts, so all share the one arena
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);  // see the coordinator
   spdlog::set_default_logger(spdlog::stderr_color_mt("worker"));
   erpo::worker::WorkerClient client(options);
