@@ -12,33 +12,6 @@
 namespace erpo::wire {
 namespace {
 
-void ToProto(const std::vector<envs::VisitStat>& stats, v1::VisitStats* out) {
-  const int n = static_cast<int>(stats.size());
-  out->mutable_keys()->Reserve(n);
-  out->mutable_counts()->Reserve(n);
-  out->mutable_sum_high()->Reserve(n);
-  out->mutable_sum_low()->Reserve(n);
-  for (const envs::VisitStat& s : stats) {
-    out->add_keys(s.key);
-    out->add_counts(s.count);
-    out->add_sum_high(s.sum.high());
-    out->add_sum_low(s.sum.low());
-  }
-}
-
-// Arrays of unequal length are cut to the shortest; the coordinator's checks catch a batch
-// whose counts then do not add up.
-std::vector<envs::VisitStat> FromProto(const v1::VisitStats& stats) {
-  const int n = std::min({stats.keys_size(), stats.counts_size(), stats.sum_high_size(), stats.sum_low_size()});
-  std::vector<envs::VisitStat> out;
-  out.reserve(static_cast<size_t>(n));
-  for (int i = 0; i < n; ++i) {
-    out.push_back(envs::VisitStat{stats.keys(i), stats.counts(i),
-                                  envs::FixedSum::FromHalves(stats.sum_high(i), stats.sum_low(i))});
-  }
-  return out;
-}
-
 static_assert(std::endian::native == std::endian::little,
               "the wire's fixed-width step arrays are little-endian, copied as they are in memory");
 
@@ -88,6 +61,55 @@ void Unpack(uint32_t width, const std::string& bytes, std::vector<T>* out) {
   if (width == 1) get(uint8_t{});
   if (width == 2) get(uint16_t{});
   if (width == 4) get(uint32_t{});
+}
+
+// Keys and counts as Pack's narrowest widths, each sum's low half as 8 bytes, and its high half
+// only when some sum does not fit in 64 bits (elsewhere the high half is the low's sign).
+void ToProto(const std::vector<envs::VisitStat>& stats, v1::VisitStats* out) {
+  const size_t n = stats.size();
+  std::vector<int32_t> keys(n), counts(n);
+  bool wide = false;
+  for (size_t i = 0; i < n; ++i) {
+    keys[i] = stats[i].key;
+    counts[i] = stats[i].count;
+    wide |= stats[i].sum.high() != (static_cast<int64_t>(stats[i].sum.low()) >> 63);
+  }
+  out->set_key_width(Pack(absl::MakeConstSpan(keys), out->mutable_keys()));
+  out->set_count_width(Pack(absl::MakeConstSpan(counts), out->mutable_counts()));
+  std::string* low = out->mutable_sum_low();
+  low->resize(n * 8);
+  for (size_t i = 0; i < n; ++i) {
+    const uint64_t v = stats[i].sum.low();
+    std::memcpy(low->data() + i * 8, &v, 8);
+  }
+  if (wide) {
+    std::string* high = out->mutable_sum_high();
+    high->resize(n * 8);
+    for (size_t i = 0; i < n; ++i) {
+      const int64_t v = stats[i].sum.high();
+      std::memcpy(high->data() + i * 8, &v, 8);
+    }
+  }
+}
+
+// Arrays of unequal length are cut to the shortest; the coordinator's checks catch a batch
+// whose counts then do not add up.
+std::vector<envs::VisitStat> FromProto(const v1::VisitStats& stats) {
+  std::vector<int32_t> keys, counts;
+  Unpack(stats.key_width(), stats.keys(), &keys);
+  Unpack(stats.count_width(), stats.counts(), &counts);
+  const bool wide = !stats.sum_high().empty();
+  size_t n = std::min({keys.size(), counts.size(), stats.sum_low().size() / 8});
+  if (wide) n = std::min(n, stats.sum_high().size() / 8);
+  std::vector<envs::VisitStat> out(n);
+  for (size_t i = 0; i < n; ++i) {
+    uint64_t low = 0;
+    std::memcpy(&low, stats.sum_low().data() + i * 8, 8);
+    int64_t high = static_cast<int64_t>(low) >> 63;
+    if (wide) std::memcpy(&high, stats.sum_high().data() + i * 8, 8);
+    out[i] = envs::VisitStat{keys[i], counts[i], envs::FixedSum::FromHalves(high, low)};
+  }
+  return out;
 }
 
 }  // namespace

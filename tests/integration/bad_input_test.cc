@@ -300,10 +300,12 @@ TEST(IntegrationBadInput, MalformedWorkerIsDisconnectedAndTheJobUnharmed) {
   v1::BatchStatistics* stats = result->mutable_statistics();
   stats->set_episodes(message.lease().count());
   stats->set_steps(message.lease().count());
-  stats->mutable_pairs()->add_keys(1 << 30);  // no MDP here has that many pairs
-  stats->mutable_pairs()->add_counts(1);
-  stats->mutable_pairs()->add_sum_high(0);
-  stats->mutable_pairs()->add_sum_low(0);
+  // One pair, key 2^30 (no MDP here has that many pairs), count 1, sum 0.
+  stats->mutable_pairs()->set_key_width(4);
+  stats->mutable_pairs()->set_keys(std::string("\x00\x00\x00\x40", 4));
+  stats->mutable_pairs()->set_count_width(1);
+  stats->mutable_pairs()->set_counts(std::string("\x01", 1));
+  stats->mutable_pairs()->set_sum_low(std::string(8, '\0'));
   ASSERT_TRUE(stream->Write(bad));
   // The coordinator ends the stream.
   while (stream->Read(&message)) {

@@ -82,5 +82,85 @@ TEST(EpisodeBatchWireTest, AnEmptyBatchRoundTrips) {
   ExpectSameEpisodes(FromProto(proto), empty);
 }
 
+
+envs::BatchStatistics SomeStatistics(int32_t largest_key, int32_t largest_count, double big_sum) {
+  envs::BatchStatistics stats;
+  auto stat = [](int32_t key, int32_t count, double sum) {
+    envs::VisitStat v{key, count, {}};
+    v.sum.Add(sum);
+    return v;
+  };
+  stats.pairs = {stat(0, 1, -2.5), stat(3, largest_count, big_sum), stat(largest_key, 2, 0.0)};
+  stats.states = {stat(1, 3, 1e-9), stat(largest_key / 4, 1, -big_sum)};
+  stats.episodes = 3;
+  stats.steps = 17;
+  stats.return_sum.Add(-7.25);
+  stats.min_value = -3;
+  stats.max_value = 4.5;
+  return stats;
+}
+
+void ExpectSameStatistics(const envs::BatchStatistics& a, const envs::BatchStatistics& b) {
+  EXPECT_EQ(a.pairs, b.pairs);
+  EXPECT_EQ(a.states, b.states);
+  EXPECT_EQ(a.episodes, b.episodes);
+  EXPECT_EQ(a.steps, b.steps);
+  EXPECT_EQ(a.return_sum, b.return_sum);
+  EXPECT_EQ(a.min_value, b.min_value);
+  EXPECT_EQ(a.max_value, b.max_value);
+}
+
+TEST(StatisticsWireTest, KeysAndCountsTravelAtTheNarrowestWidthAndSumsComeBackExactly) {
+  struct Case {
+    int32_t key, count;
+    uint32_t key_width, count_width;
+  };
+  for (const Case& c : {Case{255, 4, 1, 1}, Case{40000, 2000, 2, 2}, Case{4000000, 70000, 4, 4}}) {
+    const envs::BatchStatistics stats = SomeStatistics(c.key, c.count, 12345.678);
+    v1::BatchStatistics proto;
+    ToProto(stats, &proto);
+    EXPECT_EQ(proto.pairs().key_width(), c.key_width) << "largest key " << c.key;
+    EXPECT_EQ(proto.pairs().count_width(), c.count_width) << "largest count " << c.count;
+    EXPECT_EQ(proto.pairs().sum_low().size(), 3 * 8u);
+    EXPECT_TRUE(proto.pairs().sum_high().empty()) << "every sum fits in 64 bits";
+    v1::BatchStatistics parsed;
+    ASSERT_TRUE(parsed.ParseFromString(proto.SerializeAsString()));
+    ExpectSameStatistics(FromProto(parsed), stats);
+  }
+}
+
+TEST(StatisticsWireTest, SumsBeyondSixtyFourBitsCarryTheirHighHalves) {
+  // 5e9 * 2^32 needs more than 64 bits, -3e9 * 2^32 more than 63: a list with such a sum sends
+  // every high half; one whose sums all fit sends none.
+  envs::BatchStatistics stats = SomeStatistics(99, 5, 1e9);
+  for (int i = 0; i < 4; ++i) stats.pairs[1].sum.Add(1e9);
+  for (int i = 0; i < 2; ++i) stats.states[1].sum.Add(-1e9);
+  ASSERT_EQ(stats.pairs[1].sum.high(), 1);
+  ASSERT_EQ(stats.states[1].sum.high(), -1);
+  ASSERT_GE(static_cast<int64_t>(stats.states[1].sum.low()), 0);
+  v1::BatchStatistics proto;
+  ToProto(stats, &proto);
+  EXPECT_EQ(proto.pairs().sum_high().size(), 3 * 8u);
+  EXPECT_EQ(proto.states().sum_high().size(), 2 * 8u);
+  ExpectSameStatistics(FromProto(proto), stats);
+  stats.pairs[1].sum = envs::FixedSum();
+  stats.pairs[1].sum.Add(-1e9);  // negative, but within 64 bits
+  ToProto(stats, &proto);
+  EXPECT_TRUE(proto.pairs().sum_high().empty());
+  ExpectSameStatistics(FromProto(proto), stats);
+}
+
+TEST(StatisticsWireTest, RaggedArraysAreCutToTheShortest) {
+  v1::BatchStatistics proto;
+  ToProto(SomeStatistics(255, 4, 1.0), &proto);
+  v1::VisitStats ragged = proto.pairs();
+  ragged.mutable_sum_low()->resize(2 * 8 + 3);  // two whole sums
+  v1::BatchStatistics bad = proto;
+  *bad.mutable_pairs() = ragged;
+  EXPECT_EQ(FromProto(bad).pairs.size(), 2u);
+  bad.mutable_pairs()->set_key_width(3);  // no such width: no keys
+  EXPECT_TRUE(FromProto(bad).pairs.empty());
+}
+
 }  // namespace
 }  // namespace erpo::wire
