@@ -1,6 +1,7 @@
 #ifndef ERPO_ENVS_BATCH_MEMORY_H_
 #define ERPO_ENVS_BATCH_MEMORY_H_
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdlib>
 #include <vector>
@@ -30,11 +31,13 @@ inline void KeepBatchMemoryForReuse() {
 // 13 us on the development VM (docs/BENCHMARKS.md), and a job's first iteration faulted some
 // 9 MB in the coordinator and 5 MB in each worker (policy tables, messages, sampling tables)
 // that an in-process run faults before its clock starts. ERPO_WARM_HEAP_MB overrides the size
-// (0: none), MALLOC_ARENA_MAX the arena count. Returns the bytes faulted in.
+// (0: none, at most 1024), MALLOC_ARENA_MAX the arena count. Returns the bytes faulted in.
 inline size_t WarmHeapForService(size_t bytes = size_t{32} << 20) {
 #if defined(__GLIBC__)
   if (std::getenv("MALLOC_ARENA_MAX") == nullptr) mallopt(M_ARENA_MAX, 1);
-  if (const char* mb = std::getenv("ERPO_WARM_HEAP_MB")) bytes = std::strtoull(mb, nullptr, 10) << 20;
+  if (const char* mb = std::getenv("ERPO_WARM_HEAP_MB")) {
+    bytes = std::min<unsigned long long>(std::strtoull(mb, nullptr, 10), 1024) << 20;  // at most 1 GiB
+  }
   // In blocks below the mmap threshold, so they come from the heap top and go back to it.
   constexpr size_t kBlock = size_t{4} << 20;
   std::vector<void*> blocks;

@@ -13,6 +13,7 @@ target_link_libraries(rollout_benchmark PRIVATE erpo::rollout erpo::erpo absl::s
 add_test(NAME BenchmarkSmoke.oracle COMMAND oracle_benchmark --benchmark_min_time=0.01)
 add_test(NAME BenchmarkSmoke.rollout COMMAND rollout_benchmark --benchmark_min_time=0.01)
 add_test(NAME BenchmarkSmoke.service COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/service_benchmark --quick)
-set_tests_properties(BenchmarkSmoke.service PROPERTIES ENVIRONMENT "ERPO_BUILD_DIR=${CMAKE_BINARY_DIR}"
-                     TIMEOUT 300 LABELS benchmark)
+add_test(NAME BenchmarkSmoke.fresh_cluster COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fresh_cluster_iterations 1 400 200 3)
+set_tests_properties(BenchmarkSmoke.service BenchmarkSmoke.fresh_cluster PROPERTIES
+                     ENVIRONMENT "ERPO_BUILD_DIR=${CMAKE_BINARY_DIR}" TIMEOUT 300 LABELS benchmark)
 set_tests_properties(BenchmarkSmoke.oracle BenchmarkSmoke.rollout PROPERTIES TIMEOUT 120 LABELS benchmark)
