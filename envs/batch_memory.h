@@ -41,6 +41,7 @@ inline size_t WarmHeapForService(size_t bytes = size_t{32} << 20) {
   // In blocks below the mmap threshold, so they come from the heap top and go back to it.
   constexpr size_t kBlock = size_t{4} << 20;
   std::vector<void*> blocks;
+  blocks.reserve(bytes / kBlock + 1);  // below the blocks: freed, they all join the heap top
   for (size_t done = 0; done < bytes; done += kBlock) {
     auto* block = static_cast<volatile char*>(std::malloc(kBlock));
     if (block == nullptr) break;

@@ -331,15 +331,28 @@ grpc::Status WorkerServiceImpl::Connect(
   std::mutex send_mu;
   bool broken = false;  // a write failed; guarded by send_mu
   absl::Time last_write = absl::Now();  // guarded by send_mu
+  std::atomic<bool> more{false};  // a slot came free while send_mu was held
   // Writes every lease the worker can take now; returns the work generation that held for.
-  auto send_leases = [&] {
-    std::lock_guard<std::mutex> lock(send_mu);
+  // The reader does not wait for the lock (the stream's thread may be writing a large table):
+  // it leaves `more` set, which the holder sees before it lets go, or after, and then the
+  // reader's try_lock finds the lock free.
+  auto send_leases = [&](bool wait) {
     uint64_t generation = 0;
-    while (!broken && !draining) {
-      std::optional<LeaseOffer> offer = manager_->TryLease(worker, &generation);
-      if (!offer) break;
-      broken = !WriteOffer(stream, *offer);
-      last_write = absl::Now();
+    more = true;
+    while (more) {
+      std::unique_lock<std::mutex> lock(send_mu, std::defer_lock);
+      if (wait) {
+        lock.lock();
+      } else if (!lock.try_lock()) {
+        break;
+      }
+      more = false;
+      while (!broken && !draining) {
+        std::optional<LeaseOffer> offer = manager_->TryLease(worker, &generation);
+        if (!offer) break;
+        broken = !WriteOffer(stream, *offer);
+        last_write = absl::Now();
+      }
     }
     return generation;
   };
@@ -366,14 +379,14 @@ grpc::Status WorkerServiceImpl::Connect(
             reading = false;
             return;
           }
-          send_leases();
+          send_leases(/*wait=*/false);
           break;
         }
         case v1::WorkerMessage::kLeaseFailed:
           spdlog::warn("worker {}: lease {} failed: {}", name, message.lease_failed().lease_id(),
                        message.lease_failed().message());
           manager_->LeaseFailed(worker, message.lease_failed().lease_id(), message.lease_failed().message());
-          send_leases();
+          send_leases(/*wait=*/false);
           break;
         case v1::WorkerMessage::kDrain:
           draining = true;
@@ -386,7 +399,7 @@ grpc::Status WorkerServiceImpl::Connect(
   });
 
   while (reading && !context->IsCancelled() && !manager_->shutting_down()) {
-    const uint64_t generation = send_leases();
+    const uint64_t generation = send_leases(/*wait=*/true);
     {
       std::lock_guard<std::mutex> lock(send_mu);
       if (broken) break;
@@ -397,6 +410,7 @@ grpc::Status WorkerServiceImpl::Connect(
         last_write = absl::Now();
       }
     }
+    if (more) continue;  // a slot came free while the heartbeat held the lock
     if (draining) {
       absl::SleepFor(absl::Milliseconds(50));  // it takes no more leases; wait for it to close
     } else {

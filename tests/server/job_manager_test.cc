@@ -303,7 +303,7 @@ TEST(JobManagerTest, WaitForWorkWakesForWorkThatAppearedAfterTryLeaseFoundNone) 
   std::optional<LeaseOffer> offer = manager->TryLease(w, &generation);
   ASSERT_TRUE(offer.has_value());
   EXPECT_EQ(offer->job_id, id);
-  // At its slot limit (one lease a slot, four queued at most) the worker gets no more.
+  // At its limit (four leases a slot: one running, three queued) the worker gets no more.
   for (int i = 1; i < 4; ++i) EXPECT_TRUE(manager->TryLease(w, &generation).has_value());
   EXPECT_FALSE(manager->TryLease(w, &generation).has_value());
   manager->UnregisterWorker(w);
