@@ -4,6 +4,8 @@
 // Conversions between the domain types of envs/ and their wire messages, shared by the
 // coordinator, the worker and the CLI so each form has exactly one translation.
 
+#include <cstdint>
+
 #include "absl/status/statusor.h"
 #include "envs/batch.h"
 #include "envs/policy_table.h"
@@ -11,6 +13,11 @@
 #include "erpo/v1/worker.pb.h"
 
 namespace erpo::wire {
+
+// The worker protocol's revision (worker.proto Hello.protocol). Raised whenever a message
+// changes so that one side would misread the other: a coordinator and a worker of different
+// builds then refuse each other in so many words instead of rejecting every result.
+inline constexpr uint32_t kWorkerProtocol = 2;
 
 void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out);
 envs::BatchStatistics FromProto(const v1::BatchStatistics& stats);

@@ -125,6 +125,7 @@ bool WorkerClient::Serve(uint64_t incarnation) {
     hello.mutable_hello()->set_worker_id(options_.name);
     hello.mutable_hello()->set_incarnation(incarnation);
     hello.mutable_hello()->set_slots(options_.threads);
+    hello.mutable_hello()->set_protocol(wire::kWorkerProtocol);
     if (!write(hello)) return false;
   }
   spdlog::info("connected to {} as {} with {} slots", options_.coordinator, options_.name, options_.threads);

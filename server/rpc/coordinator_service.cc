@@ -319,6 +319,12 @@ grpc::Status WorkerServiceImpl::Connect(
   if (!stream->Read(&first) || !first.has_hello()) return Invalid("the first message must be hello");
   const v1::Hello& hello = first.hello();
   if (hello.slots() < 1 || hello.slots() > 256) return Invalid("hello.slots: must be in [1, 256]");
+  if (hello.protocol() != wire::kWorkerProtocol) {
+    return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                        absl::StrCat("hello.protocol: the worker speaks worker protocol ", hello.protocol(),
+                                     ", this coordinator ", wire::kWorkerProtocol,
+                                     "; run an erpo-worker of the coordinator's build"));
+  }
   const std::string name = absl::StrCat(hello.worker_id(), "#", hello.incarnation());
   const uint64_t worker = manager_->RegisterWorker(name, hello.slots());
   spdlog::info("worker {} connected with {} slots", name, hello.slots());

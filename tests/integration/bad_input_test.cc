@@ -16,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
 #include "erpo/v1/worker.grpc.pb.h"
+#include "proto/wire.h"
 #include "tests/integration/cluster.h"
 
 namespace erpo::integration {
@@ -269,6 +270,35 @@ TEST(IntegrationBadInput, UnwritableStateDirIsRefusedAtStart) {
 
 // A worker that sends a malformed batch (a key out of range) is disconnected, its shard goes to
 // another worker, and the job ends with the policy it would have had anyway.
+// A worker of another build (here one from before protocol revisions, which sends none) is
+// refused at hello, saying both revisions, and gets no lease.
+TEST(IntegrationBadInput, WorkerOfAnotherProtocolRevisionIsRefusedAtHello) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  auto channel = grpc::CreateChannel(cluster.coordinator().address(), grpc::InsecureChannelCredentials());
+  auto stub = v1::WorkerService::NewStub(channel);
+  for (const uint32_t protocol : {0u, wire::kWorkerProtocol + 1}) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    auto stream = stub->Connect(&context);
+    v1::WorkerMessage hello;
+    hello.mutable_hello()->set_worker_id("old");
+    hello.mutable_hello()->set_slots(1);
+    hello.mutable_hello()->set_protocol(protocol);
+    ASSERT_TRUE(stream->Write(hello));
+    v1::CoordinatorMessage message;
+    bool leased = false;
+    while (stream->Read(&message)) leased |= message.has_lease();
+    const grpc::Status ended = stream->Finish();
+    EXPECT_FALSE(leased);
+    EXPECT_EQ(ended.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << ended.error_message();
+    EXPECT_TRUE(absl::StrContains(ended.error_message(), absl::StrCat("worker protocol ", protocol,
+                                                                      ", this coordinator ",
+                                                                      wire::kWorkerProtocol)))
+        << ended.error_message();
+  }
+}
+
 TEST(IntegrationBadInput, MalformedWorkerIsDisconnectedAndTheJobUnharmed) {
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
@@ -287,6 +317,7 @@ TEST(IntegrationBadInput, MalformedWorkerIsDisconnectedAndTheJobUnharmed) {
   v1::WorkerMessage hello;
   hello.mutable_hello()->set_worker_id("liar");
   hello.mutable_hello()->set_slots(1);
+  hello.mutable_hello()->set_protocol(wire::kWorkerProtocol);
   ASSERT_TRUE(stream->Write(hello));
   v1::CoordinatorMessage message;
   while (stream->Read(&message) && !message.has_lease()) {
