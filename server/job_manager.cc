@@ -1127,17 +1127,6 @@ void JobManager::WaitForWork(uint64_t generation, absl::Duration timeout) {
                            [&] { return shutdown_ || work_generation_ != generation; });
 }
 
-std::optional<LeaseOffer> JobManager::NextLease(uint64_t worker_id, absl::Duration timeout) {
-  const absl::Time deadline = absl::Now() + timeout;
-  while (true) {
-    uint64_t generation = 0;
-    if (auto offer = TryLease(worker_id, &generation)) return offer;
-    const absl::Duration left = deadline - absl::Now();
-    if (left <= absl::ZeroDuration() || shutting_down()) return std::nullopt;
-    WaitForWork(generation, left);
-  }
-}
-
 absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int64_t policy_version,
                                       ShardBatch batch) {
   // Checked outside the lock, which every RPC takes: a shard of whole episodes has millions of

@@ -191,8 +191,6 @@ class JobManager {
   // take leases and write them under one lock of its own, so leases and the policy rows they
   // need leave in the order they were offered, whichever thread offered them.
   void WaitForWork(uint64_t generation, absl::Duration timeout);
-  // TryLease, waiting up to `timeout` for one.
-  std::optional<LeaseOffer> NextLease(uint64_t worker, absl::Duration timeout);
   // A result; OK also when it is dropped as stale (that is counted); INVALID_ARGUMENT when it
   // does not fit its lease (the shard is offered again).
   absl::Status SubmitResult(uint64_t worker, uint64_t lease_id, int64_t policy_version,
@@ -203,7 +201,7 @@ class JobManager {
   // swallowing the shards offered again.
   void Heard(uint64_t worker);
   bool shutting_down();
-  // Wakes WaitForWork and NextLease waiters (shutdown of the RPC layer).
+  // Wakes WaitForWork waiters (shutdown of the RPC layer).
   void Shutdown();
 
   ManagerCounters counters();

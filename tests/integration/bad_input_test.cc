@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -270,26 +271,38 @@ TEST(IntegrationBadInput, UnwritableStateDirIsRefusedAtStart) {
 
 // A worker that sends a malformed batch (a key out of range) is disconnected, its shard goes to
 // another worker, and the job ends with the policy it would have had anyway.
+// A worker stream opened by the test itself, to send what no real worker would.
+struct RawWorkerStream {
+  explicit RawWorkerStream(const std::string& address)
+      : stub(v1::WorkerService::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()))) {
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    stream = stub->Connect(&context);
+  }
+  bool Hello(const std::string& name, uint32_t protocol) {
+    v1::WorkerMessage hello;
+    hello.mutable_hello()->set_worker_id(name);
+    hello.mutable_hello()->set_slots(1);
+    hello.mutable_hello()->set_protocol(protocol);
+    return stream->Write(hello);
+  }
+
+  std::unique_ptr<v1::WorkerService::Stub> stub;
+  grpc::ClientContext context;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::WorkerMessage, v1::CoordinatorMessage>> stream;
+};
+
 // A worker of another build (here one from before protocol revisions, which sends none) is
 // refused at hello, saying both revisions, and gets no lease.
 TEST(IntegrationBadInput, WorkerOfAnotherProtocolRevisionIsRefusedAtHello) {
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
-  auto channel = grpc::CreateChannel(cluster.coordinator().address(), grpc::InsecureChannelCredentials());
-  auto stub = v1::WorkerService::NewStub(channel);
   for (const uint32_t protocol : {0u, wire::kWorkerProtocol + 1}) {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-    auto stream = stub->Connect(&context);
-    v1::WorkerMessage hello;
-    hello.mutable_hello()->set_worker_id("old");
-    hello.mutable_hello()->set_slots(1);
-    hello.mutable_hello()->set_protocol(protocol);
-    ASSERT_TRUE(stream->Write(hello));
+    RawWorkerStream worker(cluster.coordinator().address());
+    ASSERT_TRUE(worker.Hello("old", protocol));
     v1::CoordinatorMessage message;
     bool leased = false;
-    while (stream->Read(&message)) leased |= message.has_lease();
-    const grpc::Status ended = stream->Finish();
+    while (worker.stream->Read(&message)) leased |= message.has_lease();
+    const grpc::Status ended = worker.stream->Finish();
     EXPECT_FALSE(leased);
     EXPECT_EQ(ended.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << ended.error_message();
     EXPECT_TRUE(absl::StrContains(ended.error_message(), absl::StrCat("worker protocol ", protocol,
@@ -309,16 +322,9 @@ TEST(IntegrationBadInput, MalformedWorkerIsDisconnectedAndTheJobUnharmed) {
   job.seed = 5;
   IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
 
-  auto channel = grpc::CreateChannel(cluster.coordinator().address(), grpc::InsecureChannelCredentials());
-  auto stub = v1::WorkerService::NewStub(channel);
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-  auto stream = stub->Connect(&context);
-  v1::WorkerMessage hello;
-  hello.mutable_hello()->set_worker_id("liar");
-  hello.mutable_hello()->set_slots(1);
-  hello.mutable_hello()->set_protocol(wire::kWorkerProtocol);
-  ASSERT_TRUE(stream->Write(hello));
+  RawWorkerStream worker(cluster.coordinator().address());
+  ASSERT_TRUE(worker.Hello("liar", wire::kWorkerProtocol));
+  auto& stream = worker.stream;
   v1::CoordinatorMessage message;
   while (stream->Read(&message) && !message.has_lease()) {
   }

@@ -100,16 +100,6 @@ envs::BatchStatistics SomeStatistics(int32_t largest_key, int32_t largest_count,
   return stats;
 }
 
-void ExpectSameStatistics(const envs::BatchStatistics& a, const envs::BatchStatistics& b) {
-  EXPECT_EQ(a.pairs, b.pairs);
-  EXPECT_EQ(a.states, b.states);
-  EXPECT_EQ(a.episodes, b.episodes);
-  EXPECT_EQ(a.steps, b.steps);
-  EXPECT_EQ(a.return_sum, b.return_sum);
-  EXPECT_EQ(a.min_value, b.min_value);
-  EXPECT_EQ(a.max_value, b.max_value);
-}
-
 TEST(StatisticsWireTest, KeysAndCountsTravelAtTheNarrowestWidthAndSumsComeBackExactly) {
   struct Case {
     int32_t key, count;
@@ -125,7 +115,7 @@ TEST(StatisticsWireTest, KeysAndCountsTravelAtTheNarrowestWidthAndSumsComeBackEx
     EXPECT_TRUE(proto.pairs().sum_high().empty()) << "every sum fits in 64 bits";
     v1::BatchStatistics parsed;
     ASSERT_TRUE(parsed.ParseFromString(proto.SerializeAsString()));
-    ExpectSameStatistics(FromProto(parsed), stats);
+    EXPECT_EQ(FromProto(parsed), stats);
   }
 }
 
@@ -142,12 +132,12 @@ TEST(StatisticsWireTest, SumsBeyondSixtyFourBitsCarryTheirHighHalves) {
   ToProto(stats, &proto);
   EXPECT_EQ(proto.pairs().sum_high().size(), 3 * 8u);
   EXPECT_EQ(proto.states().sum_high().size(), 2 * 8u);
-  ExpectSameStatistics(FromProto(proto), stats);
+  EXPECT_EQ(FromProto(proto), stats);
   stats.pairs[1].sum = envs::FixedSum();
   stats.pairs[1].sum.Add(-1e9);  // negative, but within 64 bits
   ToProto(stats, &proto);
   EXPECT_TRUE(proto.pairs().sum_high().empty());
-  ExpectSameStatistics(FromProto(proto), stats);
+  EXPECT_EQ(FromProto(proto), stats);
 }
 
 TEST(StatisticsWireTest, RaggedArraysAreCutToTheShortest) {

@@ -50,6 +50,19 @@ JobRequest FrozenLakeRequest(int iterations, uint64_t seed = 3) {
   return r;
 }
 
+// A lease for the worker, waiting up to `timeout`: TryLease, then WaitForWork on the generation
+// it saw, as the RPC layer's stream loop does.
+std::optional<LeaseOffer> NextLease(JobManager& manager, uint64_t worker, absl::Duration timeout) {
+  const absl::Time deadline = absl::Now() + timeout;
+  while (true) {
+    uint64_t generation = 0;
+    if (auto offer = manager.TryLease(worker, &generation)) return offer;
+    const absl::Duration left = deadline - absl::Now();
+    if (left <= absl::ZeroDuration() || manager.shutting_down()) return std::nullopt;
+    manager.WaitForWork(generation, left);
+  }
+}
+
 // A worker: leases from the manager, sampled with the rollout engine.
 class ThreadWorker {
  public:
@@ -76,7 +89,7 @@ class ThreadWorker {
 
   void Loop() {
     while (!stop_) {
-      std::optional<LeaseOffer> offer = manager_->NextLease(id_, absl::Milliseconds(10));
+      std::optional<LeaseOffer> offer = NextLease(*manager_, id_, absl::Milliseconds(10));
       if (!offer) continue;
       Tables& t = tables_[offer->job_id];
       if (t.env == nullptr) {
@@ -201,7 +214,7 @@ TEST(JobManagerTest, ExpiredLeaseIsOfferedAgainAndTheLateResultIsStale) {
   // A worker that takes one lease and sits on it.
   const uint64_t sleeper = manager->RegisterWorker("sleeper", 1);
   std::optional<LeaseOffer> held;
-  for (int i = 0; i < 100 && !held; ++i) held = manager->NextLease(sleeper, absl::Milliseconds(20));
+  for (int i = 0; i < 100 && !held; ++i) held = NextLease(*manager, sleeper, absl::Milliseconds(20));
   ASSERT_TRUE(held.has_value());
   {
     ThreadWorker worker(manager.get());
@@ -230,7 +243,7 @@ TEST(JobManagerTest, SlowWorkerDoesNotStallTheJob) {
   const std::string id = *manager->Submit(request);
   const uint64_t sleeper = manager->RegisterWorker("sleeper", 1);
   std::optional<LeaseOffer> held;
-  for (int i = 0; i < 100 && !held; ++i) held = manager->NextLease(sleeper, absl::Milliseconds(20));
+  for (int i = 0; i < 100 && !held; ++i) held = NextLease(*manager, sleeper, absl::Milliseconds(20));
   ASSERT_TRUE(held.has_value());
   const absl::Time start = absl::Now();
   {
@@ -249,7 +262,7 @@ TEST(JobManagerTest, MalformedResultIsRejectedAndItsShardOfferedAgain) {
   const std::string id = *manager->Submit(FrozenLakeRequest(2));
   const uint64_t liar = manager->RegisterWorker("liar", 1);
   std::optional<LeaseOffer> offer;
-  for (int i = 0; i < 100 && !offer; ++i) offer = manager->NextLease(liar, absl::Milliseconds(20));
+  for (int i = 0; i < 100 && !offer; ++i) offer = NextLease(*manager, liar, absl::Milliseconds(20));
   ASSERT_TRUE(offer.has_value());
   envs::BatchStatistics wrong;
   wrong.episodes = offer->count + 1;
@@ -269,7 +282,7 @@ TEST(JobManagerTest, LeasesAlternateBetweenJobs) {
   absl::SleepFor(absl::Milliseconds(200));  // both jobs post their first iteration's shards
   std::vector<std::string> order;
   for (int i = 0; i < 4; ++i) {
-    auto offer = manager->NextLease(w, absl::Seconds(1));
+    auto offer = NextLease(*manager, w, absl::Seconds(1));
     ASSERT_TRUE(offer.has_value());
     order.push_back(offer->job_id);
   }
