@@ -286,6 +286,22 @@ absl::Status Cluster::AddWorkers(int count, int threads, const std::vector<std::
   return absl::OkStatus();
 }
 
+absl::Status Cluster::WaitForWorkers(int connected, absl::Duration timeout) {
+  if (!coordinator_) return absl::FailedPreconditionError("no coordinator");
+  const absl::Time deadline = absl::Now() + timeout;
+  int seen = 0;
+  while (absl::Now() < deadline) {
+    grpc::ClientContext context;
+    v1::ListJobsResponse list;
+    if (stub().ListJobs(&context, v1::ListJobsRequest(), &list).ok()) {
+      seen = list.counters().workers();
+      if (seen >= connected) return absl::OkStatus();
+    }
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  return absl::DeadlineExceededError(absl::StrCat(seen, " of ", connected, " workers connected"));
+}
+
 void Cluster::KillWorkers() { workers_.clear(); }
 
 v1::JobSpec JobParams::ToSpec() const {

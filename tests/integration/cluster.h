@@ -114,6 +114,8 @@ class Cluster {
 
   // Starts `count` workers with --threads `threads` against the current coordinator.
   absl::Status AddWorkers(int count, int threads = 1, const std::vector<std::string>& extra_flags = {});
+  // Waits until the coordinator counts `connected` workers (AddWorkers only starts processes).
+  absl::Status WaitForWorkers(int connected, absl::Duration timeout);
   size_t worker_count() const { return workers_.size(); }
   ChildProcess& worker(size_t i) { return *workers_[i]; }
   // SIGKILLs and reaps every worker, and forgets them.

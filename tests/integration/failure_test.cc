@@ -129,6 +129,9 @@ TEST(IntegrationFailure, SlowWorkerDoesNotStallTheJob) {
   IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
   IT_ASSERT_OK(cluster.AddWorkers(1, 1, {"--slow", "1000"}));
   IT_ASSERT_OK(cluster.AddWorkers(1));
+  // Both in from the first iteration: a job of 40 short iterations can end before a worker
+  // that starts late (under a loaded suite) takes any shard, and nothing would be duplicated.
+  IT_ASSERT_OK(cluster.WaitForWorkers(2, absl::Seconds(30)));
   const absl::Time start = absl::Now();
   IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
   IT_ASSERT_OK_AND_ASSIGN(const v1::Job done, WaitForFinal(cluster.stub(), id, kJobTimeout));
