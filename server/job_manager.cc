@@ -308,7 +308,8 @@ struct JobManager::Job {
   struct Shard {
     int64_t first = 0;
     int64_t count = 0;
-    std::optional<ShardBatch> result;
+    bool done = false;                   // its result was accepted
+    std::optional<ShardBatch> result;    // whole episodes; statistics go into `merged`
     bool pending = false;  // in `pending`
     int copies = 0;        // leases made of it
     absl::Time offered_at;  // of the first lease
@@ -320,7 +321,13 @@ struct JobManager::Job {
   int64_t version = 0;
   std::vector<Shard> shards;
   std::deque<int> pending;
-  int done_shards = 0;
+  int done_shards = 0;  // accepted and, for statistics, merged
+  // The iteration's statistics, merged by the streams as their shards arrive (outside mu_), so
+  // the job thread is left with no merging of its own: merging ten shards of gridworld/100x100
+  // took it 0.4 ms of each 13 ms iteration, while the workers waited for their next policy.
+  std::mutex merge_mu;
+  envs::BatchStatistics merged;      // guarded by merge_mu
+  int64_t merged_iteration = -1;     // guarded by merge_mu
   absl::Duration done_time;  // summed over the done shards, from first offer to result
   std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
   bool all_changed = true;
@@ -352,9 +359,10 @@ class JobManager::RemoteSource : public BatchSource {
   RemoteSource(JobManager* manager, std::shared_ptr<Job> job) : manager_(manager), job_(std::move(job)) {}
 
   absl::StatusOr<envs::BatchStatistics> SampleStatistics(const SampleRequest& request) override {
-    ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, false));
+    ERPO_RETURN_IF_ERROR(Sample(request, false).status());
     envs::BatchStatistics total;
-    for (const ShardBatch& r : results) total.Merge(std::get<envs::BatchStatistics>(r));
+    std::lock_guard lock(job_->merge_mu);
+    std::swap(total, job_->merged);
     return total;
   }
 
@@ -383,9 +391,14 @@ class JobManager::RemoteSource : public BatchSource {
       job.pending.clear();
       job.done_shards = 0;
       job.done_time = absl::ZeroDuration();
+      {
+        std::lock_guard merge_lock(job.merge_mu);
+        job.merged = envs::BatchStatistics();
+        job.merged_iteration = request.iteration;
+      }
       for (const worker::Shard& s : worker::CutShards(request.batch_size, request.shard_size)) {
         job.pending.push_back(static_cast<int>(job.shards.size()));
-        job.shards.push_back(Job::Shard{s.first, s.count, std::nullopt, true, 0, absl::Time()});
+        job.shards.push_back(Job::Shard{s.first, s.count, false, std::nullopt, true, 0, absl::Time()});
       }
       manager_->WorkChanged();
       const int total = static_cast<int>(job.shards.size());
@@ -400,7 +413,9 @@ class JobManager::RemoteSource : public BatchSource {
         return absl::CancelledError(job.cancel_requested ? "cancelled" : "coordinator shutting down");
       }
       results.reserve(job.shards.size());
-      for (Job::Shard& s : job.shards) results.push_back(*std::move(s.result));
+      if (episodes) {
+        for (Job::Shard& s : job.shards) results.push_back(*std::move(s.result));
+      }
       job.shards.clear();
     }
     return results;
@@ -966,7 +981,7 @@ void JobManager::OfferAgain(const Lease& lease) {
   Job& job = *lease.job;
   if (!job.sampling || job.iteration != lease.iteration) return;  // that iteration is over
   Job::Shard& shard = job.shards[lease.shard];
-  if (shard.result || shard.pending) return;
+  if (shard.done || shard.pending) return;
   shard.pending = true;
   job.pending.push_front(lease.shard);
   ++counters_.leases_reoffered;
@@ -1037,7 +1052,7 @@ std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& work
     const absl::Time now = absl::Now();
     for (int s = 0; s < static_cast<int>(job->shards.size()); ++s) {
       Job::Shard& shard = job->shards[s];
-      if (shard.result || shard.pending || shard.copies >= 2 || now - shard.offered_at < patience) continue;
+      if (shard.done || shard.pending || shard.copies >= 2 || now - shard.offered_at < patience) continue;
       bool held_here = false;
       for (const auto& [lease_id, lease] : leases_) {
         held_here |= lease->job == job && lease->shard == s && lease->worker == worker_id;
@@ -1154,7 +1169,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
                                  ? absl::InvalidArgumentError("result is in the wrong form for the lease")
                                  : CheckBatch(batch, first, count, *mdp);
 
-  std::lock_guard lock(mu_);
+  std::unique_lock lock(mu_);
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second->worker != worker_id) {
     ++counters_.results_stale;  // expired, re-offered to someone else, or never this worker's
@@ -1168,7 +1183,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   // where a result can give them work: copies of stragglers, once nothing is pending.
   if (job.pending.empty()) WorkChanged();
   if (!job.sampling || job.iteration != lease->iteration || job.version != policy_version ||
-      job.shards[lease->shard].result) {
+      job.shards[lease->shard].done) {
     ++counters_.results_stale;
     return absl::OkStatus();
   }
@@ -1178,10 +1193,24 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
     return valid;
   }
   Job::Shard& shard = job.shards[lease->shard];
-  shard.result = std::move(batch);
-  ++job.done_shards;
+  shard.done = true;
   job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
+  if (auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
+    // Merged outside mu_, which every RPC takes. The shard counts as done only once merged, so
+    // the job thread cannot take the iteration's statistics, and start the next, before then.
+    const std::shared_ptr<Job> held = lease->job;
+    lock.unlock();
+    {
+      std::lock_guard merge_lock(held->merge_mu);
+      if (held->merged_iteration == lease->iteration) held->merged.Merge(*stats);
+    }
+    lock.lock();
+    if (!job.sampling || job.iteration != lease->iteration) return absl::OkStatus();  // ended meanwhile
+  } else {
+    job.shards[lease->shard].result = std::move(batch);
+  }
+  ++job.done_shards;
   // The job thread waits for the whole iteration; waking it for every shard cost a context
   // switch each.
   if (job.done_shards == static_cast<int>(job.shards.size())) job_progress_.notify_all();

@@ -404,7 +404,9 @@ grpc::Status WorkerServiceImpl::Connect(
     reading = false;
   });
 
-  while (reading && !context->IsCancelled() && !manager_->shutting_down()) {
+  // No IsCancelled() here: on a sync stream it polls the call's completion queue, about ten
+  // futex calls an iteration, and a cancelled call ends the reader's Read anyway.
+  while (reading && !manager_->shutting_down()) {
     const uint64_t generation = send_leases(/*wait=*/true);
     {
       std::lock_guard<std::mutex> lock(send_mu);
