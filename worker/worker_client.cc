@@ -115,62 +115,19 @@ bool WorkerClient::Serve(uint64_t incarnation) {
   grpc::ClientContext context;
   opened->Prepare(context);
   auto stream = stub->Connect(&context);
+  std::mutex write_mu;  // the slot threads and the drain watcher write
+  auto write = [&](const v1::WorkerMessage& message) {
+    std::lock_guard<std::mutex> lock(write_mu);
+    return stream->Write(message);
+  };
   {
     v1::WorkerMessage hello;
     hello.mutable_hello()->set_worker_id(options_.name);
     hello.mutable_hello()->set_incarnation(incarnation);
     hello.mutable_hello()->set_slots(options_.threads);
     hello.mutable_hello()->set_protocol(wire::kWorkerProtocol);
-    if (!stream->Write(hello)) return false;
+    if (!write(hello)) return false;
   }
-
-  // After the hello everything leaves through one sender thread, so a slot goes on to its next
-  // lease instead of waiting for gRPC to complete a write: 0.3-0.4 ms of a 48 KB result on
-  // loopback, of which 0.1 ms is CPU. At most `threads` results wait to be sent; a slot with
-  // one more waits too, which bounds what the worker holds while the stream is slow.
-  std::mutex out_mu;  // guards outbox, results_waiting, finish_writes, stream_broken
-  std::condition_variable out_cv;
-  std::deque<v1::WorkerMessage> outbox;
-  int results_waiting = 0;
-  bool finish_writes = false;  // close our side once the outbox is empty
-  bool stream_broken = false;  // a write failed: later messages are dropped
-  auto write = [&](v1::WorkerMessage message) {
-    const bool result = message.has_result();
-    std::unique_lock<std::mutex> lock(out_mu);
-    if (result) out_cv.wait(lock, [&] { return results_waiting < options_.threads || stream_broken || finish_writes; });
-    if (stream_broken || finish_writes) return;  // nothing more can be written
-    results_waiting += result ? 1 : 0;
-    outbox.push_back(std::move(message));
-    out_cv.notify_all();
-  };
-  std::thread sender([&] {
-    std::unique_lock<std::mutex> lock(out_mu);
-    while (true) {
-      out_cv.wait(lock, [&] { return !outbox.empty() || finish_writes || stream_broken; });
-      if (outbox.empty() || stream_broken) break;
-      v1::WorkerMessage message = std::move(outbox.front());
-      outbox.pop_front();
-      lock.unlock();
-      const bool written = stream->Write(message);
-      lock.lock();
-      if (message.has_result()) --results_waiting;
-      if (!written) {
-        stream_broken = true;
-        outbox.clear();
-      }
-      out_cv.notify_all();
-    }
-    if (!stream_broken) stream->WritesDone();
-  });
-  // Stops the sender once what it holds is written (or the stream broke), and waits for it.
-  auto stop_sender = [&] {
-    {
-      std::lock_guard<std::mutex> lock(out_mu);
-      finish_writes = true;
-    }
-    out_cv.notify_all();
-    sender.join();
-  };
   spdlog::info("connected to {} as {} with {} slots", options_.coordinator, options_.name, options_.threads);
 
   std::mutex mu;  // guards jobs, queue, busy, closing
@@ -202,7 +159,7 @@ bool WorkerClient::Serve(uint64_t incarnation) {
     auto fail = [&](const std::string& why) {
       reply.mutable_lease_failed()->set_lease_id(lease.lease_id());
       reply.mutable_lease_failed()->set_message(why);
-      write(std::move(reply));
+      write(reply);
     };
     if (!known) return fail("the worker forgot the job (it was over its table budget)");
     if (compiled == nullptr) return fail("the worker could not build the environment");
@@ -237,7 +194,7 @@ bool WorkerClient::Serve(uint64_t incarnation) {
       wire::ToProto(*stats, result->mutable_statistics());
     }
     if (options_.result_delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(options_.result_delay_ms));
-    write(std::move(reply));
+    write(reply);
   };
 
   std::vector<std::thread> slots;
@@ -278,19 +235,20 @@ bool WorkerClient::Serve(uint64_t incarnation) {
       if (std::chrono::steady_clock::now() - last_beat > std::chrono::milliseconds(500)) {
         v1::WorkerMessage beat;
         beat.mutable_heartbeat();
-        write(std::move(beat));
+        write(beat);
         last_beat = std::chrono::steady_clock::now();
       }
     }
     v1::WorkerMessage drain;
     drain.mutable_drain();
-    write(std::move(drain));
+    write(drain);
     absl::SleepFor(absl::Milliseconds(300));  // leases already on the wire still arrive
     {
       std::unique_lock<std::mutex> lock(mu);
       drain_cv.wait(lock, [&] { return closing || (queue.empty() && busy == 0); });
     }
-    stop_sender();  // what it holds is written, then our side closes
+    std::lock_guard<std::mutex> lock(write_mu);
+    stream->WritesDone();
   });
 
   v1::CoordinatorMessage message;
@@ -380,7 +338,6 @@ bool WorkerClient::Serve(uint64_t incarnation) {
   drain_cv.notify_all();
   for (std::thread& t : slots) t.join();
   drainer.join();
-  if (sender.joinable()) stop_sender();
   const grpc::Status status = stream->Finish();
   if (stopping_) {
     spdlog::info("drained and disconnected");
