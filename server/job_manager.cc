@@ -343,6 +343,15 @@ struct JobManager::Worker {
     int64_t new_version = -1;
   };
   std::map<std::string, Known> known;  // per job: what the worker has been sent
+  // Per job whose leases it failed: no lease of that job for it before `until`, 10 ms after
+  // the first failure, doubling to 5 s, forgotten at its next accepted result. A worker that
+  // cannot serve a job (it cannot build the environment, say) otherwise took the shard back
+  // at once and failed it again, a lease a round trip, while other workers could have served it.
+  struct Refusals {
+    int failures = 0;
+    absl::Time until;
+  };
+  std::map<std::string, Refusals> failed;
 };
 
 struct JobManager::Lease {
@@ -621,7 +630,10 @@ void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
     const auto at = std::find(job_order_.begin(), job_order_.end(), id);
     if (static_cast<size_t>(at - job_order_.begin()) < next_job_) --next_job_;
     job_order_.erase(at);
-    for (auto& [worker_id, worker] : workers_) worker->known.erase(id);
+    for (auto& [worker_id, worker] : workers_) {
+      worker->known.erase(id);
+      worker->failed.erase(id);
+    }
     ++counters_.jobs_evicted;
   }
 }
@@ -1025,11 +1037,15 @@ std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& work
   // Up to four leases a slot: the others queue at the worker, so it never waits a round trip
   // (about 1 ms on the development VM) for work, and no more than that is buffered.
   if (worker.silent || worker.outstanding >= 4 * worker.slots || job_order_.empty()) return std::nullopt;
+  const auto BackingOff = [&worker](const std::string& job_id) {
+    auto refused = worker.failed.find(job_id);
+    return refused != worker.failed.end() && absl::Now() < refused->second.until;
+  };
   const size_t n = job_order_.size();
   for (size_t k = 0; k < n; ++k) {
     const size_t index = (next_job_ + k) % n;
     const std::shared_ptr<Job>& job = jobs_.at(job_order_[index]);
-    if (!job->sampling || job->pending.empty()) continue;
+    if (!job->sampling || job->pending.empty() || BackingOff(job->id)) continue;
     next_job_ = index + 1;  // round-robin: the next lease starts with the next job
     const int shard_index = job->pending.front();
     job->pending.pop_front();
@@ -1042,7 +1058,7 @@ std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& work
   if (worker.outstanding > 0) return std::nullopt;
   for (const std::string& id : job_order_) {
     const std::shared_ptr<Job>& job = jobs_.at(id);
-    if (!job->sampling || job->done_shards == 0 ||
+    if (!job->sampling || job->done_shards == 0 || BackingOff(id) ||
         2 * job->done_shards < static_cast<int>(job->shards.size())) {
       continue;
     }
@@ -1196,6 +1212,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   shard.done = true;
   job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
+  if (auto w = workers_.find(worker_id); w != workers_.end()) w->second->failed.erase(job.id);
   if (auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
     // Merged outside mu_, which every RPC takes. The shard counts as done only once merged, so
     // the job thread cannot take the iteration's statistics, and start the next, before then.
@@ -1226,6 +1243,10 @@ void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string
   if (auto w = workers_.find(worker_id); w != workers_.end()) {
     --w->second->outstanding;
     w->second->known.erase(lease.job->id);  // resend its policies: the worker may have lost them
+    Worker::Refusals& refusals = w->second->failed[lease.job->id];
+    refusals.until = absl::Now() + std::min(absl::Milliseconds(10) * (int64_t{1} << std::min(refusals.failures, 9)),
+                                            absl::Seconds(5));
+    ++refusals.failures;
   }
   leases_.erase(it);
   WorkChanged();
