@@ -421,8 +421,8 @@ class JobManager::RemoteSource : public BatchSource {
         job.shards.clear();
         return absl::CancelledError(job.cancel_requested ? "cancelled" : "coordinator shutting down");
       }
-      results.reserve(job.shards.size());
       if (episodes) {
+        results.reserve(job.shards.size());
         for (Job::Shard& s : job.shards) results.push_back(*std::move(s.result));
       }
       job.shards.clear();
@@ -1216,11 +1216,10 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   if (auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
     // Merged outside mu_, which every RPC takes. The shard counts as done only once merged, so
     // the job thread cannot take the iteration's statistics, and start the next, before then.
-    const std::shared_ptr<Job> held = lease->job;
-    lock.unlock();
+    lock.unlock();  // `lease` holds the job
     {
-      std::lock_guard merge_lock(held->merge_mu);
-      if (held->merged_iteration == lease->iteration) held->merged.Merge(*stats);
+      std::lock_guard merge_lock(job.merge_mu);
+      if (job.merged_iteration == lease->iteration) job.merged.Merge(*stats);
     }
     lock.lock();
     if (!job.sampling || job.iteration != lease->iteration) return absl::OkStatus();  // ended meanwhile

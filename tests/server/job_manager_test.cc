@@ -281,8 +281,7 @@ TEST(JobManagerTest, WorkerThatFailsALeaseBacksOffFromThatJob) {
   auto manager = *JobManager::Open(FreshDir("failing"), {});
   const std::string id = *manager->Submit(FrozenLakeRequest(2));
   const uint64_t failing = manager->RegisterWorker("failing", 1);
-  std::optional<LeaseOffer> offer;
-  for (int i = 0; i < 100 && !offer; ++i) offer = NextLease(*manager, failing, absl::Milliseconds(20));
+  std::optional<LeaseOffer> offer = NextLease(*manager, failing, absl::Seconds(2));
   ASSERT_TRUE(offer.has_value());
   int failures = 0;
   const absl::Time start = absl::Now();
