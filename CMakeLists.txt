@@ -32,11 +32,17 @@ find_package(SQLite3 REQUIRED)
 
 enable_testing()
 
-add_subdirectory(envs)
-add_subdirectory(proto)
-add_subdirectory(worker)
-add_subdirectory(server)
-add_subdirectory(client)
+# Components, in dependency order (docs/SERVICE.md "Components"): each folder is a library with
+# an erpo:: alias and a mirror under tests/.
+add_subdirectory(base)         # project-wide pieces: status macros, flags, batch memory
+add_subdirectory(envs)         # environments, MDP tables, the exact oracle
+add_subdirectory(rollout)      # the rollout engine, shards, first-visit statistics
+add_subdirectory(core)         # ERPO: parameters, replicator, the per-job loop, job setup
+add_subdirectory(experiments)  # baselines and the comparison (erpo compare)
+add_subdirectory(proto)        # the wire protocol and its conversions
+add_subdirectory(server)       # erpo-coordinator
+add_subdirectory(worker)       # erpo-worker
+add_subdirectory(client)       # erpo
 option(ERPO_BUILD_TESTS "Build the tests and benchmarks" ON)
 if(ERPO_BUILD_TESTS)
   add_subdirectory(tests)

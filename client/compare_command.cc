@@ -15,16 +15,16 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "client/command_line.h"
-#include "client/comparison.h"
+#include "base/command_line.h"
+#include "experiments/comparison.h"
 #include "client/exit_codes.h"
 #include "envs/catalogue.h"
 
 namespace erpo::client {
 namespace {
 
-const std::vector<FlagSpec>& CompareFlags() {
-  static const auto* flags = new std::vector<FlagSpec>{
+const std::vector<base::FlagSpec>& CompareFlags() {
+  static const auto* flags = new std::vector<base::FlagSpec>{
       {"levels", "L1,L2,...", "catalogue levels (default: level1-3 of the five paper families)"},
       {"methods", "M1,M2,...",
        "erpo, ppo, ppo-b, ppo-dr, a2c, a2c-b, dqn, dqn-b, astar, idastar (default: all)"},
@@ -113,22 +113,22 @@ struct RunningSlot {
 };
 
 void PrintSummary(const std::vector<std::string>& levels, const std::vector<std::string>& methods,
-                  const std::map<RunKey, RunResult>& done, int seeds, bool markdown,
+                  const std::map<experiments::RunKey, experiments::RunResult>& done, int seeds, bool markdown,
                   std::ostream& out) {
-  std::map<std::pair<std::string, std::string>, MethodSummary> summaries;
+  std::map<std::pair<std::string, std::string>, experiments::MethodSummary> summaries;
   for (const std::string& level : levels) {
     for (const std::string& method : methods) {
-      std::vector<RunResult> runs;
-      const int last_seed = IsPlanner(method) ? 1 : seeds;
+      std::vector<experiments::RunResult> runs;
+      const int last_seed = experiments::IsPlanner(method) ? 1 : seeds;
       for (int seed = 1; seed <= last_seed; ++seed) {
-        const auto it = done.find(RunKey{level, method, seed});
+        const auto it = done.find(experiments::RunKey{level, method, seed});
         if (it != done.end() && it->second.error.empty()) runs.push_back(it->second);
       }
-      summaries[{level, method}] = Summarise(level, method, runs);
+      summaries[{level, method}] = experiments::Summarise(level, method, runs);
     }
   }
   auto seconds = [](const std::vector<double>& v, int runs) {
-    return v.empty() ? std::string("-") : MeanSpread(v, runs);
+    return v.empty() ? std::string("-") : experiments::MeanSpread(v, runs);
   };
   if (markdown) {
     out << "| level | method | env steps to 0.95 | env steps to 0.99 | seconds to 0.95 | seconds "
@@ -141,16 +141,16 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
   }
   for (const std::string& level : levels) {
     for (const std::string& method : methods) {
-      const MethodSummary& s = summaries.at({level, method});
+      const experiments::MethodSummary& s = summaries.at({level, method});
       if (s.runs == 0) continue;
-      const bool planner = IsPlanner(method);
-      const std::string f95 = planner ? "(plans)" : MeanSpread(s.steps_to[0], s.runs);
-      const std::string f99 = planner ? "(plans)" : MeanSpread(s.steps_to[1], s.runs);
+      const bool planner = experiments::IsPlanner(method);
+      const std::string f95 = planner ? "(plans)" : experiments::MeanSpread(s.steps_to[0], s.runs);
+      const std::string f99 = planner ? "(plans)" : experiments::MeanSpread(s.steps_to[1], s.runs);
       const std::string t95 = planner ? "-" : seconds(s.seconds_to[0], s.runs);
       const std::string t99 = planner ? "-" : seconds(s.seconds_to[1], s.runs);
-      std::string final_text = MeanSpread(s.final_optimality, s.runs);
+      std::string final_text = experiments::MeanSpread(s.final_optimality, s.runs);
       if (!s.path_length.empty())
-        absl::StrAppend(&final_text, ", path ", MeanSpread(s.path_length, s.runs));
+        absl::StrAppend(&final_text, ", path ", experiments::MeanSpread(s.path_length, s.runs));
       if (markdown) {
         out << "| " << level << " | " << method << " | " << f95 << " | " << f99 << " | " << t95
             << " | " << t99 << " | " << final_text << " |\n";
@@ -176,13 +176,13 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
                            "its steps", "baseline / erpo");
   }
   for (const std::string& level : levels) {
-    const MethodSummary& erpo = summaries.at({level, "erpo"});
+    const experiments::MethodSummary& erpo = summaries.at({level, "erpo"});
     if (erpo.runs == 0) continue;
     std::optional<double> best;
     std::string best_method = "none reached";
     for (const std::string& method : methods) {
-      if (method == "erpo" || IsPlanner(method)) continue;
-      const MethodSummary& s = summaries.at({level, method});
+      if (method == "erpo" || experiments::IsPlanner(method)) continue;
+      const experiments::MethodSummary& s = summaries.at({level, method});
       if (s.median_steps_to_95 && (!best || *s.median_steps_to_95 < *best)) {
         best = s.median_steps_to_95;
         best_method = method;
@@ -216,13 +216,13 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
 
 int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
                       bool err_is_terminal) {
-  auto line = CommandLine::Parse("compare", args, CompareFlags());
+  auto line = base::CommandLine::Parse("compare", args, CompareFlags());
   if (!line.ok()) {
     err << "erpo compare: " << line.status().message() << "\n";
     return kExitUsage;
   }
   if (line->Has("help")) {
-    out << FormatHelp(kUsage, kSummary, CompareFlags());
+    out << base::FormatHelp(kUsage, kSummary, CompareFlags());
     return kExitOk;
   }
   auto usage_error = [&](const std::string& message) {
@@ -231,8 +231,8 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   };
   std::vector<std::string> levels = DefaultLevels();
   if (auto l = line->Get("levels")) levels = absl::StrSplit(*l, ',', absl::SkipEmpty());
-  std::vector<std::string> methods = LearnerMethods();
-  methods.insert(methods.end(), PlannerMethods().begin(), PlannerMethods().end());
+  std::vector<std::string> methods = experiments::LearnerMethods();
+  methods.insert(methods.end(), experiments::PlannerMethods().begin(), experiments::PlannerMethods().end());
   if (auto m = line->Get("methods")) methods = absl::StrSplit(*m, ',', absl::SkipEmpty());
   if (levels.empty() || methods.empty())
     return usage_error("--levels and --methods need at least one name");
@@ -251,7 +251,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   if (output != "text" && output != "markdown" && output != "json") {
     return usage_error("--output must be text, markdown or json");
   }
-  ComparisonSettings settings;
+  experiments::ComparisonSettings settings;
   settings.preset = line->Get("preset").value_or("default");
   settings.settings = line->GetAll("set");
   if (auto g = line->Get("eval-growth");
@@ -275,12 +275,12 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   }
 
   // Every level and override is checked before the first run starts.
-  std::map<std::string, ComparisonLevel> contexts;
+  std::map<std::string, experiments::ComparisonLevel> contexts;
   for (const std::string& level : levels) {
     if (contexts.count(level)) continue;
-    auto context = PrepareComparisonLevel(level, settings);
+    auto context = experiments::PrepareComparisonLevel(level, settings);
     if (context.ok()) {
-      if (absl::Status st = ValidateComparison(methods, *context, settings); !st.ok()) context = st;
+      if (absl::Status st = experiments::ValidateComparison(methods, *context, settings); !st.ok()) context = st;
     }
     if (!context.ok()) {
       err << "erpo compare: " << context.status().message() << "\n";
@@ -294,7 +294,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
 
   // Finished runs of the results file count when they were made with the same budget, preset
   // and stopping threshold; a later line for a run replaces an earlier one.
-  std::map<RunKey, RunResult> done;
+  std::map<experiments::RunKey, experiments::RunResult> done;
   const std::optional<std::string> results_file = line->Get("results");
   int kept = 0;
   if (results_file) {
@@ -304,7 +304,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     while (std::getline(in, text)) {
       ++line_number;
       if (text.empty()) continue;
-      auto result = RunResultFromJson(nlohmann::json::parse(text, nullptr, false));
+      auto result = experiments::RunResultFromJson(nlohmann::json::parse(text, nullptr, false));
       if (!result.ok()) {
         err << "erpo compare: " << *results_file << " line " << line_number << ": "
             << result.status().message() << "; fix or remove the line\n";
@@ -313,12 +313,12 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
       done[result->key] = *std::move(result);
     }
   }
-  std::vector<RunKey> todo;
+  std::vector<experiments::RunKey> todo;
   for (const std::string& level : levels) {
     for (const std::string& method : methods) {
-      const int last_seed = IsPlanner(method) ? 1 : seeds;
+      const int last_seed = experiments::IsPlanner(method) ? 1 : seeds;
       for (int seed = 1; seed <= last_seed; ++seed) {
-        RunKey key{level, method, seed};
+        experiments::RunKey key{level, method, seed};
         const auto it = done.find(key);
         if (it != done.end() && it->second.error.empty() &&
             it->second.budget == budgets->For(level) && it->second.preset == settings.preset &&
@@ -331,7 +331,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     }
   }
   // Longest first: big budgets and slow levels do not end up alone at the end.
-  std::stable_sort(todo.begin(), todo.end(), [&](const RunKey& a, const RunKey& b) {
+  std::stable_sort(todo.begin(), todo.end(), [&](const experiments::RunKey& a, const experiments::RunKey& b) {
     return budgets->For(a.level) > budgets->For(b.level);
   });
   const size_t total = todo.size();
@@ -362,19 +362,19 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   auto work = [&](int slot_index) {
     RunningSlot& slot = slots[slot_index];
     for (size_t i = next++; i < total; i = next++) {
-      const RunKey& key = todo[i];
+      const experiments::RunKey& key = todo[i];
       {
         std::lock_guard<std::mutex> lock(mu);
         slot.budget = budgets->For(key.level);
         slot.label = absl::StrCat(key.level, " ", key.method, " seed ", key.seed);
         slot.steps = 0;
       }
-      RunResult result =
-          RunMethod(contexts.at(key.level), key, budgets->For(key.level), settings, &slot.steps);
+      experiments::RunResult result =
+          experiments::RunMethod(contexts.at(key.level), key, budgets->For(key.level), settings, &slot.steps);
       std::lock_guard<std::mutex> lock(mu);
       slot.label.clear();
       if (results_out.is_open())
-        results_out << RunResultToJson(result).dump() << "\n" << std::flush;
+        results_out << experiments::RunResultToJson(result).dump() << "\n" << std::flush;
       done[key] = result;
       ++finished;
       if (err_is_terminal) err << "\r\033[K";
@@ -418,16 +418,16 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   if (err_is_terminal && total > 0) err << "\r\033[K";
 
   int failed = 0;
-  for (const RunKey& key : todo) failed += done.at(key).error.empty() ? 0 : 1;
+  for (const experiments::RunKey& key : todo) failed += done.at(key).error.empty() ? 0 : 1;
   if (output == "json") {
     nlohmann::json list = nlohmann::json::array();
     for (const std::string& level : levels) {
       for (const std::string& method : methods) {
-        const int last_seed = IsPlanner(method) ? 1 : seeds;
+        const int last_seed = experiments::IsPlanner(method) ? 1 : seeds;
         for (int seed = 1; seed <= last_seed; ++seed) {
-          const auto it = done.find(RunKey{level, method, seed});
+          const auto it = done.find(experiments::RunKey{level, method, seed});
           if (it == done.end()) continue;
-          nlohmann::json j = RunResultToJson(it->second);
+          nlohmann::json j = experiments::RunResultToJson(it->second);
           j.erase("curve");  // the results file has the curves
           list.push_back(std::move(j));
         }

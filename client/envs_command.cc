@@ -3,8 +3,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "client/command_line.h"
-#include "client/environment_loader.h"
+#include "base/command_line.h"
+#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
@@ -13,8 +13,8 @@
 namespace erpo::client {
 namespace {
 
-const std::vector<FlagSpec>& EnvsFlags() {
-  static const auto* flags = new std::vector<FlagSpec>{
+const std::vector<base::FlagSpec>& EnvsFlags() {
+  static const auto* flags = new std::vector<base::FlagSpec>{
       {"output", "text|json", "output format (default text)"},
       {"show", "NAME", "print one catalogue environment's spec and map text"},
       {"file", "FILE", "summarise your own environment spec file instead of the catalogue"},
@@ -92,13 +92,13 @@ void PrintTable(const std::vector<envs::LevelSummary>& summaries, std::ostream& 
 }  // namespace
 
 int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  auto line = CommandLine::Parse("envs", args, EnvsFlags());
+  auto line = base::CommandLine::Parse("envs", args, EnvsFlags());
   if (!line.ok()) {
     err << "erpo envs: " << line.status().message() << "\n";
     return kExitUsage;
   }
   if (line->Has("help")) {
-    out << FormatHelp(kUsage, kSummary, EnvsFlags());
+    out << base::FormatHelp(kUsage, kSummary, EnvsFlags());
     return kExitOk;
   }
   if (!line->positional().empty()) {
@@ -122,7 +122,7 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
   }
 
   if (auto name = line->Get("show")) {
-    auto entry = LoadEnvironmentEntry(*name);
+    auto entry = envs::LoadEnvironmentEntry(*name);
     if (!entry.ok()) {
       err << "erpo envs: " << entry.status().message() << "\n";
       return kExitFailure;
@@ -147,13 +147,13 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
 
   std::vector<envs::CatalogueEntry> entries;
   if (auto file = line->Get("file")) {
-    auto level = LoadEnvironmentEntry(*file);
+    auto level = envs::LoadEnvironmentEntry(*file);
     if (!level.ok()) {
       err << "erpo envs: " << level.status().message() << "\n";
       return kExitFailure;
     }
     if (auto base = line->Get("base")) {
-      auto base_entry = LoadEnvironmentEntry(*base);
+      auto base_entry = envs::LoadEnvironmentEntry(*base);
       if (!base_entry.ok()) {
         err << "erpo envs: " << base_entry.status().message() << "\n";
         return kExitFailure;

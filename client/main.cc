@@ -12,7 +12,7 @@
 #include "client/render_command.h"
 #include "client/run_command.h"
 #include "client/service_commands.h"
-#include "envs/batch_memory.h"
+#include "base/batch_memory.h"
 
 namespace {
 
@@ -43,7 +43,7 @@ constexpr char kHelp[] =
 }  // namespace
 
 int main(int argc, char** argv) {
-  erpo::envs::KeepBatchMemoryForReuse();
+  erpo::base::KeepBatchMemoryForReuse();
   std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "--help" || args[0] == "-h" || args[0] == "help") {
     std::cout << kHelp;

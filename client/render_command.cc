@@ -19,21 +19,21 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
-#include "client/command_line.h"
-#include "client/environment_loader.h"
+#include "base/command_line.h"
+#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
-#include "client/run_command.h"
+#include "core/job_setup.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 #include "nlohmann/json.hpp"
 
 namespace erpo::client {
 namespace {
 
-const std::vector<FlagSpec>& RenderFlags() {
-  static const auto* flags = new std::vector<FlagSpec>{
+const std::vector<base::FlagSpec>& RenderFlags() {
+  static const auto* flags = new std::vector<base::FlagSpec>{
       {"env", "LEVEL|FILE", "environment to draw: a catalogue name or an environment spec file"},
       {"policy", "FILE", "draw this policy file's greedy actions (.json, .csv or .npy)"},
       {"base", "LEVEL|FILE", "draw this environment's exact optimum (oracle) instead"},
@@ -796,13 +796,13 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
     if (a == "--") break;
     if (a == "-o") a = "--out";
   }
-  auto line = CommandLine::Parse("render", long_args, RenderFlags());
+  auto line = base::CommandLine::Parse("render", long_args, RenderFlags());
   if (!line.ok()) {
     err << "erpo render: " << line.status().message() << "\n";
     return kExitUsage;
   }
   if (line->Has("help")) {
-    out << FormatHelp(kUsage, kSummary, RenderFlags());
+    out << base::FormatHelp(kUsage, kSummary, RenderFlags());
     return kExitOk;
   }
   auto usage_error = [&](const std::string& message) {
@@ -874,7 +874,7 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
   }
 
   const std::string env_name = *line->Get("env");
-  auto env = LoadEnvironment(env_name);
+  auto env = envs::LoadEnvironment(env_name);
   if (!env.ok()) return failure(env.status().message());
   const envs::TabularMdp& mdp = (*env)->mdp;
   const envs::Family family = (*env)->spec.family;
@@ -900,7 +900,9 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
     label = *file;
   } else {
     const std::string base = *line->Get("base");
-    auto optimum = BaseOptimum(base, mdp, oracle);
+    auto base_env = envs::LoadEnvironment(base);
+    if (!base_env.ok()) return failure(base_env.status().message());
+    auto optimum = core::BaseOptimum(**base_env, base, mdp, oracle);
     if (!optimum.ok()) return failure(optimum.status().message());
     policy = envs::PolicyTable::Deterministic(mdp.num_actions(), optimum->greedy_actions);
     label = absl::StrCat("optimum of ", base);

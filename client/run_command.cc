@@ -8,20 +8,22 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "client/command_line.h"
-#include "client/environment_loader.h"
+#include "base/command_line.h"
+#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
-#include "client/local_batch_source.h"
+#include "rollout/local_batch_source.h"
 #include "client/policy_files.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 #include "nlohmann/json.hpp"
-#include "server/adaptation_job.h"
+#include "core/adaptation_job.h"
+#include "core/job_setup.h"
+#include "envs/environment_loader.h"
 
 namespace erpo::client {
 namespace {
 
-const std::vector<FlagSpec>& RunFlags() {
-  static const auto* flags = new std::vector<FlagSpec>{
+const std::vector<base::FlagSpec>& RunFlags() {
+  static const auto* flags = new std::vector<base::FlagSpec>{
       {"env", "LEVEL|FILE", "target environment: a catalogue name or an environment spec file"},
       {"base", "LEVEL|FILE", "take pi_old as this environment's exact optimum (oracle)"},
       {"base-policy", "FILE", "take pi_old from a policy file (.json, .csv or .npy)"},
@@ -59,31 +61,22 @@ std::string OptionalText(const std::optional<double>& v, const char* format) {
   return v ? absl::StrFormat(format, *v) : std::string("-");
 }
 
-}  // namespace
-
-absl::StatusOr<envs::OptimalSolution> BaseOptimum(const std::string& base_name,
-                                                  const envs::TabularMdp& target,
-                                                  const envs::OracleOptions& oracle) {
-  ERPO_ASSIGN_OR_RETURN(auto base, LoadEnvironment(base_name));
-  return server::BaseOptimum(*base, base_name, target, oracle);
-}
-
-absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
-                                                  const std::optional<std::string>& base,
-                                                  const std::optional<std::string>& base_policy_file,
-                                                  const std::string& preset,
-                                                  const std::optional<std::string>& seed,
-                                                  const std::vector<std::string>& settings,
-                                                  const envs::OracleOptions& oracle) {
+// The adaptation that --env, --base or --base-policy, --preset, --seed and --set ask for
+// (see `erpo run --help`), with its environments loaded.
+absl::StatusOr<core::AdaptationRequest> RequestFromFlags(
+    const std::string& env_name, const std::optional<std::string>& base,
+    const std::optional<std::string>& base_policy_file, const std::string& preset,
+    const std::optional<std::string>& seed, const std::vector<std::string>& settings,
+    const envs::OracleOptions& oracle) {
   if (base.has_value() == base_policy_file.has_value()) {
     return absl::InvalidArgumentError("give exactly one of --base LEVEL and --base-policy FILE");
   }
-  server::AdaptationRequest request;
+  core::AdaptationRequest request;
   request.env_name = env_name;
-  ERPO_ASSIGN_OR_RETURN(request.env, LoadEnvironment(env_name));
+  ERPO_ASSIGN_OR_RETURN(request.env, envs::LoadEnvironment(env_name));
   if (base) {
     request.base_name = *base;
-    ERPO_ASSIGN_OR_RETURN(request.base_env, LoadEnvironment(*base));
+    ERPO_ASSIGN_OR_RETURN(request.base_env, envs::LoadEnvironment(*base));
   } else {
     ERPO_ASSIGN_OR_RETURN(request.base_policy, ReadPolicyFile(*base_policy_file));
     request.base_policy_label = *base_policy_file;
@@ -92,17 +85,19 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(const std::string& env_name,
   request.seed = seed;
   request.settings = settings;
   request.oracle = oracle;
-  return server::PrepareAdaptation(std::move(request));
+  return request;
 }
 
+}  // namespace
+
 int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  auto line = CommandLine::Parse("run", args, RunFlags());
+  auto line = base::CommandLine::Parse("run", args, RunFlags());
   if (!line.ok()) {
     err << "erpo run: " << line.status().message() << "\n";
     return kExitUsage;
   }
   if (line->Has("help")) {
-    out << FormatHelp(kUsage, kSummary, RunFlags());
+    out << base::FormatHelp(kUsage, kSummary, RunFlags());
     return kExitOk;
   }
   auto usage_error = [&](const std::string& message) {
@@ -135,27 +130,29 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     oracle.max_work = static_cast<int64_t>(value);
   }
 
-  auto setup = PrepareAdaptation(*line->Get("env"), line->Get("base"), line->Get("base-policy"),
-                                 line->Get("preset").value_or("default"), line->Get("seed"),
-                                 line->GetAll("set"), oracle);
+  auto request = RequestFromFlags(*line->Get("env"), line->Get("base"), line->Get("base-policy"),
+                                  line->Get("preset").value_or("default"), line->Get("seed"),
+                                  line->GetAll("set"), oracle);
+  auto setup = request.ok() ? core::PrepareAdaptation(*std::move(request))
+                            : absl::StatusOr<core::AdaptationSetup>(request.status());
   if (!setup.ok()) {
     err << "erpo run: " << setup.status().message() << "\n";
     return setup.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
   }
   setup->base_q_values = std::vector<double>();  // only compare's warm starts use them
-  server::AdaptationJob::Options options;
+  core::AdaptationJob::Options options;
   options.params = setup->params;
   options.mdp = setup->mdp;
   options.pi_old = std::move(setup->pi_old);  // the job keeps the only copy
   if (!line->Has("no-eval")) options.optimal_return = setup->optimal_return;
   options.oracle = oracle;
-  auto job = server::AdaptationJob::Create(std::move(options));
+  auto job = core::AdaptationJob::Create(std::move(options));
   if (!job.ok()) {
     err << "erpo run: " << job.status().message() << "\n";
     return kExitUsage;
   }
-  worker::RolloutOptions rollout{setup->params.fitness_mode, setup->params.gamma};
-  auto source = LocalBatchSource::Create(setup->mdp, rollout, threads);
+  rollout::RolloutOptions rollout{setup->params.fitness_mode, setup->params.gamma};
+  auto source = rollout::LocalBatchSource::Create(setup->mdp, rollout, threads);
   if (!source.ok()) {
     err << "erpo run: " << source.status().message() << "\n";
     return kExitFailure;
@@ -164,7 +161,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   const bool json = output == "json";
   if (!json) {
     out << "erpo run: " << setup->env_name << " from " << setup->base_label << "; "
-        << server::FormatErpoParams(setup->params) << "; threads=" << threads << "\n";
+        << core::FormatErpoParams(setup->params) << "; threads=" << threads << "\n";
     if (!setup->oracle_note.empty()) out << "note: " << setup->oracle_note << "\n";
     out << absl::StrFormat("%5s %6s %12s %12s %10s %12s %9s\n", "iter", "w", "batch_return",
                            "exact_return", "optimality", "env_steps", "wall_s");
@@ -173,7 +170,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   auto seconds = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };
-  std::optional<server::IterationRecord> last;
+  std::optional<core::IterationRecord> last;
   while (!(*job)->done()) {
     auto record = (*job)->RunIteration(**source);
     if (!record.ok()) {
@@ -204,7 +201,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   const double wall = seconds();
   source->reset();  // the sampling tables are not needed for the output
 
-  const server::AdaptationJob& done = **job;
+  const core::AdaptationJob& done = **job;
   envs::PolicyTable chosen = which == "new"      ? done.pi_new()
                              : which == "greedy" ? done.GreedyPolicy()
                                                  : done.TrainingPolicy();

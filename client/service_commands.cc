@@ -12,8 +12,8 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
-#include "client/command_line.h"
-#include "client/environment_loader.h"
+#include "base/command_line.h"
+#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "erpo/v1/jobs.grpc.pb.h"
@@ -27,14 +27,14 @@ namespace {
 
 using nlohmann::json;
 
-const FlagSpec kHelpFlag{"help", "", "show this help"};
-const FlagSpec kOutputFlag{"output", "text|json", "output format (default text)"};
-const FlagSpec kReconnectFlag{"reconnect", "SECONDS",
+const base::FlagSpec kHelpFlag{"help", "", "show this help"};
+const base::FlagSpec kOutputFlag{"output", "text|json", "output format (default text)"};
+const base::FlagSpec kReconnectFlag{"reconnect", "SECONDS",
                               "while following, keep trying this long to reach a coordinator that went away "
                               "(a restart), then go on where it was (default 60; 0: give up at once)"};
 
-const std::vector<FlagSpec>& SubmitFlags() {
-  static const auto* flags = new std::vector<FlagSpec>{
+const std::vector<base::FlagSpec>& SubmitFlags() {
+  static const auto* flags = new std::vector<base::FlagSpec>{
       {"env", "LEVEL|FILE", "target environment: a catalogue name or an environment spec file"},
       {"base", "LEVEL|FILE", "take pi_old as this environment's exact optimum"},
       {"base-policy", "FILE", "take pi_old from a policy file (.json, .csv or .npy)"},
@@ -131,7 +131,7 @@ std::string OptimalityText(const v1::IterationEvent& e) {
 }
 
 absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref) {
-  auto entry = LoadEnvironmentEntry(name_or_file);
+  auto entry = envs::LoadEnvironmentEntry(name_or_file);
   if (!entry.ok()) return entry.status();
   if (entry->name == name_or_file && envs::FindCatalogueEntry(name_or_file).ok()) {
     ref->set_catalogue_name(name_or_file);
@@ -143,7 +143,7 @@ absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref
 }
 
 // The spec from flags, or from a job file whose keys mirror them.
-absl::StatusOr<v1::JobSpec> SpecFrom(const CommandLine& line) {
+absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line) {
   std::optional<std::string> env = line.Get("env"), base = line.Get("base"),
                              base_policy = line.Get("base-policy"), preset = line.Get("preset"),
                              seed = line.Get("seed");
@@ -337,7 +337,7 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
   for (std::string& a : rest) {
     if (a == "-o") a = "--out";
   }
-  std::vector<FlagSpec> flags;
+  std::vector<base::FlagSpec> flags;
   std::string usage;
   std::string summary;
   if (command == "submit") {
@@ -368,10 +368,10 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
     usage = "erpo policy get JOB_ID [--which train|new|greedy] [--format json|csv|npy] [-o FILE]";
     summary = "Fetches a job's policy of its last committed iteration.";
   }
-  auto line = CommandLine::Parse(command, rest, flags);
+  auto line = base::CommandLine::Parse(command, rest, flags);
   if (!line.ok()) return Usage(err, command, std::string(line.status().message()));
   if (line->Has("help")) {
-    out << FormatHelp(usage, summary, flags)
+    out << base::FormatHelp(usage, summary, flags)
         << "\nThe coordinator is --coordinator HOST:PORT before the command, or $ERPO_COORDINATOR\n"
            "(default 127.0.0.1:7431).\n";
     return kExitOk;

@@ -9,7 +9,7 @@ set -euo pipefail
 # GoogleTest/GoogleMock for tests; Google Benchmark for the benchmarks; nlohmann-json for the
 # JSON the CLI prints and reads (job files, policy files); SQLite for the coordinator's job store;
 # openssl for the TLS tests, which make their certificates at test time; python3-matplotlib for
-# tools/plot_curves.py (learning-curve figures from erpo compare's results) and its test.
+# experiments/plot_curves.py (learning-curve figures from erpo compare's results) and its test.
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler

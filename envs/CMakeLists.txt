@@ -18,21 +18,19 @@ add_custom_command(
   VERBATIM)
 
 add_library(erpo_envs
-  batch.cc
   catalogue.cc
-  domain_randomisation.cc
   environment.cc
+  environment_loader.cc
   environment_spec.cc
   grid_map.cc
   gridworld_generator.cc
   oracle.cc
   policy_table.cc
-  reference_sampler.cc
   shift_metrics.cc
   tabular_mdp.cc
   taxi_map.cc
   ${catalogue_cc})
 add_library(erpo::envs ALIAS erpo_envs)
 target_include_directories(erpo_envs PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(erpo_envs PUBLIC
+target_link_libraries(erpo_envs PUBLIC erpo::base
   absl::status absl::statusor absl::strings absl::str_format absl::span)

@@ -11,7 +11,7 @@
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "envs/environment.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 
 namespace erpo::envs {
 

@@ -6,7 +6,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "envs/gridworld_generator.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 
 namespace erpo::envs {
 namespace {

@@ -17,7 +17,7 @@ protobuf_generate(TARGET erpo_proto LANGUAGE grpc GENERATE_EXTENSIONS .grpc.pb.h
 # Domain <-> wire conversions, shared by the coordinator, the worker and the CLI.
 add_library(erpo_wire wire.cc)
 add_library(erpo::wire ALIAS erpo_wire)
-target_link_libraries(erpo_wire PUBLIC erpo::proto erpo::envs absl::statusor absl::strings)
+target_link_libraries(erpo_wire PUBLIC erpo::proto erpo::rollout erpo::envs erpo::base absl::statusor absl::strings)
 target_include_directories(erpo_wire PUBLIC ${PROJECT_SOURCE_DIR})
 
 # How clients and workers reach a coordinator (TLS, bearer tokens).

@@ -8,6 +8,7 @@
 #include <type_traits>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_macros.h"
 
 namespace erpo::wire {
 namespace {
@@ -36,14 +37,21 @@ uint32_t Pack(absl::Span<const T> values, std::string* out) {
   return width;
 }
 
-// The inverse of Pack. A width other than 1, 2 or 4 gives no values, and bytes past the last
-// whole value are dropped: the coordinator's checks then reject a batch whose arrays do not
-// match its step count. Values beyond T are clamped to its largest (uint16 reward ids: no
-// palette has that many, so the check rejects them too).
+// The inverse of Pack. INVALID_ARGUMENT, naming `field`, for a width other than 1, 2 or 4 or a
+// payload that is not a whole number of values (an absent field, width 0 and no bytes, is
+// empty). Values beyond T are clamped to its largest (uint16 reward ids: no palette has that
+// many, so the coordinator's checks reject them).
 template <typename T>
-void Unpack(uint32_t width, const std::string& bytes, std::vector<T>* out) {
+absl::Status Unpack(uint32_t width, const std::string& bytes, const char* field, std::vector<T>* out) {
   out->clear();
-  if (width != 1 && width != 2 && width != 4) return;
+  if (width == 0 && bytes.empty()) return absl::OkStatus();
+  if (width != 1 && width != 2 && width != 4) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": width ", width, "; widths are 1, 2 or 4 bytes"));
+  }
+  if (bytes.size() % width != 0) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": ", bytes.size(), " bytes is not a whole number of ",
+                                                   width, "-byte values"));
+  }
   const size_t n = bytes.size() / width;
   out->resize(n);
   const char* p = bytes.data();
@@ -61,11 +69,12 @@ void Unpack(uint32_t width, const std::string& bytes, std::vector<T>* out) {
   if (width == 1) get(uint8_t{});
   if (width == 2) get(uint16_t{});
   if (width == 4) get(uint32_t{});
+  return absl::OkStatus();
 }
 
 // Keys and counts as Pack's narrowest widths, each sum's low half as 8 bytes, and its high half
 // only when some sum does not fit in 64 bits (elsewhere the high half is the low's sign).
-void ToProto(const std::vector<envs::VisitStat>& stats, v1::VisitStats* out) {
+void ToProto(const std::vector<rollout::VisitStat>& stats, v1::VisitStats* out) {
   const size_t n = stats.size();
   std::vector<int32_t> keys(n), counts(n);
   bool wide = false;
@@ -92,29 +101,32 @@ void ToProto(const std::vector<envs::VisitStat>& stats, v1::VisitStats* out) {
   }
 }
 
-// Arrays of unequal length are cut to the shortest; the coordinator's checks catch a batch
-// whose counts then do not add up.
-std::vector<envs::VisitStat> FromProto(const v1::VisitStats& stats) {
+// INVALID_ARGUMENT for arrays of unequal length or a payload that is not whole values.
+absl::StatusOr<std::vector<rollout::VisitStat>> FromProto(const v1::VisitStats& stats, const char* field) {
   std::vector<int32_t> keys, counts;
-  Unpack(stats.key_width(), stats.keys(), &keys);
-  Unpack(stats.count_width(), stats.counts(), &counts);
+  ERPO_RETURN_IF_ERROR(Unpack(stats.key_width(), stats.keys(), field, &keys));
+  ERPO_RETURN_IF_ERROR(Unpack(stats.count_width(), stats.counts(), field, &counts));
+  const size_t n = keys.size();
   const bool wide = !stats.sum_high().empty();
-  size_t n = std::min({keys.size(), counts.size(), stats.sum_low().size() / 8});
-  if (wide) n = std::min(n, stats.sum_high().size() / 8);
-  std::vector<envs::VisitStat> out(n);
+  if (counts.size() != n || stats.sum_low().size() != n * 8 || (wide && stats.sum_high().size() != n * 8)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": ", n, " keys, ", counts.size(), " counts, ", stats.sum_low().size(), " and ",
+        stats.sum_high().size(), " bytes of sums (8 bytes a key, the high halves all or none)"));
+  }
+  std::vector<rollout::VisitStat> out(n);
   for (size_t i = 0; i < n; ++i) {
     uint64_t low = 0;
     std::memcpy(&low, stats.sum_low().data() + i * 8, 8);
     int64_t high = static_cast<int64_t>(low) >> 63;
     if (wide) std::memcpy(&high, stats.sum_high().data() + i * 8, 8);
-    out[i] = envs::VisitStat{keys[i], counts[i], envs::FixedSum::FromHalves(high, low)};
+    out[i] = rollout::VisitStat{keys[i], counts[i], rollout::FixedSum::FromHalves(high, low)};
   }
   return out;
 }
 
 }  // namespace
 
-void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out) {
+void ToProto(const rollout::BatchStatistics& stats, v1::BatchStatistics* out) {
   out->Clear();
   ToProto(stats.pairs, out->mutable_pairs());
   ToProto(stats.states, out->mutable_states());
@@ -126,19 +138,19 @@ void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out) {
   out->set_max_value(stats.max_value);
 }
 
-envs::BatchStatistics FromProto(const v1::BatchStatistics& stats) {
-  envs::BatchStatistics out;
-  out.pairs = FromProto(stats.pairs());
-  out.states = FromProto(stats.states());
+absl::StatusOr<rollout::BatchStatistics> FromProto(const v1::BatchStatistics& stats) {
+  rollout::BatchStatistics out;
+  ERPO_ASSIGN_OR_RETURN(out.pairs, FromProto(stats.pairs(), "statistics.pairs"));
+  ERPO_ASSIGN_OR_RETURN(out.states, FromProto(stats.states(), "statistics.states"));
   out.episodes = stats.episodes();
   out.steps = stats.steps();
-  out.return_sum = envs::FixedSum::FromHalves(stats.return_sum_high(), stats.return_sum_low());
+  out.return_sum = rollout::FixedSum::FromHalves(stats.return_sum_high(), stats.return_sum_low());
   out.min_value = stats.min_value();
   out.max_value = stats.max_value();
   return out;
 }
 
-void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out) {
+void ToProto(const rollout::EpisodeBatch& batch, v1::EpisodeBatch* out) {
   out->Clear();
   out->set_first_episode(batch.first_episode);
   out->set_state_width(Pack(absl::MakeConstSpan(batch.states), out->mutable_states()));
@@ -148,12 +160,12 @@ void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out) {
   out->mutable_returns()->Add(batch.returns.begin(), batch.returns.end());
 }
 
-envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch) {
-  envs::EpisodeBatch out;
+absl::StatusOr<rollout::EpisodeBatch> FromProto(const v1::EpisodeBatch& batch) {
+  rollout::EpisodeBatch out;
   out.first_episode = batch.first_episode();
-  Unpack(batch.state_width(), batch.states(), &out.states);
-  Unpack(batch.action_width(), batch.actions(), &out.actions);
-  Unpack(batch.reward_id_width(), batch.reward_ids(), &out.reward_ids);
+  ERPO_RETURN_IF_ERROR(Unpack(batch.state_width(), batch.states(), "episodes.states", &out.states));
+  ERPO_RETURN_IF_ERROR(Unpack(batch.action_width(), batch.actions(), "episodes.actions", &out.actions));
+  ERPO_RETURN_IF_ERROR(Unpack(batch.reward_id_width(), batch.reward_ids(), "episodes.reward_ids", &out.reward_ids));
   out.episode_offsets.assign(batch.episode_offsets().begin(), batch.episode_offsets().end());
   out.returns.assign(batch.returns().begin(), batch.returns().end());
   return out;

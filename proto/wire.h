@@ -7,7 +7,7 @@
 #include <cstdint>
 
 #include "absl/status/statusor.h"
-#include "envs/batch.h"
+#include "rollout/batch.h"
 #include "envs/policy_table.h"
 #include "erpo/v1/jobs.pb.h"
 #include "erpo/v1/worker.pb.h"
@@ -19,13 +19,15 @@ namespace erpo::wire {
 // builds then refuse each other in so many words instead of rejecting every result.
 inline constexpr uint32_t kWorkerProtocol = 2;
 
-void ToProto(const envs::BatchStatistics& stats, v1::BatchStatistics* out);
-envs::BatchStatistics FromProto(const v1::BatchStatistics& stats);
+void ToProto(const rollout::BatchStatistics& stats, v1::BatchStatistics* out);
+// INVALID_ARGUMENT, naming the field, for a payload that is not whole values of its width or
+// arrays of unequal length: nothing a worker sends is cut to fit.
+absl::StatusOr<rollout::BatchStatistics> FromProto(const v1::BatchStatistics& stats);
 
 // States, actions and reward ids travel as fixed-width little-endian arrays (worker.proto);
 // rewards are not sent (an EpisodeBatch holds none: they follow from the ids).
-void ToProto(const envs::EpisodeBatch& batch, v1::EpisodeBatch* out);
-envs::EpisodeBatch FromProto(const v1::EpisodeBatch& batch);
+void ToProto(const rollout::EpisodeBatch& batch, v1::EpisodeBatch* out);
+absl::StatusOr<rollout::EpisodeBatch> FromProto(const v1::EpisodeBatch& batch);  // as above
 
 void ToProto(const envs::PolicyTable& policy, v1::PolicyTable* out);
 // INVALID_ARGUMENT naming `field` when the sizes do not fit (rows are not checked to be

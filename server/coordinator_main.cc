@@ -22,7 +22,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
-#include "envs/batch_memory.h"
+#include "base/batch_memory.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -68,7 +68,7 @@ int UsageError(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  erpo::envs::KeepBatchMemoryForReuse();
+  erpo::base::KeepBatchMemoryForReuse();
   // Signals are taken by one thread with sigwait, so shutdown runs outside a signal handler.
   // Blocked first of all: threads started later (gRPC starts some as soon as credentials are
   // made) inherit the mask, so none of them can take a SIGTERM's default action.
@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
   // them share the one arena. It also keeps RSS flat: with glibc's default of up to 8 arenas
   // a core, whose freed memory it seldom returns, the soak saw RSS grow ~20 KiB per job run
   // (docs/RELIABILITY.md).
-  const size_t warm_heap_bytes = erpo::envs::WarmHeapForService();
+  const size_t warm_heap_bytes = erpo::base::WarmHeapForService();
 
   auto auth = erpo::server::rpc::Authenticator::FromFiles(client_token_file, worker_token_file);
   if (!auth.ok()) return UsageError(std::string(auth.status().message()));

@@ -11,9 +11,9 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 #include "nlohmann/json.hpp"
-#include "worker/parallel_sampler.h"
+#include "rollout/parallel_sampler.h"
 
 namespace erpo::server {
 namespace {
@@ -22,13 +22,13 @@ using nlohmann::json;
 
 int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
 
-json SourceJson(const EnvironmentSource& source) {
+json SourceJson(const core::EnvironmentSource& source) {
   return source.catalogue_name.empty() ? json{{"spec_text", source.spec_text}}
                                        : json{{"catalogue_name", source.catalogue_name}};
 }
 
-EnvironmentSource SourceFromJson(const json& j) {
-  return EnvironmentSource{j.value("catalogue_name", std::string()), j.value("spec_text", std::string())};
+core::EnvironmentSource SourceFromJson(const json& j) {
+  return core::EnvironmentSource{j.value("catalogue_name", std::string()), j.value("spec_text", std::string())};
 }
 
 json OptionalJson(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
@@ -38,7 +38,7 @@ std::optional<double> OptionalFromJson(const json& j, const char* key) {
 }
 
 std::string EncodeReport(const IterationReport& report) {
-  const IterationRecord& r = report.record;
+  const core::IterationRecord& r = report.record;
   return json{{"iteration", r.iteration},
               {"w", r.w},
               {"mean_return", r.mean_return},
@@ -59,7 +59,7 @@ absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
   if (j.is_discarded() || !j.is_object()) return absl::DataLossError("an iteration record is not JSON");
   // As in DecodeJobRequest: a field of the wrong type throws; a damaged record is DATA_LOSS.
   IterationReport report;
-  IterationRecord& r = report.record;
+  core::IterationRecord& r = report.record;
   try {
     r.iteration = j.value("iteration", int64_t{0});
     r.w = j.value("w", 0.0);
@@ -151,75 +151,6 @@ PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64
 
 }  // namespace
 
-absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
-                        const envs::TabularMdp& mdp) {
-  const int64_t pairs = mdp.num_pairs();
-  const int64_t max_steps = count * mdp.max_steps();
-  // Every return and fitness input of an honest batch lies within the MDP's return bounds, and
-  // within FixedSum's range (|x| < 2^30), as the worker summed them. Outside, or not finite, a
-  // value would overflow the coordinator's fixed-point sums or turn pi_new into NaN. The
-  // slack covers rounding in a worker's summed returns. (Rewards are not sent: the
-  // accumulator computes them from the checked ids, so they are the environment's own.)
-  const double slack = 1e-9 * (std::abs(mdp.return_lower_bound()) + std::abs(mdp.return_upper_bound()) + 1.0);
-  const double lowest = mdp.return_lower_bound() - slack;
-  const double highest = mdp.return_upper_bound() + slack;
-  auto in_bounds = [&](double x) {  // false for NaN
-    return x >= lowest && x <= highest && std::abs(x) < envs::FixedSum::kMaxMagnitude;
-  };
-  if (const auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
-    if (stats->episodes != count) {
-      return absl::InvalidArgumentError(absl::StrCat("batch has ", stats->episodes, " episodes; the lease has ", count));
-    }
-    if (stats->steps < count || stats->steps > max_steps) return absl::InvalidArgumentError("batch step count out of range");
-    auto check = [&](const std::vector<envs::VisitStat>& list, int64_t limit) {
-      for (size_t i = 0; i < list.size(); ++i) {
-        if (list[i].key < 0 || list[i].key >= limit || (i > 0 && list[i].key <= list[i - 1].key) ||
-            list[i].count < 1 || list[i].count > count) {
-          return false;
-        }
-      }
-      return true;
-    };
-    if (!check(stats->pairs, pairs) || !check(stats->states, mdp.num_states()) || stats->pairs.empty()) {
-      return absl::InvalidArgumentError("batch statistics keys or counts out of range");
-    }
-    if (!(stats->min_value <= stats->max_value)) return absl::InvalidArgumentError("batch min/max out of order");
-    if (!in_bounds(stats->min_value) || !in_bounds(stats->max_value)) {
-      return absl::InvalidArgumentError("batch min/max outside the environment's return bounds");
-    }
-    return absl::OkStatus();
-  }
-  const auto& episodes = std::get<envs::EpisodeBatch>(batch);
-  if (episodes.first_episode != first || episodes.num_episodes() != count ||
-      static_cast<int64_t>(episodes.episode_offsets.size()) != count + 1) {
-    return absl::InvalidArgumentError("episode batch does not match its lease's episode range");
-  }
-  const size_t steps = episodes.states.size();
-  if (episodes.actions.size() != steps || episodes.reward_ids.size() != steps ||
-      episodes.episode_offsets[0] != 0 || episodes.episode_offsets.back() != static_cast<int64_t>(steps)) {
-    return absl::InvalidArgumentError("episode batch arrays have inconsistent sizes");
-  }
-  for (int64_t e = 0; e < count; ++e) {
-    const int64_t length = episodes.episode_offsets[e + 1] - episodes.episode_offsets[e];
-    if (length < 1 || length > mdp.max_steps()) return absl::InvalidArgumentError("episode length out of range");
-  }
-  const auto terms = mdp.reward_terms();
-  for (size_t j = 0; j < steps; ++j) {
-    if (episodes.states[j] < 0 || episodes.states[j] >= mdp.num_states() || episodes.actions[j] < 0 ||
-        episodes.actions[j] >= mdp.num_actions()) {
-      return absl::InvalidArgumentError("episode batch has a state or action out of range");
-    }
-    if (episodes.reward_ids[j] >= terms.size()) {
-      return absl::InvalidArgumentError(absl::StrCat("episode batch has reward id ", episodes.reward_ids[j],
-                                                     "; the environment has ", terms.size(), " rewards"));
-    }
-  }
-  for (const double g : episodes.returns) {
-    if (!in_bounds(g)) return absl::InvalidArgumentError("episode batch has a return outside the environment's bounds");
-  }
-  return absl::OkStatus();
-}
-
 std::string EncodeJobRequest(const JobRequest& request) {
   json j = {{"env", SourceJson(request.env)},
             {"preset", request.preset},
@@ -282,8 +213,8 @@ bool IsFinal(JobState state) {
 struct JobManager::Job {
   std::string id;
   JobRequest request;  // without base_policy, which only CreateJob needs (the store keeps it)
-  AdaptationSetup setup;
-  std::shared_ptr<AdaptationJob> adaptation;
+  core::AdaptationSetup setup;
+  std::shared_ptr<core::AdaptationJob> adaptation;
   std::shared_mutex policy_mu;
   envs::PolicyTable committed_pi_new;  // pi_new as of the last committed iteration: GetPolicy's
   int64_t committed_iterations = 0;
@@ -326,7 +257,7 @@ struct JobManager::Job {
   // the job thread is left with no merging of its own: merging ten shards of gridworld/100x100
   // took it 0.4 ms of each 13 ms iteration, while the workers waited for their next policy.
   std::mutex merge_mu;
-  envs::BatchStatistics merged;      // guarded by merge_mu
+  rollout::BatchStatistics merged;      // guarded by merge_mu
   int64_t merged_iteration = -1;     // guarded by merge_mu
   absl::Duration done_time;  // summed over the done shards, from first offer to result
   std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
@@ -363,28 +294,28 @@ struct JobManager::Lease {
 };
 
 // The job thread's batch source: puts the iteration's shards up for lease and waits for them.
-class JobManager::RemoteSource : public BatchSource {
+class JobManager::RemoteSource : public rollout::BatchSource {
  public:
   RemoteSource(JobManager* manager, std::shared_ptr<Job> job) : manager_(manager), job_(std::move(job)) {}
 
-  absl::StatusOr<envs::BatchStatistics> SampleStatistics(const SampleRequest& request) override {
+  absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
     ERPO_RETURN_IF_ERROR(Sample(request, false).status());
-    envs::BatchStatistics total;
+    rollout::BatchStatistics total;
     std::lock_guard lock(job_->merge_mu);
     std::swap(total, job_->merged);
     return total;
   }
 
-  absl::StatusOr<std::vector<envs::EpisodeBatch>> SampleEpisodes(const SampleRequest& request) override {
+  absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest& request) override {
     ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
-    std::vector<envs::EpisodeBatch> batches;
+    std::vector<rollout::EpisodeBatch> batches;
     batches.reserve(results.size());
-    for (ShardBatch& r : results) batches.push_back(std::get<envs::EpisodeBatch>(std::move(r)));
+    for (ShardBatch& r : results) batches.push_back(std::get<rollout::EpisodeBatch>(std::move(r)));
     return batches;
   }
 
  private:
-  absl::StatusOr<std::vector<ShardBatch>> Sample(const SampleRequest& request, bool episodes) {
+  absl::StatusOr<std::vector<ShardBatch>> Sample(const rollout::SampleRequest& request, bool episodes) {
     std::vector<ShardBatch> results;
     {
       std::unique_lock lock(manager_->mu_);
@@ -402,10 +333,10 @@ class JobManager::RemoteSource : public BatchSource {
       job.done_time = absl::ZeroDuration();
       {
         std::lock_guard merge_lock(job.merge_mu);
-        job.merged = envs::BatchStatistics();
+        job.merged = rollout::BatchStatistics();
         job.merged_iteration = request.iteration;
       }
-      for (const worker::Shard& s : worker::CutShards(request.batch_size, request.shard_size)) {
+      for (const rollout::Shard& s : rollout::CutShards(request.batch_size, request.shard_size)) {
         job.pending.push_back(static_cast<int>(job.shards.size()));
         job.shards.push_back(Job::Shard{s.first, s.count, false, std::nullopt, true, 0, absl::Time()});
       }
@@ -498,15 +429,15 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
   return manager;
 }
 
-absl::StatusOr<AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle) {
-  AdaptationRequest adaptation;
+absl::StatusOr<core::AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle) {
+  core::AdaptationRequest adaptation;
   const bool named = !request.env.catalogue_name.empty();
   adaptation.env_name = named ? request.env.catalogue_name : "environment spec";
   auto field_error = [](const char* field, const absl::Status& st) {
     // A name the catalogue lacks or a spec that does not parse is a bad request.
     return absl::InvalidArgumentError(absl::StrCat(field, ": ", st.message()));
   };
-  auto env = BuildEnvironmentFrom(request.env);
+  auto env = core::BuildEnvironmentFrom(request.env);
   if (!env.ok()) return field_error("spec.env", env.status());
   adaptation.env = *std::move(env);
   if (request.base_env.has_value() == request.base_policy.has_value()) {
@@ -514,7 +445,7 @@ absl::StatusOr<AdaptationSetup> PrepareJob(const JobRequest& request, const envs
   }
   if (request.base_env) {
     adaptation.base_name = request.base_env->catalogue_name.empty() ? "base spec" : request.base_env->catalogue_name;
-    auto base = BuildEnvironmentFrom(*request.base_env);
+    auto base = core::BuildEnvironmentFrom(*request.base_env);
     if (!base.ok()) return field_error("spec.base_env", base.status());
     adaptation.base_env = *std::move(base);
   } else {
@@ -525,12 +456,12 @@ absl::StatusOr<AdaptationSetup> PrepareJob(const JobRequest& request, const envs
   if (request.seed != 0) adaptation.seed = absl::StrCat(request.seed);
   for (const auto& [key, value] : request.params) adaptation.settings.push_back(absl::StrCat(key, "=", value));
   adaptation.oracle = oracle;
-  return PrepareAdaptation(std::move(adaptation));
+  return core::PrepareAdaptation(std::move(adaptation));
 }
 
 absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::string job_id,
                                                                        JobRequest request) {
-  ERPO_ASSIGN_OR_RETURN(AdaptationSetup setup, PrepareJob(request, options_.oracle));
+  ERPO_ASSIGN_OR_RETURN(core::AdaptationSetup setup, PrepareJob(request, options_.oracle));
 
   auto job = std::make_shared<Job>();
   job->id = std::move(job_id);
@@ -542,14 +473,14 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   }
   job->max_iterations = setup.params.max_iterations;
   job->optimal_return = setup.optimal_return;
-  job->params_text = FormatErpoParams(setup.params);
-  AdaptationJob::Options options;
+  job->params_text = core::FormatErpoParams(setup.params);
+  core::AdaptationJob::Options options;
   options.params = setup.params;
   options.mdp = setup.mdp;
   options.pi_old = setup.pi_old;
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
   options.oracle = options_.oracle;
-  ERPO_ASSIGN_OR_RETURN(job->adaptation, AdaptationJob::Create(std::move(options)));
+  ERPO_ASSIGN_OR_RETURN(job->adaptation, core::AdaptationJob::Create(std::move(options)));
   job->committed_pi_new = job->adaptation->pi_new();
   setup.pi_old = envs::PolicyTable();  // the adaptation job holds pi_old
   setup.base_q_values.clear();
@@ -749,7 +680,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       std::lock_guard lock(mu_);
       if (job->cancel_requested || shutdown_) break;
     }
-    absl::StatusOr<IterationRecord> record = job->adaptation->RunIteration(source);
+    absl::StatusOr<core::IterationRecord> record = job->adaptation->RunIteration(source);
     if (!record.ok()) {
       if (absl::IsCancelled(record.status())) break;
       committer.Drain().IgnoreError();  // the job fails with the iteration's own error
@@ -946,8 +877,8 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
     iterations = job->committed_iterations;
   }
   if (which == PolicyWhich::kNew) return std::make_pair(std::move(pi_new), iterations);
-  const AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
-  envs::PolicyTable train = AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), a.params().WeightAt(iterations));
+  const core::AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
+  envs::PolicyTable train = core::AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), a.params().WeightAt(iterations));
   if (which == PolicyWhich::kGreedy) {
     train = envs::PolicyTable::Deterministic(train.num_actions(), train.GreedyActions());
   }
@@ -1092,7 +1023,7 @@ LeaseOffer JobManager::MakeOffer(uint64_t worker_id, Worker& worker, const std::
   offer.iteration = job->iteration;
   offer.first_episode = shard.first;
   offer.count = shard.count;
-  const ErpoParams& params = job->adaptation->params();
+  const core::ErpoParams& params = job->adaptation->params();
   offer.seed = params.seed;
   offer.w = job->w;
   offer.policy_version = job->version;
@@ -1179,7 +1110,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
       }
     }
   }
-  const bool episodes = std::holds_alternative<envs::EpisodeBatch>(batch);
+  const bool episodes = std::holds_alternative<rollout::EpisodeBatch>(batch);
   const absl::Status valid = mdp == nullptr ? absl::OkStatus()  // stale: dropped below
                              : episodes != want_episodes
                                  ? absl::InvalidArgumentError("result is in the wrong form for the lease")
@@ -1201,6 +1132,10 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   if (!job.sampling || job.iteration != lease->iteration || job.version != policy_version ||
       job.shards[lease->shard].done) {
     ++counters_.results_stale;
+    // The lease has ended without a result: its shard goes back to the queue unless the
+    // iteration is over or the shard done (a result for another policy version than the
+    // lease's left the shard with no lease at all, and the job stalled for good).
+    OfferAgain(*lease);
     return absl::OkStatus();
   }
   if (!valid.ok()) {
@@ -1213,7 +1148,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
   if (auto w = workers_.find(worker_id); w != workers_.end()) w->second->failed.erase(job.id);
-  if (auto* stats = std::get_if<envs::BatchStatistics>(&batch)) {
+  if (auto* stats = std::get_if<rollout::BatchStatistics>(&batch)) {
     // Merged outside mu_, which every RPC takes. The shard counts as done only once merged, so
     // the job thread cannot take the iteration's statistics, and start the next, before then.
     lock.unlock();  // `lease` holds the job

@@ -18,21 +18,22 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "absl/time/time.h"
-#include "envs/batch.h"
+#include "rollout/batch.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
-#include "server/adaptation_job.h"
-#include "server/job_setup.h"
+#include "core/adaptation_job.h"
+#include "core/job_setup.h"
+#include "server/batch_check.h"
 #include "server/job_store.h"
 
 namespace erpo::server {
 
 // A job as a client submits it, in domain terms (the RPC layer converts the wire form).
 struct JobRequest {
-  EnvironmentSource env;
+  core::EnvironmentSource env;
   // pi_old: the exact optimum of `base_env`, or `base_policy`.
-  std::optional<EnvironmentSource> base_env;
+  std::optional<core::EnvironmentSource> base_env;
   std::optional<envs::PolicyTable> base_policy;
   std::string preset;                         // empty: "default"
   std::map<std::string, std::string> params;  // overrides, applied in key order
@@ -46,7 +47,7 @@ absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text);
 
 // One committed iteration as the manager reports it.
 struct IterationReport {
-  IterationRecord record;
+  core::IterationRecord record;
   double wall_seconds = 0.0;  // since the job started running in this process
 };
 
@@ -64,7 +65,7 @@ struct JobView {
   int64_t created_unix_ms = 0;
   int64_t updated_unix_ms = 0;
   int max_iterations = 0;
-  std::string params_text;  // FormatErpoParams of the resolved parameters
+  std::string params_text;  // core::FormatErpoParams of the resolved parameters
 };
 
 bool IsFinal(JobState state);
@@ -86,35 +87,26 @@ struct PolicyRowsUpdate {
 struct LeaseOffer {
   uint64_t lease_id = 0;
   std::string job_id;
-  EnvironmentSource env;
+  core::EnvironmentSource env;
   int64_t iteration = 0;
   int64_t first_episode = 0;
   int64_t count = 0;
   uint64_t seed = 0;
   double w = 0.0;
   int64_t policy_version = 0;
-  envs::FitnessMode fitness_mode = envs::FitnessMode::kEpisodeReturn;
+  rollout::FitnessMode fitness_mode = rollout::FitnessMode::kEpisodeReturn;
   double gamma = 1.0;
   bool whole_episodes = false;
   int64_t deadline_ms = 0;
   std::vector<PolicyRowsUpdate> policy_updates;  // to apply, in order, before sampling
 };
 
-using ShardBatch = std::variant<envs::BatchStatistics, envs::EpisodeBatch>;
-
-// Checks a worker's batch for episodes [first, first + count) against the job's MDP (episode
-// count, steps, keys sorted and in range, counts, arrays consistent, states, actions and
-// reward ids in range, returns within the environment's bounds), so nothing a worker sends
-// can corrupt a job. SubmitResult's check; a free function so tests/fuzz drives it without a
-// manager.
-absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
-                        const envs::TabularMdp& mdp);
 
 // What Submit checks before anything is stored: builds the request's environments, applies
 // the preset, seed and overrides, resolves pi_old and the optimum (PrepareAdaptation).
 // INVALID_ARGUMENT naming the field for what the request got wrong. A free function so
 // tests/fuzz drives it without a store.
-absl::StatusOr<AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle);
+absl::StatusOr<core::AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle);
 
 struct ManagerOptions {
   absl::Duration lease_timeout = absl::Seconds(60);

@@ -11,7 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 
 namespace erpo::server {
 namespace {

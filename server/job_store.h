@@ -131,7 +131,7 @@ class JobStore {
   // Constant after construction.
   const std::function<int64_t()> now_unix_ms_;
 
-  std::mutex mu_;  // std::mutex so ThreadSanitizer sees it (see worker/parallel_sampler.h)
+  std::mutex mu_;  // std::mutex so ThreadSanitizer sees it (see rollout/parallel_sampler.h)
   // The connection; SQLite is opened without its own mutex, so every use is under mu_.
   sqlite3* const db_ ABSL_PT_GUARDED_BY(mu_);
 };

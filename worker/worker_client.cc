@@ -21,7 +21,7 @@
 #include "proto/channel.h"
 #include "proto/wire.h"
 #include "spdlog/spdlog.h"
-#include "worker/rollout_engine.h"
+#include "rollout/rollout_engine.h"
 
 namespace erpo::worker {
 namespace {
@@ -45,10 +45,10 @@ absl::StatusOr<std::shared_ptr<const envs::Environment>> BuildFromRef(const v1::
 // What the worker knows of one job: its environment and the policy versions it was sent.
 struct JobTables {
   std::shared_ptr<const envs::Environment> env;
-  std::shared_ptr<const CompiledMdp> compiled;
-  std::shared_ptr<const PolicyCdf> old_cdf;
-  std::map<int64_t, std::shared_ptr<const PolicyCdf>> new_cdfs;  // the latest few versions
-  std::shared_ptr<PolicyCdf> receiving;  // a version arriving in several messages
+  std::shared_ptr<const rollout::CompiledMdp> compiled;
+  std::shared_ptr<const rollout::PolicyCdf> old_cdf;
+  std::map<int64_t, std::shared_ptr<const rollout::PolicyCdf>> new_cdfs;  // the latest few versions
+  std::shared_ptr<rollout::PolicyCdf> receiving;  // a version arriving in several messages
   bool receiving_lacks_base = false;     // its from_version is not here: dropped at `last`
   int64_t last_used = 0;
 };
@@ -140,10 +140,10 @@ bool WorkerClient::Serve(uint64_t incarnation) {
   int64_t clock = 0;
 
   auto serve_lease = [&](const v1::Lease& lease,
-                         std::map<std::string, std::unique_ptr<RolloutEngine>>& engines) {
-    std::shared_ptr<const CompiledMdp> compiled;
-    std::shared_ptr<const PolicyCdf> old_cdf;
-    std::shared_ptr<const PolicyCdf> new_cdf;
+                         std::map<std::string, std::unique_ptr<rollout::RolloutEngine>>& engines) {
+    std::shared_ptr<const rollout::CompiledMdp> compiled;
+    std::shared_ptr<const rollout::PolicyCdf> old_cdf;
+    std::shared_ptr<const rollout::PolicyCdf> new_cdf;
     bool known = false;
     {
       std::lock_guard<std::mutex> lock(mu);
@@ -166,24 +166,24 @@ bool WorkerClient::Serve(uint64_t incarnation) {
     if (old_cdf == nullptr || new_cdf == nullptr) {
       return fail(absl::StrCat("the worker lacks policy version ", lease.policy_version()));
     }
-    std::unique_ptr<RolloutEngine>& engine = engines[lease.job_id()];
+    std::unique_ptr<rollout::RolloutEngine>& engine = engines[lease.job_id()];
     if (engine == nullptr || &engine->compiled() != compiled.get()) {
-      RolloutOptions options;
-      options.fitness_mode = lease.fitness_mode() == v1::FITNESS_MODE_RETURN_TO_GO ? envs::FitnessMode::kReturnToGo
-                                                                                   : envs::FitnessMode::kEpisodeReturn;
+      rollout::RolloutOptions options;
+      options.fitness_mode = lease.fitness_mode() == v1::FITNESS_MODE_RETURN_TO_GO ? rollout::FitnessMode::kReturnToGo
+                                                                                   : rollout::FitnessMode::kEpisodeReturn;
       options.gamma = lease.gamma();
-      auto created = RolloutEngine::Create(compiled, options);
+      auto created = rollout::RolloutEngine::Create(compiled, options);
       if (!created.ok()) return fail(std::string(created.status().message()));
       engine = *std::move(created);
     }
-    const PolicyMixture mixture{old_cdf.get(), new_cdf.get(), lease.w()};
-    const EpisodeRange range{lease.seed(), lease.iteration(), lease.first_episode(), lease.count()};
+    const rollout::PolicyMixture mixture{old_cdf.get(), new_cdf.get(), lease.w()};
+    const rollout::EpisodeRange range{lease.seed(), lease.iteration(), lease.first_episode(), lease.count()};
     v1::Result* result = reply.mutable_result();
     result->set_lease_id(lease.lease_id());
     result->set_job_id(lease.job_id());
     result->set_policy_version(lease.policy_version());
     if (lease.whole_episodes()) {
-      envs::EpisodeBatch batch;
+      rollout::EpisodeBatch batch;
       if (absl::Status st = engine->SampleEpisodes(mixture, range, &batch); !st.ok()) {
         return fail(std::string(st.message()));
       }
@@ -200,7 +200,7 @@ bool WorkerClient::Serve(uint64_t incarnation) {
   std::vector<std::thread> slots;
   for (int t = 0; t < options_.threads; ++t) {
     slots.emplace_back([&] {
-      std::map<std::string, std::unique_ptr<RolloutEngine>> engines;  // this thread's
+      std::map<std::string, std::unique_ptr<rollout::RolloutEngine>> engines;  // this thread's
       while (true) {
         v1::Lease lease;
         {
@@ -261,9 +261,9 @@ bool WorkerClient::Serve(uint64_t incarnation) {
       if (tables.env == nullptr) {
         lock.unlock();  // building a large environment takes a while
         auto env = BuildFromRef(lease.env());
-        std::shared_ptr<const CompiledMdp> compiled;
+        std::shared_ptr<const rollout::CompiledMdp> compiled;
         if (env.ok()) {
-          auto c = CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(*env, &(*env)->mdp));
+          auto c = rollout::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(*env, &(*env)->mdp));
           if (c.ok()) compiled = *c;
         } else {
           spdlog::warn("job {}: {}", lease.job_id(), std::string(env.status().message()));
@@ -290,21 +290,21 @@ bool WorkerClient::Serve(uint64_t incarnation) {
       JobTables& tables = jobs[rows.job_id()];
       if (tables.receiving == nullptr) {
         if (rows.from_version() < 0) {
-          tables.receiving = std::make_shared<PolicyCdf>();
+          tables.receiving = std::make_shared<rollout::PolicyCdf>();
           tables.receiving->Resize(rows.states(), rows.actions());
         } else if (auto base = tables.new_cdfs.find(rows.from_version()); base != tables.new_cdfs.end()) {
-          tables.receiving = std::make_shared<PolicyCdf>(*base->second);
+          tables.receiving = std::make_shared<rollout::PolicyCdf>(*base->second);
         } else {
           // Changes to a version this worker does not have (it forgot the job, say): the
           // result is not that version, so it is not kept; the lease fails and the
           // coordinator resends whole tables. (Kept, it would pass for the version once
           // pi_old came back, and a lease served then sampled a wrong policy.)
-          tables.receiving = std::make_shared<PolicyCdf>();
+          tables.receiving = std::make_shared<rollout::PolicyCdf>();
           tables.receiving->Resize(rows.states(), rows.actions());
           tables.receiving_lacks_base = true;
         }
       }
-      PolicyCdf& cdf = *tables.receiving;
+      rollout::PolicyCdf& cdf = *tables.receiving;
       const int actions = rows.actions();
       if (actions == cdf.num_actions() && rows.probabilities_size() == rows.rows_size() * actions) {
         for (int i = 0; i < rows.rows_size(); ++i) {

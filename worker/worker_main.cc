@@ -8,7 +8,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
-#include "envs/batch_memory.h"
+#include "base/batch_memory.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "worker/worker_client.h"
@@ -47,7 +47,7 @@ int UsageError(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  erpo::envs::KeepBatchMemoryForReuse();
+  erpo::base::KeepBatchMemoryForReuse();
   erpo::worker::WorkerOptions options;
   options.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   for (int i = 1; i < argc; ++i) {
@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
       return UsageError(absl::StrCat("unknown flag '", flag, "'"));
     }
   }
-  erpo::envs::WarmHeapForService();  // before any thread starts, so all share the one arena
+  erpo::base::WarmHeapForService();  // before any thread starts, so all share the one arena
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);  // see the coordinator
   spdlog::set_default_logger(spdlog::stderr_color_mt("worker"));
   erpo::worker::WorkerClient client(options);

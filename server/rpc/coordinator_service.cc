@@ -25,21 +25,21 @@ grpc::Status Invalid(const std::string& message) {
   return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message);
 }
 
-absl::StatusOr<EnvironmentSource> SourceFromProto(const v1::EnvironmentRef& ref, const char* field) {
+absl::StatusOr<core::EnvironmentSource> SourceFromProto(const v1::EnvironmentRef& ref, const char* field) {
   switch (ref.source_case()) {
     case v1::EnvironmentRef::kCatalogueName:
-      return EnvironmentSource{ref.catalogue_name(), ""};
+      return core::EnvironmentSource{ref.catalogue_name(), ""};
     case v1::EnvironmentRef::kSpecText:
       if (ref.spec_text().size() > (4u << 20)) {
         return absl::InvalidArgumentError(absl::StrCat(field, ".spec_text: at most 4 MiB"));
       }
-      return EnvironmentSource{"", ref.spec_text()};
+      return core::EnvironmentSource{"", ref.spec_text()};
     default:
       return absl::InvalidArgumentError(absl::StrCat(field, ": set catalogue_name or spec_text"));
   }
 }
 
-void SourceToProto(const EnvironmentSource& source, v1::EnvironmentRef* out) {
+void SourceToProto(const core::EnvironmentSource& source, v1::EnvironmentRef* out) {
   if (!source.catalogue_name.empty()) {
     out->set_catalogue_name(source.catalogue_name);
   } else {
@@ -59,7 +59,7 @@ v1::JobState StateToProto(JobState state) {
 }
 
 void ReportToProto(const IterationReport& report, v1::IterationEvent* out) {
-  const IterationRecord& r = report.record;
+  const core::IterationRecord& r = report.record;
   out->set_iteration(r.iteration);
   out->set_w(r.w);
   out->set_mean_return(r.mean_return);
@@ -302,7 +302,7 @@ bool WriteOffer(grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessa
   lease->set_seed(offer.seed);
   lease->set_w(offer.w);
   lease->set_policy_version(offer.policy_version);
-  lease->set_fitness_mode(offer.fitness_mode == envs::FitnessMode::kReturnToGo ? v1::FITNESS_MODE_RETURN_TO_GO
+  lease->set_fitness_mode(offer.fitness_mode == rollout::FitnessMode::kReturnToGo ? v1::FITNESS_MODE_RETURN_TO_GO
                                                                              : v1::FITNESS_MODE_EPISODE_RETURN);
   lease->set_gamma(offer.gamma);
   lease->set_whole_episodes(offer.whole_episodes);
@@ -369,13 +369,12 @@ grpc::Status WorkerServiceImpl::Connect(
       switch (message.message_case()) {
         case v1::WorkerMessage::kResult: {
           const v1::Result& r = message.result();
-          ShardBatch batch;
-          if (r.has_statistics()) {
-            batch = wire::FromProto(r.statistics());
-          } else {
-            batch = wire::FromProto(r.episodes());
-          }
-          absl::Status st = manager_->SubmitResult(worker, r.lease_id(), r.policy_version(), std::move(batch));
+          absl::StatusOr<ShardBatch> batch =
+              r.has_statistics() ? absl::StatusOr<ShardBatch>(wire::FromProto(r.statistics()))
+                                 : absl::StatusOr<ShardBatch>(wire::FromProto(r.episodes()));
+          absl::Status st = batch.ok() ? manager_->SubmitResult(worker, r.lease_id(), r.policy_version(),
+                                                                *std::move(batch))
+                                       : batch.status();
           if (!st.ok()) {
             // A worker that sends malformed data is not trusted with more: it is disconnected
             // and its leases are offered again.

@@ -5,7 +5,7 @@ add_executable(oracle_benchmark oracle_benchmark.cc)
 target_link_libraries(oracle_benchmark PRIVATE erpo::envs benchmark::benchmark
                       benchmark::benchmark_main)
 add_executable(rollout_benchmark rollout_benchmark.cc)
-target_link_libraries(rollout_benchmark PRIVATE erpo::rollout erpo::erpo absl::strings
+target_link_libraries(rollout_benchmark PRIVATE erpo::rollout erpo::core absl::strings
                       benchmark::benchmark)
 
 # Short forms for tests/run: each benchmark once at a tiny minimum time, so a benchmark that

@@ -11,9 +11,9 @@
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/oracle.h"
-#include "server/adaptation_job.h"
-#include "server/replicator.h"
-#include "worker/rollout_engine.h"
+#include "core/adaptation_job.h"
+#include "core/replicator.h"
+#include "rollout/rollout_engine.h"
 
 namespace erpo {
 namespace {
@@ -25,9 +25,9 @@ constexpr char kGymnasium8x8[] =
 
 struct Fixture {
   std::shared_ptr<const envs::Environment> env;
-  std::shared_ptr<const worker::CompiledMdp> compiled;
-  worker::PolicyCdf old_policy;
-  worker::PolicyCdf new_policy;
+  std::shared_ptr<const rollout::CompiledMdp> compiled;
+  rollout::PolicyCdf old_policy;
+  rollout::PolicyCdf new_policy;
 };
 
 // policy 0: uniform; policy 1: the exact optimum softened to 90% greedy, 10% uniform (long
@@ -37,11 +37,11 @@ Fixture MakeFixture(const std::string& spec_text, int policy) {
   auto spec = envs::ParseEnvironmentSpec(spec_text);
   f.env = std::make_shared<const envs::Environment>(*envs::BuildEnvironment(*spec));
   const envs::TabularMdp& mdp = f.env->mdp;
-  f.compiled = *worker::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(f.env, &f.env->mdp));
+  f.compiled = *rollout::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(f.env, &f.env->mdp));
   envs::PolicyTable table = envs::PolicyTable::Uniform(mdp.num_states(), mdp.num_actions());
   if (policy == 1) {
     const auto greedy = envs::SolveOptimal(mdp)->greedy_actions;
-    table = server::SoftenOneHotRows(envs::PolicyTable::Deterministic(mdp.num_actions(), greedy), 0.1);
+    table = core::SoftenOneHotRows(envs::PolicyTable::Deterministic(mdp.num_actions(), greedy), 0.1);
   }
   f.old_policy.Assign(table);
   f.new_policy.Assign(table);
@@ -50,8 +50,8 @@ Fixture MakeFixture(const std::string& spec_text, int policy) {
 
 // The job defaults' fitness (return-to-go, gamma 0.99); range(1) is w in percent: 50 samples a
 // true mixture, 0 only pi_new (the schedule's end with the default w_floor of 0).
-worker::RolloutOptions DefaultRolloutOptions() {
-  const server::ErpoParams params;
+rollout::RolloutOptions DefaultRolloutOptions() {
+  const core::ErpoParams params;
   return {params.fitness_mode, params.gamma};
 }
 
@@ -62,8 +62,8 @@ std::string Label(const benchmark::State& state) {
 
 void BM_RolloutStatistics(benchmark::State& state) {
   Fixture f = MakeFixture(kGymnasium8x8, static_cast<int>(state.range(0)));
-  auto engine = *worker::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
-  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy,
+  auto engine = *rollout::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
+  const rollout::PolicyMixture mixture{&f.old_policy, &f.new_policy,
                                       static_cast<double>(state.range(1)) / 100.0};
   int64_t iteration = 0;
   int64_t steps = 0;
@@ -79,10 +79,10 @@ BENCHMARK(BM_RolloutStatistics)->ArgsProduct({{0, 1}, {50, 0}})->Unit(benchmark:
 
 void BM_RolloutEpisodes(benchmark::State& state) {
   Fixture f = MakeFixture(kGymnasium8x8, static_cast<int>(state.range(0)));
-  auto engine = *worker::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
-  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy,
+  auto engine = *rollout::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
+  const rollout::PolicyMixture mixture{&f.old_policy, &f.new_policy,
                                       static_cast<double>(state.range(1)) / 100.0};
-  envs::EpisodeBatch batch;
+  rollout::EpisodeBatch batch;
   int64_t iteration = 0;
   int64_t steps = 0;
   for (auto _ : state) {
@@ -101,19 +101,19 @@ BENCHMARK(BM_RolloutEpisodes)->ArgsProduct({{0, 1}, {50, 0}})->Unit(benchmark::k
 void BM_ReplicatorUpdate(benchmark::State& state) {
   const int num_states = static_cast<int>(state.range(0));
   Fixture f = MakeFixture(kGymnasium8x8, 1);
-  auto engine = *worker::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
-  const worker::PolicyMixture mixture{&f.old_policy, &f.new_policy, 0.0};
-  const envs::BatchStatistics stats = *engine->SampleStatistics(mixture, {7, 0, 0, 200});
+  auto engine = *rollout::RolloutEngine::Create(f.compiled, DefaultRolloutOptions());
+  const rollout::PolicyMixture mixture{&f.old_policy, &f.new_policy, 0.0};
+  const rollout::BatchStatistics stats = *engine->SampleStatistics(mixture, {7, 0, 0, 200});
   if (!(stats.max_value > stats.min_value)) {
     state.SkipWithError("the batch's returns are all equal: the update would be a no-op");
     return;
   }
   envs::PolicyTable pi_new = envs::PolicyTable::Uniform(num_states, 4);
-  const server::ErpoParams params;
-  const server::AffineFitness phi = server::FitnessFor(params, stats, 0.0);
+  const core::ErpoParams params;
+  const core::AffineFitness phi = core::FitnessFor(params, stats, 0.0);
   int64_t updated = 0;
   for (auto _ : state) {
-    auto result = server::ReplicatorUpdate(stats, phi, params.alpha, params.p_floor, &pi_new);
+    auto result = core::ReplicatorUpdate(stats, phi, params.alpha, params.p_floor, &pi_new);
     updated = static_cast<int64_t>(result.updated_states.size());
     benchmark::DoNotOptimize(result.updated_states.data());
   }

@@ -1,5 +1,5 @@
 # Tests of the erpo CLI's commands, run in-process through erpo::client.
-add_executable(client_tests command_line_test.cc comparison_test.cc envs_command_test.cc render_command_test.cc)
+add_executable(client_tests compare_command_test.cc envs_command_test.cc render_command_test.cc)
 target_link_libraries(client_tests PRIVATE erpo::client nlohmann_json::nlohmann_json
                       GTest::gtest_main GTest::gmock)
 gtest_discover_tests(client_tests DISCOVERY_TIMEOUT 60)

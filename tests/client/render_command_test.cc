@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "absl/strings/str_split.h"
-#include "client/environment_loader.h"
+#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "envs/environment.h"
@@ -454,7 +454,7 @@ TEST(RenderSvgTest, TaxiLabelsItsDepotsAndDrawsItsDividers) {
 }
 
 TEST(RenderSvgTest, HundredByHundredGridWorldStaysSmallWithArrows) {
-  auto env = LoadEnvironment("gridworld/100x100");
+  auto env = envs::LoadEnvironment("gridworld/100x100");
   ASSERT_TRUE(env.ok()) << env.status();
   const auto& map = std::get<envs::GridMap>((*env)->layout);
   const std::vector<int> actions(static_cast<size_t>((*env)->mdp.num_states()), 2);

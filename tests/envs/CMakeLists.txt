@@ -1,7 +1,7 @@
-# Unit tests of the envs library: one executable, one file per unit of envs/.
+# Unit tests of the envs library: one executable, one file per unit of envs/, and the
+# reference sampler (reference_sampler.h): the plain episode sampler the oracle is checked against.
 add_executable(envs_tests
   catalogue_test.cc
-  domain_randomisation_test.cc
   environment_spec_test.cc
   environment_test.cc
   grid_map_test.cc
@@ -9,6 +9,7 @@ add_executable(envs_tests
   oracle_test.cc
   policy_table_test.cc
   random_test.cc
+  reference_sampler.cc
   reference_sampler_test.cc
   shift_metrics_test.cc
   tabular_mdp_test.cc

@@ -1,4 +1,4 @@
-#include "envs/reference_sampler.h"
+#include "tests/envs/reference_sampler.h"
 
 #include <utility>
 

@@ -12,7 +12,6 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "envs/batch.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/environment_spec.h"
@@ -82,16 +81,6 @@ inline const Environment* CatalogueEnvironment(const std::string& name) {
   auto& slot = (*cache)[name];
   slot = std::make_unique<Environment>(*std::move(env));
   return slot.get();
-}
-
-// Two batches hold the same episodes, bit for bit.
-inline void ExpectSameEpisodes(const EpisodeBatch& a, const EpisodeBatch& b) {
-  EXPECT_EQ(a.first_episode, b.first_episode);
-  EXPECT_EQ(a.states, b.states);
-  EXPECT_EQ(a.actions, b.actions);
-  EXPECT_EQ(a.reward_ids, b.reward_ids);
-  EXPECT_EQ(a.episode_offsets, b.episode_offsets);
-  EXPECT_EQ(a.returns, b.returns);  // doubles compared with ==: bit for bit
 }
 
 }  // namespace testing_helpers

@@ -19,7 +19,7 @@
 #include "envs/oracle.h"
 #include "erpo/v1/jobs.pb.h"
 #include "google/protobuf/stubs/logging.h"
-#include "server/adaptation_job.h"
+#include "core/adaptation_job.h"
 #include "server/job_manager.h"
 #include "server/rpc/coordinator_service.h"
 #include "tests/fuzz/fuzz_check.h"
@@ -34,7 +34,7 @@ constexpr int64_t kMaxOracleWork = 2'000'000;
 constexpr int64_t kMaxGeneratedCells = 64 * 64;
 constexpr size_t kMaxSpecTextBytes = 64 << 10;
 
-bool CheapToBuild(const EnvironmentSource& source) {
+bool CheapToBuild(const core::EnvironmentSource& source) {
   if (!source.catalogue_name.empty()) {
     return !absl::StrContains(source.catalogue_name, "1000x1000");  // a million cells
   }
@@ -44,7 +44,7 @@ bool CheapToBuild(const EnvironmentSource& source) {
          int64_t{spec->generator->width} * spec->generator->height <= kMaxGeneratedCells;
 }
 
-bool SameSource(const EnvironmentSource& a, const EnvironmentSource& b) {
+bool SameSource(const core::EnvironmentSource& a, const core::EnvironmentSource& b) {
   return a.catalogue_name == b.catalogue_name && a.spec_text == b.spec_text;
 }
 
@@ -68,15 +68,15 @@ bool Accepted(const JobRequest& request) {
   }
   envs::OracleOptions oracle;
   oracle.max_work = kMaxOracleWork;
-  absl::StatusOr<AdaptationSetup> setup = PrepareJob(request, oracle);
+  absl::StatusOr<core::AdaptationSetup> setup = PrepareJob(request, oracle);
   if (!setup.ok()) return false;
-  AdaptationJob::Options options;
+  core::AdaptationJob::Options options;
   options.params = setup->params;
   options.mdp = setup->mdp;
   options.pi_old = setup->pi_old;
   if (request.evaluate) options.optimal_return = setup->optimal_return;
   options.oracle = oracle;
-  return AdaptationJob::Create(std::move(options)).ok();
+  return core::AdaptationJob::Create(std::move(options)).ok();
 }
 
 void FuzzSubmitJobRequest(const uint8_t* data, size_t size) {

@@ -22,8 +22,8 @@
 #include "erpo/v1/worker.pb.h"
 #include "google/protobuf/stubs/logging.h"
 #include "proto/wire.h"
-#include "server/adaptation_job.h"
-#include "server/erpo_params.h"
+#include "core/adaptation_job.h"
+#include "core/erpo_params.h"
 #include "server/job_manager.h"
 #include "tests/fuzz/fuzz_check.h"
 
@@ -53,16 +53,16 @@ const envs::Environment& FixedEnvironment() {
 }
 
 // A batch source that hands the job one shard: the worker's accepted batch.
-class OneShardSource final : public BatchSource {
+class OneShardSource final : public rollout::BatchSource {
  public:
   explicit OneShardSource(ShardBatch batch) : batch_(std::move(batch)) {}
-  absl::StatusOr<envs::BatchStatistics> SampleStatistics(const SampleRequest&) override {
-    envs::BatchStatistics total;
-    total.Merge(std::get<envs::BatchStatistics>(batch_));
+  absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest&) override {
+    rollout::BatchStatistics total;
+    total.Merge(std::get<rollout::BatchStatistics>(batch_));
     return total;
   }
-  absl::StatusOr<std::vector<envs::EpisodeBatch>> SampleEpisodes(const SampleRequest&) override {
-    return std::vector<envs::EpisodeBatch>{std::get<envs::EpisodeBatch>(batch_)};
+  absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest&) override {
+    return std::vector<rollout::EpisodeBatch>{std::get<rollout::EpisodeBatch>(batch_)};
   }
 
  private:
@@ -71,18 +71,18 @@ class OneShardSource final : public BatchSource {
 
 void RunIterationOn(ShardBatch batch, bool whole_episodes) {
   const envs::Environment& env = FixedEnvironment();
-  AdaptationJob::Options options;
+  core::AdaptationJob::Options options;
   options.params.batch_size = kEpisodes;
   options.params.shard_size = kEpisodes;
-  if (whole_episodes) options.params.transform = FitnessTransformKind::kExponential;
+  if (whole_episodes) options.params.transform = core::FitnessTransformKind::kExponential;
   options.mdp = std::shared_ptr<const envs::TabularMdp>(&env.mdp, [](const envs::TabularMdp*) {});
   options.pi_old = envs::PolicyTable::Uniform(env.mdp.num_states(), env.mdp.num_actions());
-  absl::StatusOr<std::unique_ptr<AdaptationJob>> job = AdaptationJob::Create(std::move(options));
+  absl::StatusOr<std::unique_ptr<core::AdaptationJob>> job = core::AdaptationJob::Create(std::move(options));
   ERPO_FUZZ_CHECK(job.ok(), "the fixed job is invalid");
   ERPO_FUZZ_CHECK((*job)->params().AllowsSufficientStatistics() != whole_episodes,
                   "the fixed job asks for the other form");
   OneShardSource source(std::move(batch));
-  absl::StatusOr<IterationRecord> record = (*job)->RunIteration(source);
+  absl::StatusOr<core::IterationRecord> record = (*job)->RunIteration(source);
   if (!record.ok()) return;
   ERPO_FUZZ_CHECK((*job)->pi_new().Validate(env.mdp.num_states(), env.mdp.num_actions()).ok(),
                   "an accepted batch left pi_new not a policy");
@@ -95,13 +95,17 @@ void FuzzWorkerMessage(const uint8_t* data, size_t size) {
   const v1::Result& result = message.result();
   ShardBatch batch;
   if (result.has_statistics()) {
-    batch = wire::FromProto(result.statistics());
+    auto stats = wire::FromProto(result.statistics());
+    if (!stats.ok()) return;
+    batch = *std::move(stats);
   } else {
-    batch = wire::FromProto(result.episodes());
+    auto episodes = wire::FromProto(result.episodes());
+    if (!episodes.ok()) return;
+    batch = *std::move(episodes);
   }
   // The lease is for episodes [0, kEpisodes) of the fixed job; its form is the one the
   // message has (the manager rejects the other form before CheckBatch).
-  const bool whole_episodes = std::holds_alternative<envs::EpisodeBatch>(batch);
+  const bool whole_episodes = std::holds_alternative<rollout::EpisodeBatch>(batch);
   if (!CheckBatch(batch, 0, kEpisodes, FixedEnvironment().mdp).ok()) return;
   RunIterationOn(std::move(batch), whole_episodes);
 }

@@ -7,14 +7,15 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/envs/test_helpers.h"
+#include "tests/rollout/test_mdps.h"
 
 namespace erpo::wire {
 namespace {
 
-using envs::testing_helpers::ExpectSameEpisodes;
+using rollout::testing_mdps::ExpectSameEpisodes;
 
-envs::EpisodeBatch TwoEpisodes(int32_t largest_state, int32_t largest_action, uint16_t largest_id) {
-  envs::EpisodeBatch batch;
+rollout::EpisodeBatch TwoEpisodes(int32_t largest_state, int32_t largest_action, uint16_t largest_id) {
+  rollout::EpisodeBatch batch;
   batch.first_episode = 40;
   batch.states = {0, largest_state, 7};
   batch.actions = {largest_action, 0, 1};
@@ -34,7 +35,7 @@ TEST(EpisodeBatchWireTest, StepsTravelAtTheNarrowestWidthThatHoldsThemAndComeBac
   for (const Case& c : {Case{255, 3, 1, 1, 1, 1}, Case{256, 255, 255, 2, 1, 1},
                         Case{65535, 256, 256, 2, 2, 2}, Case{65536, 6, 65535, 4, 1, 2},
                         Case{999999, 70000, 2, 4, 4, 1}}) {
-    const envs::EpisodeBatch batch = TwoEpisodes(c.state, c.action, c.id);
+    const rollout::EpisodeBatch batch = TwoEpisodes(c.state, c.action, c.id);
     v1::EpisodeBatch proto;
     ToProto(batch, &proto);
     EXPECT_EQ(proto.state_width(), c.state_width) << "largest state " << c.state;
@@ -44,49 +45,57 @@ TEST(EpisodeBatchWireTest, StepsTravelAtTheNarrowestWidthThatHoldsThemAndComeBac
     // Through bytes, as the stream carries it.
     v1::EpisodeBatch parsed;
     ASSERT_TRUE(parsed.ParseFromString(proto.SerializeAsString()));
-    ExpectSameEpisodes(FromProto(parsed), batch);
+    ExpectSameEpisodes(*FromProto(parsed), batch);
   }
 }
 
 TEST(EpisodeBatchWireTest, ANegativeStateTakesFourBytesAndComesBackAsItself) {
   // Workers never send one; the coordinator's range check must still see it as negative.
-  const envs::EpisodeBatch batch = TwoEpisodes(-1, 2, 0);
+  const rollout::EpisodeBatch batch = TwoEpisodes(-1, 2, 0);
   v1::EpisodeBatch proto;
   ToProto(batch, &proto);
   EXPECT_EQ(proto.state_width(), 4u);
-  EXPECT_EQ(FromProto(proto).states, batch.states);
+  EXPECT_EQ(FromProto(proto)->states, batch.states);
 }
 
-TEST(EpisodeBatchWireTest, BadWidthsAndRaggedPayloadsGiveArraysThatDoNotMatchTheSteps) {
+// Regression: a payload that is not a whole number of values (3 bytes at width 2) was cut to
+// its whole values and accepted; now it, and any width but 1, 2 or 4, is refused naming the
+// field.
+TEST(EpisodeBatchWireTest, BadWidthsAndRaggedPayloadsAreRefusedNamingTheField) {
   v1::EpisodeBatch proto;
   ToProto(TwoEpisodes(5, 1, 0), &proto);
   for (const uint32_t width : {0u, 3u, 8u}) {
     v1::EpisodeBatch bad = proto;
     bad.set_action_width(width);
-    EXPECT_TRUE(FromProto(bad).actions.empty()) << "width " << width;
+    auto decoded = FromProto(bad);
+    ASSERT_FALSE(decoded.ok()) << "width " << width;
+    EXPECT_EQ(decoded.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(decoded.status().message(), ::testing::HasSubstr("episodes.actions"));
   }
   v1::EpisodeBatch ragged = proto;
-  ragged.set_state_width(2);  // 3 bytes of 2-byte states: one whole value
-  EXPECT_EQ(FromProto(ragged).states.size(), 1u);
+  ragged.set_state_width(2);  // 3 bytes of 2-byte states
+  auto decoded = FromProto(ragged);
+  ASSERT_FALSE(decoded.ok());
+  EXPECT_THAT(decoded.status().message(), ::testing::HasSubstr("3 bytes is not a whole number of 2-byte values"));
   v1::EpisodeBatch wide_ids = proto;
   wide_ids.set_reward_id_width(4);
   wide_ids.set_reward_ids(std::string("\xff\xff\xff\x7f", 4));  // beyond uint16: clamped
-  EXPECT_THAT(FromProto(wide_ids).reward_ids, ::testing::ElementsAre(0xFFFF));
+  EXPECT_THAT(FromProto(wide_ids)->reward_ids, ::testing::ElementsAre(0xFFFF));
 }
 
 TEST(EpisodeBatchWireTest, AnEmptyBatchRoundTrips) {
-  envs::EpisodeBatch empty;
+  rollout::EpisodeBatch empty;
   empty.first_episode = 3;
   v1::EpisodeBatch proto;
   ToProto(empty, &proto);
-  ExpectSameEpisodes(FromProto(proto), empty);
+  ExpectSameEpisodes(*FromProto(proto), empty);
 }
 
 
-envs::BatchStatistics SomeStatistics(int32_t largest_key, int32_t largest_count, double big_sum) {
-  envs::BatchStatistics stats;
+rollout::BatchStatistics SomeStatistics(int32_t largest_key, int32_t largest_count, double big_sum) {
+  rollout::BatchStatistics stats;
   auto stat = [](int32_t key, int32_t count, double sum) {
-    envs::VisitStat v{key, count, {}};
+    rollout::VisitStat v{key, count, {}};
     v.sum.Add(sum);
     return v;
   };
@@ -106,7 +115,7 @@ TEST(StatisticsWireTest, KeysAndCountsTravelAtTheNarrowestWidthAndSumsComeBackEx
     uint32_t key_width, count_width;
   };
   for (const Case& c : {Case{255, 4, 1, 1}, Case{40000, 2000, 2, 2}, Case{4000000, 70000, 4, 4}}) {
-    const envs::BatchStatistics stats = SomeStatistics(c.key, c.count, 12345.678);
+    const rollout::BatchStatistics stats = SomeStatistics(c.key, c.count, 12345.678);
     v1::BatchStatistics proto;
     ToProto(stats, &proto);
     EXPECT_EQ(proto.pairs().key_width(), c.key_width) << "largest key " << c.key;
@@ -115,14 +124,14 @@ TEST(StatisticsWireTest, KeysAndCountsTravelAtTheNarrowestWidthAndSumsComeBackEx
     EXPECT_TRUE(proto.pairs().sum_high().empty()) << "every sum fits in 64 bits";
     v1::BatchStatistics parsed;
     ASSERT_TRUE(parsed.ParseFromString(proto.SerializeAsString()));
-    EXPECT_EQ(FromProto(parsed), stats);
+    EXPECT_EQ(*FromProto(parsed), stats);
   }
 }
 
 TEST(StatisticsWireTest, SumsBeyondSixtyFourBitsCarryTheirHighHalves) {
   // 5e9 * 2^32 needs more than 64 bits, -3e9 * 2^32 more than 63: a list with such a sum sends
   // every high half; one whose sums all fit sends none.
-  envs::BatchStatistics stats = SomeStatistics(99, 5, 1e9);
+  rollout::BatchStatistics stats = SomeStatistics(99, 5, 1e9);
   for (int i = 0; i < 4; ++i) stats.pairs[1].sum.Add(1e9);
   for (int i = 0; i < 2; ++i) stats.states[1].sum.Add(-1e9);
   ASSERT_EQ(stats.pairs[1].sum.high(), 1);
@@ -132,24 +141,29 @@ TEST(StatisticsWireTest, SumsBeyondSixtyFourBitsCarryTheirHighHalves) {
   ToProto(stats, &proto);
   EXPECT_EQ(proto.pairs().sum_high().size(), 3 * 8u);
   EXPECT_EQ(proto.states().sum_high().size(), 2 * 8u);
-  EXPECT_EQ(FromProto(proto), stats);
-  stats.pairs[1].sum = envs::FixedSum();
+  EXPECT_EQ(*FromProto(proto), stats);
+  stats.pairs[1].sum = rollout::FixedSum();
   stats.pairs[1].sum.Add(-1e9);  // negative, but within 64 bits
   ToProto(stats, &proto);
   EXPECT_TRUE(proto.pairs().sum_high().empty());
-  EXPECT_EQ(FromProto(proto), stats);
+  EXPECT_EQ(*FromProto(proto), stats);
 }
 
-TEST(StatisticsWireTest, RaggedArraysAreCutToTheShortest) {
+TEST(StatisticsWireTest, RaggedArraysAndBadWidthsAreRefused) {
   v1::BatchStatistics proto;
   ToProto(SomeStatistics(255, 4, 1.0), &proto);
-  v1::VisitStats ragged = proto.pairs();
-  ragged.mutable_sum_low()->resize(2 * 8 + 3);  // two whole sums
   v1::BatchStatistics bad = proto;
-  *bad.mutable_pairs() = ragged;
-  EXPECT_EQ(FromProto(bad).pairs.size(), 2u);
-  bad.mutable_pairs()->set_key_width(3);  // no such width: no keys
-  EXPECT_TRUE(FromProto(bad).pairs.empty());
+  bad.mutable_pairs()->mutable_sum_low()->resize(2 * 8 + 3);  // three keys, 19 bytes of sums
+  EXPECT_THAT(FromProto(bad).status().message(), ::testing::HasSubstr("statistics.pairs"));
+  bad = proto;
+  bad.mutable_states()->set_key_width(3);  // no such width
+  EXPECT_EQ(FromProto(bad).status().code(), absl::StatusCode::kInvalidArgument);
+  bad = proto;
+  bad.mutable_pairs()->mutable_keys()->push_back('\0');  // four keys, three counts
+  EXPECT_FALSE(FromProto(bad).ok());
+  bad = proto;
+  bad.mutable_pairs()->set_key_width(2);  // 3 bytes of 2-byte keys
+  EXPECT_THAT(FromProto(bad).status().message(), ::testing::HasSubstr("not a whole number of 2-byte values"));
 }
 
 }  // namespace

@@ -21,12 +21,12 @@
 #include <thread>
 #include <vector>
 
-#include "client/local_batch_source.h"
+#include "rollout/local_batch_source.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "server/adaptation_job.h"
-#include "server/job_setup.h"
-#include "worker/rollout_engine.h"
+#include "core/adaptation_job.h"
+#include "core/job_setup.h"
+#include "rollout/rollout_engine.h"
 
 namespace erpo::server {
 namespace {
@@ -42,7 +42,7 @@ std::string FreshDir(const std::string& name) {
 JobRequest FrozenLakeRequest(int iterations, uint64_t seed = 3) {
   JobRequest r;
   r.env.catalogue_name = "frozenlake/level1";
-  r.base_env = EnvironmentSource{"frozenlake/base", ""};
+  r.base_env = core::EnvironmentSource{"frozenlake/base", ""};
   r.params["max_iterations"] = std::to_string(iterations);
   r.params["batch_size"] = "40";
   r.params["shard_size"] = "7";
@@ -82,9 +82,9 @@ class ThreadWorker {
  private:
   struct Tables {
     std::shared_ptr<const envs::Environment> env;
-    std::shared_ptr<const worker::CompiledMdp> compiled;
-    worker::PolicyCdf old_cdf;
-    std::map<int64_t, worker::PolicyCdf> new_cdfs;
+    std::shared_ptr<const rollout::CompiledMdp> compiled;
+    rollout::PolicyCdf old_cdf;
+    std::map<int64_t, rollout::PolicyCdf> new_cdfs;
   };
 
   void Loop() {
@@ -93,13 +93,13 @@ class ThreadWorker {
       if (!offer) continue;
       Tables& t = tables_[offer->job_id];
       if (t.env == nullptr) {
-        t.env = *BuildEnvironmentFrom(offer->env);
-        t.compiled = *worker::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(t.env, &t.env->mdp));
+        t.env = *core::BuildEnvironmentFrom(offer->env);
+        t.compiled = *rollout::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(t.env, &t.env->mdp));
       }
       for (const PolicyRowsUpdate& u : offer->policy_updates) {
-        worker::PolicyCdf* cdf = &t.old_cdf;
+        rollout::PolicyCdf* cdf = &t.old_cdf;
         if (!u.old_policy) {
-          worker::PolicyCdf next = u.from_version < 0 ? worker::PolicyCdf() : t.new_cdfs.at(u.from_version);
+          rollout::PolicyCdf next = u.from_version < 0 ? rollout::PolicyCdf() : t.new_cdfs.at(u.from_version);
           t.new_cdfs[u.version] = next;
           cdf = &t.new_cdfs[u.version];
         }
@@ -109,12 +109,12 @@ class ThreadWorker {
                                                       static_cast<size_t>(u.num_actions)));
         }
       }
-      auto engine = *worker::RolloutEngine::Create(t.compiled, {offer->fitness_mode, offer->gamma});
-      const worker::PolicyMixture mixture{&t.old_cdf, &t.new_cdfs.at(offer->policy_version), offer->w};
-      const worker::EpisodeRange range{offer->seed, offer->iteration, offer->first_episode, offer->count};
+      auto engine = *rollout::RolloutEngine::Create(t.compiled, {offer->fitness_mode, offer->gamma});
+      const rollout::PolicyMixture mixture{&t.old_cdf, &t.new_cdfs.at(offer->policy_version), offer->w};
+      const rollout::EpisodeRange range{offer->seed, offer->iteration, offer->first_episode, offer->count};
       ShardBatch batch;
       if (offer->whole_episodes) {
-        envs::EpisodeBatch episodes;
+        rollout::EpisodeBatch episodes;
         ASSERT_TRUE(engine->SampleEpisodes(mixture, range, &episodes).ok());
         batch = std::move(episodes);
       } else {
@@ -146,20 +146,20 @@ JobView WaitFinal(JobManager& manager, const std::string& id) {
 
 // The same job run in-process, as erpo run does.
 envs::PolicyTable InProcessPolicy(const JobRequest& request) {
-  AdaptationRequest a;
+  core::AdaptationRequest a;
   a.env_name = request.env.catalogue_name;
-  a.env = *BuildEnvironmentFrom(request.env);
+  a.env = *core::BuildEnvironmentFrom(request.env);
   a.base_name = request.base_env->catalogue_name;
-  a.base_env = *BuildEnvironmentFrom(*request.base_env);
+  a.base_env = *core::BuildEnvironmentFrom(*request.base_env);
   a.seed = std::to_string(request.seed);
   for (const auto& [k, v] : request.params) a.settings.push_back(k + "=" + v);
-  AdaptationSetup setup = *PrepareAdaptation(std::move(a));
-  AdaptationJob::Options options;
+  core::AdaptationSetup setup = *core::PrepareAdaptation(std::move(a));
+  core::AdaptationJob::Options options;
   options.params = setup.params;
   options.mdp = setup.mdp;
   options.pi_old = setup.pi_old;
-  auto job = *AdaptationJob::Create(std::move(options));
-  auto source = *client::LocalBatchSource::Create(setup.mdp, {setup.params.fitness_mode, setup.params.gamma}, 2);
+  auto job = *core::AdaptationJob::Create(std::move(options));
+  auto source = *rollout::LocalBatchSource::Create(setup.mdp, {setup.params.fitness_mode, setup.params.gamma}, 2);
   while (!job->done()) EXPECT_TRUE(job->RunIteration(*source).ok());
   return job->TrainingPolicy();
 }
@@ -225,7 +225,7 @@ TEST(JobManagerTest, ExpiredLeaseIsOfferedAgainAndTheLateResultIsStale) {
   EXPECT_GE(counters.leases_reoffered + counters.leases_duplicated, 1);
   // Its result, long after the deadline, is dropped.
   const int64_t stale_before = manager->counters().results_stale;
-  envs::BatchStatistics late;
+  rollout::BatchStatistics late;
   late.episodes = held->count;
   EXPECT_TRUE(manager->SubmitResult(sleeper, held->lease_id, held->policy_version, late).ok());
   EXPECT_EQ(manager->counters().results_stale, stale_before + 1);
@@ -264,7 +264,7 @@ TEST(JobManagerTest, MalformedResultIsRejectedAndItsShardOfferedAgain) {
   std::optional<LeaseOffer> offer;
   for (int i = 0; i < 100 && !offer; ++i) offer = NextLease(*manager, liar, absl::Milliseconds(20));
   ASSERT_TRUE(offer.has_value());
-  envs::BatchStatistics wrong;
+  rollout::BatchStatistics wrong;
   wrong.episodes = offer->count + 1;
   const absl::Status st = manager->SubmitResult(liar, offer->lease_id, offer->policy_version, wrong);
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
@@ -272,6 +272,29 @@ TEST(JobManagerTest, MalformedResultIsRejectedAndItsShardOfferedAgain) {
   manager->UnregisterWorker(liar);
   ThreadWorker worker(manager.get());
   EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+}
+
+// Regression: a result for another policy version than its lease's (here one above it, from a
+// worker that then leaves) ended the lease without offering its shard again, and the job
+// stayed at iteration 0 for good. Every lease that ends without an accepted result is offered
+// again.
+TEST(JobManagerTest, ResultForAnotherPolicyVersionIsStaleAndItsShardOfferedAgain) {
+  auto manager = *JobManager::Open(FreshDir("wrong_version"), {});
+  const JobRequest request = FrozenLakeRequest(2);
+  const std::string id = *manager->Submit(request);
+  const uint64_t liar = manager->RegisterWorker("liar", 1);
+  std::optional<LeaseOffer> offer = NextLease(*manager, liar, absl::Seconds(2));
+  ASSERT_TRUE(offer.has_value());
+  rollout::BatchStatistics batch;
+  batch.episodes = offer->count;
+  EXPECT_TRUE(manager->SubmitResult(liar, offer->lease_id, offer->policy_version + 1, batch).ok());
+  EXPECT_EQ(manager->counters().results_stale, 1);
+  EXPECT_EQ(manager->counters().leases_reoffered, 1);
+  manager->UnregisterWorker(liar);
+  ThreadWorker worker(manager.get());
+  EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+  auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
+  ExpectBitIdentical(policy, InProcessPolicy(request));
 }
 
 // A worker that fails a job's leases (it cannot build the environment, say) does not take
@@ -736,64 +759,6 @@ TEST(JobManagerTest, ResumeReplaysIterationsCommittedWithoutASnapshot) {
   EXPECT_EQ(done.iterations, 30);
   auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
   ExpectBitIdentical(policy, InProcessPolicy(request));
-}
-
-// Regression (found by tests/fuzz worker_message): a worker's return outside the
-// environment's return bounds (1e300, infinite, NaN) passed CheckBatch and overflowed the
-// coordinator's fixed-point sums (undefined behaviour; a NaN pi_new served to every worker).
-// Rewards no longer come from the worker: CheckBatch computes each from its reward id, which
-// must name one of the environment's rewards.
-TEST(CheckBatchTest, ReturnsOutsideTheBoundsAndUnknownRewardIdsAreRejected) {
-  // Paper FrozenLake 8x8: returns in [0, 249500] (500 - t at the goal, cap 500).
-  auto env = BuildEnvironmentFrom(EnvironmentSource{"frozenlake/base", ""});
-  ASSERT_TRUE(env.ok()) << env.status();
-  const envs::TabularMdp& mdp = (*env)->mdp;
-  const auto terms = mdp.reward_terms();
-  ASSERT_GE(terms.size(), 2u);
-  envs::EpisodeBatch good;
-  good.states = {0, 1, 2};
-  good.actions = {2, 2, 2};
-  good.reward_ids = {1, 0, static_cast<uint16_t>(terms.size() - 1)};
-  good.episode_offsets = {0, 1, 3};
-  good.returns = {0.0, 0.0};
-  ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp).ok());
-  for (const uint16_t bad : {static_cast<uint16_t>(terms.size()), uint16_t{0xFFFF}}) {
-    ShardBatch batch = good;
-    std::get<envs::EpisodeBatch>(batch).reward_ids[1] = bad;
-    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "reward id " << bad;
-  }
-  ShardBatch missing = good;
-  std::get<envs::EpisodeBatch>(missing).reward_ids.pop_back();
-  EXPECT_FALSE(CheckBatch(missing, 0, 2, mdp).ok());
-  for (const double bad : {1e300, -1e300, -1.0, 3e5, std::numeric_limits<double>::infinity(),
-                           std::numeric_limits<double>::quiet_NaN()}) {
-    ShardBatch batch = good;
-    std::get<envs::EpisodeBatch>(batch).returns[1] = bad;
-    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "return " << bad;
-  }
-}
-
-// The same for sufficient statistics: an infinite min or max made the min-max fitness NaN.
-TEST(CheckBatchTest, StatisticsMinMaxOutsideTheReturnBoundsAreRejected) {
-  auto env = BuildEnvironmentFrom(EnvironmentSource{"frozenlake/base", ""});
-  ASSERT_TRUE(env.ok()) << env.status();
-  const envs::TabularMdp& mdp = (*env)->mdp;
-  envs::BatchStatistics good;
-  good.pairs = {envs::VisitStat{0, 1, {}}};
-  good.states = {envs::VisitStat{0, 1, {}}};
-  good.episodes = 1;
-  good.steps = 1;
-  good.min_value = 0.0;
-  good.max_value = 1.0;
-  ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(checked, 0, 1, mdp).ok());
-  for (const double infinite : {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
-    envs::BatchStatistics stats = good;
-    (infinite > 0 ? stats.max_value : stats.min_value) = infinite;
-    ShardBatch batch = stats;
-    EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok()) << infinite;
-  }
 }
 
 // Regression (found by tests/fuzz job_spec): a stored job request with a field of the wrong

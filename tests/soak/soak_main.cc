@@ -43,7 +43,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
-#include "envs/status_macros.h"
+#include "base/status_macros.h"
 #include "tests/integration/cluster.h"
 
 namespace erpo::soak {

@@ -1,0 +1,109 @@
+#ifndef ERPO_CORE_ADAPTATION_JOB_H_
+#define ERPO_CORE_ADAPTATION_JOB_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "rollout/batch.h"
+#include "rollout/batch_source.h"
+#include "envs/oracle.h"
+#include "envs/policy_table.h"
+#include "envs/tabular_mdp.h"
+#include "core/erpo_params.h"
+
+namespace erpo::core {
+
+// What one iteration reports.
+struct IterationRecord {
+  int64_t iteration = 0;
+  double w = 0.0;                 // the weight of pi_old this iteration sampled with
+  double mean_return = 0.0;       // eta_i, the batch's mean undiscounted return
+  int64_t episodes = 0;
+  int64_t env_steps = 0;          // this iteration's
+  int64_t total_env_steps = 0;    // so far
+  int64_t states_updated = 0;
+  // Exact return (oracle) of the training policy after the update and of its greedy policy,
+  // and their optimality, when evaluation is on.
+  std::optional<double> train_return;
+  std::optional<double> greedy_return;
+  std::optional<double> train_optimality;
+  std::optional<double> greedy_optimality;
+};
+
+// The ERPO algorithm for one job (ALGORITHM.md), without the sampling: it asks a BatchSource
+// for each iteration's batch and applies the replicator update, the w schedule and the
+// stopping rule. Thread-compatible.
+class AdaptationJob {
+ public:
+  struct Options {
+    ErpoParams params;
+    std::shared_ptr<const envs::TabularMdp> mdp;  // the shifted environment (for bounds, oracle)
+    envs::PolicyTable pi_old;                     // softened here if rows are one-hot
+    // Oracle evaluation per iteration; off when optimal_return is unset.
+    std::optional<double> optimal_return;
+    envs::OracleOptions oracle;
+  };
+
+  static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
+
+  // Samples and applies one iteration. Fails when done() or when the source fails (the job's
+  // state is then unchanged, so the iteration can be retried).
+  absl::StatusOr<IterationRecord> RunIteration(rollout::BatchSource& source);
+
+  bool done() const { return done_; }
+  // Once done: "converged" (the stopping rule), "no_signal" (the stopping rule, but every
+  // quiet batch had all fitness inputs equal, so nothing was learnt: typically no episode
+  // reached a reward; a larger batch_size or slower schedule may help) or "max_iterations".
+  const std::string& stop_reason() const { return stop_reason_; }
+  int64_t iteration() const { return iteration_; }
+  int64_t total_env_steps() const { return total_env_steps_; }
+  const ErpoParams& params() const { return options_.params; }
+
+  const envs::PolicyTable& pi_old() const { return options_.pi_old; }
+  const envs::PolicyTable& pi_new() const { return pi_new_; }
+  // The weight the next iteration samples with; the training policy uses it.
+  double CurrentWeight() const { return options_.params.WeightAt(iteration_); }
+  // pi_train = w * pi_old + (1 - w) * pi_new with the current weight: Algorithm 1's output.
+  envs::PolicyTable TrainingPolicy() const;
+  // w * pi_old + (1 - w) * pi_new for tables of one shape.
+  static envs::PolicyTable MixPolicies(const envs::PolicyTable& pi_old, envs::PolicyTable pi_new, double w);
+  // The greedy policy of pi_train, one-hot.
+  envs::PolicyTable GreedyPolicy() const;
+  // The states whose pi_new rows the last iteration changed (what a sampler must refresh).
+  absl::Span<const int32_t> last_changed_states() const { return changed_states_; }
+
+  // The job's evolving state (iteration, counters, stopping-rule state, pi_new) as bytes, for
+  // the durable store; Restore on a job created with the same Options continues exactly where
+  // the snapshot was taken (same results bit for bit). Restore fails with INVALID_ARGUMENT on
+  // bytes that are not a snapshot of this job's shape, leaving the job unchanged.
+  std::string Snapshot() const;
+  absl::Status Restore(absl::string_view snapshot);
+
+ private:
+  explicit AdaptationJob(Options options);
+
+  Options options_;
+  envs::PolicyTable pi_new_;
+  int64_t iteration_ = 0;
+  int64_t total_env_steps_ = 0;
+  std::optional<double> previous_return_;
+  int quiet_iterations_ = 0;
+  int flat_quiet_iterations_ = 0;  // of the quiet ones, those whose batch had no signal
+  bool done_ = false;
+  std::string stop_reason_;
+  std::vector<int32_t> changed_states_;
+  bool all_changed_ = true;
+};
+
+// (1 - eps) * onehot + eps / A for rows that are one-hot; other rows unchanged.
+// Takes the table by value so a caller that moves it in pays for no copy.
+envs::PolicyTable SoftenOneHotRows(envs::PolicyTable policy, double eps_soft);
+
+}  // namespace erpo::core
+
+#endif  // ERPO_CORE_ADAPTATION_JOB_H_

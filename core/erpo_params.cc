@@ -1,0 +1,210 @@
+#include "core/erpo_params.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "base/status_macros.h"
+#include "core/param_text.h"
+
+namespace erpo::core {
+namespace {
+
+// Bounds with their reasons.
+constexpr int64_t kMaxBatch = 10'000'000;    // a batch's statistics must fit in memory
+constexpr int64_t kMaxShard = 1'000'000;
+constexpr double kMaxAlpha = 100.0;          // beyond this (f/fbar)^alpha overflows doubles
+constexpr double kMaxBeta = 50.0;            // exp(beta * z) overflow for |z| up to ~14
+constexpr int kMaxIterations = 1'000'000;
+
+using param_text::RangeError;
+
+struct Preset {
+  const char* name;
+  const char* catalogue_family;  // catalogue name prefix the paper used it for
+  int64_t batch_size;
+  double w0;
+  double w_floor;
+  double alpha;
+  double nu;
+};
+// ALGORITHM.md, "Paper presets": epsilon read as w_floor.
+constexpr Preset kPaperPresets[] = {
+    {"paper-cliffwalking", "cliffwalking/", 50, 0.3, 0.01, 2, 0.05},
+    {"paper-distshift", "distshift/", 50, 0.3, 0.01, 2, 0.01},
+    {"paper-wallslava", "wallslava/", 30, 0.5, 0.01, 2, 0.01},
+    {"paper-taxi", "taxi/", 20, 0.5, 0.01, 3, 0.01},
+    {"paper-frozenlake", "frozenlake/", 30, 0.2, 0.01, 3, 0.05},
+};
+
+}  // namespace
+
+double ErpoParams::WeightAt(int64_t iteration) const {
+  return std::max(w0 - static_cast<double>(iteration) * nu, w_floor);
+}
+
+absl::Status ValidateErpoParams(const ErpoParams& p, int num_actions) {
+  if (p.batch_size < 1 || p.batch_size > kMaxBatch) {
+    return RangeError("batch_size", static_cast<double>(p.batch_size), "integers in [1, 10000000]");
+  }
+  if (p.shard_size < 1 || p.shard_size > kMaxShard) {
+    return RangeError("shard_size", static_cast<double>(p.shard_size), "integers in [1, 1000000]");
+  }
+  if (!(p.w0 >= 0.0 && p.w0 <= 1.0)) return RangeError("w0", p.w0, "[0, 1]");
+  if (!(p.nu >= 0.0 && p.nu <= 1.0)) return RangeError("nu", p.nu, "[0, 1]");
+  if (!(p.w_floor >= 0.0 && p.w_floor <= p.w0)) return RangeError("w_floor", p.w_floor, "[0, w0]");
+  if (!(p.alpha > 0.0 && p.alpha <= kMaxAlpha)) return RangeError("alpha", p.alpha, "(0, 100]");
+  if (!(p.gamma > 0.0 && p.gamma <= 1.0)) return RangeError("gamma", p.gamma, "(0, 1]");
+  if (!(p.kappa > 0.0 && p.kappa <= 1e6)) return RangeError("kappa", p.kappa, "(0, 1e6]");
+  if (!(p.beta > 0.0 && p.beta <= kMaxBeta)) return RangeError("beta", p.beta, "(0, 50]");
+  if (num_actions > 0 && !(p.p_floor >= 0.0 && p.p_floor * num_actions < 1.0)) {
+    return RangeError("p_floor", p.p_floor, absl::StrCat("[0, 1/", num_actions, ")"));
+  }
+  if (!(p.eps_soft >= 0.0 && p.eps_soft <= 1.0)) return RangeError("eps_soft", p.eps_soft, "[0, 1]");
+  if (!(p.delta >= 0.0 && p.delta <= 1.0)) return RangeError("delta", p.delta, "[0, 1]");
+  if (p.patience < 1 || p.patience > 10000) return RangeError("patience", p.patience, "[1, 10000]");
+  if (p.max_iterations < 1 || p.max_iterations > kMaxIterations) {
+    return RangeError("max_iterations", p.max_iterations, "[1, 1000000]");
+  }
+  return absl::OkStatus();
+}
+
+namespace {
+
+// Sets the field in `p`, which may be left half-written on error; SetErpoParam works on a copy.
+absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::string_view value) {
+  auto parse = [&](auto& field) { return param_text::Parse(key, value, field); };
+  if (key == "batch_size" || key == "B") return parse(p.batch_size);
+  if (key == "shard_size") return parse(p.shard_size);
+  if (key == "w0") return parse(p.w0);
+  if (key == "nu") return parse(p.nu);
+  if (key == "w_floor" || key == "epsilon") return parse(p.w_floor);
+  if (key == "alpha") return parse(p.alpha);
+  if (key == "gamma") return parse(p.gamma);
+  if (key == "kappa") return parse(p.kappa);
+  if (key == "beta") return parse(p.beta);
+  if (key == "p_floor") return parse(p.p_floor);
+  if (key == "eps_soft") return parse(p.eps_soft);
+  if (key == "delta") return parse(p.delta);
+  if (key == "patience") return parse(p.patience);
+  if (key == "max_iterations") return parse(p.max_iterations);
+  if (key == "seed") return parse(p.seed);
+  if (key == "fitness_mode") {
+    if (value == "episode") {
+      p.fitness_mode = rollout::FitnessMode::kEpisodeReturn;
+    } else if (value == "to-go") {
+      p.fitness_mode = rollout::FitnessMode::kReturnToGo;
+    } else {
+      return absl::InvalidArgumentError(
+          absl::StrCat("fitness_mode must be episode or to-go; got '", value, "'"));
+    }
+    return absl::OkStatus();
+  }
+  if (key == "transform") {
+    if (value == "minmax") {
+      p.transform = FitnessTransformKind::kMinMax;
+    } else if (value == "fixed") {
+      p.transform = FitnessTransformKind::kFixedShift;
+    } else if (value == "exp") {
+      p.transform = FitnessTransformKind::kExponential;
+    } else {
+      return absl::InvalidArgumentError(
+          absl::StrCat("transform must be minmax, fixed or exp; got '", value, "'"));
+    }
+    return absl::OkStatus();
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown parameter '", key,
+      "'; parameters: batch_size, shard_size, w0, nu, w_floor, alpha, fitness_mode, gamma, "
+      "transform, kappa, beta, p_floor, eps_soft, delta, patience, max_iterations, seed"));
+}
+
+}  // namespace
+
+absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::string_view value) {
+  ErpoParams copy = params;
+  ERPO_RETURN_IF_ERROR(SetErpoParamOnCopy(copy, key, value));
+  params = copy;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContext& context) {
+  if (name == "default") {
+    return ErpoPreset(context.stochastic_dynamics ? "default-stochastic" : "default-deterministic");
+  }
+  if (name == "paper") {
+    ERPO_ASSIGN_OR_RETURN(const std::string paper, PaperPresetFor(context.environment_name));
+    return ErpoPreset(paper);
+  }
+  return ErpoPreset(name);
+}
+
+absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
+  if (name == "default" || name == "paper") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "preset '", name, "' depends on the environment; give it one (PresetContext)"));
+  }
+  if (name == "default-stochastic") return ErpoParams{};
+  if (name == "default-deterministic") {
+    // With deterministic dynamics an episode's return is an exact evaluation of its path, so
+    // small batches and sharp selection are safe; a slow schedule keeps pi_old's guidance.
+    ErpoParams p;
+    p.batch_size = 50;
+    p.w0 = 0.3;
+    p.nu = 0.01;
+    p.kappa = 1e-3;
+    return p;
+  }
+  for (const Preset& preset : kPaperPresets) {
+    if (name == preset.name) {
+      // The paper's fitness: whole-episode undiscounted return, min-max shifted with a small
+      // kappa; the table gives the rest. Stopping and sampling settings stay ours.
+      ErpoParams p;
+      p.fitness_mode = rollout::FitnessMode::kEpisodeReturn;
+      p.gamma = 1.0;
+      p.transform = FitnessTransformKind::kMinMax;
+      p.kappa = 1e-3;
+      p.batch_size = preset.batch_size;
+      p.w0 = preset.w0;
+      p.w_floor = preset.w_floor;
+      p.alpha = preset.alpha;
+      p.nu = preset.nu;
+      return p;
+    }
+  }
+  return absl::InvalidArgumentError(absl::StrCat("unknown preset '", name, "'; presets: ",
+                                                 absl::StrJoin(ErpoPresetNames(), ", ")));
+}
+
+std::vector<std::string> ErpoPresetNames() {
+  std::vector<std::string> names = {"default", "default-stochastic", "default-deterministic",
+                                    "paper"};
+  for (const Preset& preset : kPaperPresets) names.emplace_back(preset.name);
+  return names;
+}
+
+absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name) {
+  for (const Preset& preset : kPaperPresets) {
+    if (absl::StartsWith(environment_name, preset.catalogue_family)) return std::string(preset.name);
+  }
+  return absl::NotFoundError(absl::StrCat("the paper has no preset for '", environment_name, "'"));
+}
+
+std::string FormatErpoParams(const ErpoParams& p) {
+  return absl::StrFormat(
+      "batch_size=%d shard_size=%d w0=%g nu=%g w_floor=%g alpha=%g fitness_mode=%s gamma=%g "
+      "transform=%s kappa=%g beta=%g p_floor=%g eps_soft=%g delta=%g patience=%d "
+      "max_iterations=%d seed=%d",
+      p.batch_size, p.shard_size, p.w0, p.nu, p.w_floor, p.alpha,
+      p.fitness_mode == rollout::FitnessMode::kReturnToGo ? "to-go" : "episode", p.gamma,
+      p.transform == FitnessTransformKind::kMinMax       ? "minmax"
+      : p.transform == FitnessTransformKind::kFixedShift ? "fixed"
+                                                         : "exp",
+      p.kappa, p.beta, p.p_floor, p.eps_soft, p.delta, p.patience, p.max_iterations, p.seed);
+}
+
+}  // namespace erpo::core

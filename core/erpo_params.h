@@ -1,0 +1,85 @@
+#ifndef ERPO_CORE_ERPO_PARAMS_H_
+#define ERPO_CORE_ERPO_PARAMS_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "rollout/batch.h"
+
+namespace erpo::core {
+
+// The fitness transform phi (ALGORITHM.md):
+//   kMinMax:      phi(x) = (x - x_min) / (x_max - x_min) + kappa over the batch (no-op update
+//                 when all x are equal);
+//   kFixedShift:  phi(x) = x - L + kappa, L the environment's return lower bound;
+//   kExponential: phi(x) = exp(beta * (x - mean) / std), mean and std of the batch's episode
+//                 returns. Not affine: needs whole episodes, not sufficient statistics.
+enum class FitnessTransformKind { kMinMax, kFixedShift, kExponential };
+
+// Every parameter of an ERPO job. Defaults are this project's (docs/RESULTS.md says how they
+// were chosen); the paper's settings are presets. Plain value type.
+struct ErpoParams {
+  int64_t batch_size = 200;          // B: episodes per iteration
+  int64_t shard_size = 100;          // episodes per shard (the unit of work handed out; a
+                                     // shard costs a lease round trip, about 0.1 ms)
+  double w0 = 1.0;                   // initial weight of pi_old in pi_train
+  double nu = 0.05;                  // w decrease per iteration
+  double w_floor = 0.0;              // w never drops below this (the paper's epsilon)
+  double alpha = 2.0;                // replicator exponent
+  rollout::FitnessMode fitness_mode = rollout::FitnessMode::kReturnToGo;
+  double gamma = 0.99;               // discount of returns used as fitness
+  FitnessTransformKind transform = FitnessTransformKind::kMinMax;
+  double kappa = 3.0;                // added to min-max and fixed-shift fitness (> 0)
+  double beta = 1.0;                 // exponential transform's inverse temperature
+  double p_floor = 1e-6;             // every probability at least this after an update
+  double eps_soft = 0.01;            // softening of a greedy one-hot pi_old
+  double delta = 0.001;              // stopping tolerance, in units of the return scale
+  int patience = 20;                 // consecutive quiet iterations (w at its floor) to stop
+  int max_iterations = 3000;
+  uint64_t seed = 1;
+
+  // w of iteration i: max(w0 - i * nu, w_floor), from the integer i so no drift accumulates.
+  double WeightAt(int64_t iteration) const;
+  // Whether workers may send sufficient statistics (phi affine in x).
+  bool AllowsSufficientStatistics() const { return transform != FitnessTransformKind::kExponential; }
+};
+
+// OK or INVALID_ARGUMENT naming the field, its value and the allowed range. `num_actions` is
+// needed for p_floor's bound (p_floor * A < 1).
+absl::Status ValidateErpoParams(const ErpoParams& params, int num_actions);
+
+// Sets one field from "key=value" text (the CLI's --set and job files). Keys are the field
+// names above; fitness_mode is episode|to-go, transform minmax|fixed|exp. On error `params` is
+// unchanged.
+absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::string_view value);
+
+// What the environment-dependent presets look at.
+struct PresetContext {
+  std::string environment_name;      // catalogue name or file, for "paper"
+  bool stochastic_dynamics = true;   // whether any (s, a) has more than one outcome
+};
+
+// Presets by name (docs/RESULTS.md has their figures):
+//   default-stochastic     the struct's defaults: large batches, gentle steps (kappa 3);
+//   default-deterministic  small batches, sharp selection (kappa 1e-3), slow schedule;
+//   default                one of the two by the environment's dynamics;
+//   paper                  the paper's preset for the environment's family;
+//   paper-frozenlake, paper-cliffwalking, paper-taxi, paper-distshift, paper-wallslava.
+absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContext& context);
+// The presets that need no environment (all but default and paper).
+absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name);
+std::vector<std::string> ErpoPresetNames();
+// The paper preset for a catalogue environment name ("frozenlake/level3" -> paper-frozenlake),
+// or NotFound for environments the paper has no preset for.
+absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name);
+
+// "key=value" lines of every field, for logs and job records.
+std::string FormatErpoParams(const ErpoParams& params);
+
+}  // namespace erpo::core
+
+#endif  // ERPO_CORE_ERPO_PARAMS_H_

@@ -1,0 +1,22 @@
+#ifndef ERPO_ENVS_ENVIRONMENT_LOADER_H_
+#define ERPO_ENVS_ENVIRONMENT_LOADER_H_
+
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "envs/catalogue.h"
+#include "envs/environment.h"
+
+namespace erpo::envs {
+
+// A catalogue name ("frozenlake/level3") or, failing that, the path of an environment spec
+// file. The entry's name is the catalogue name or the path.
+absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& name_or_file);
+
+// LoadEnvironmentEntry then BuildEnvironment; errors are prefixed with the name.
+absl::StatusOr<std::shared_ptr<const envs::Environment>> LoadEnvironment(const std::string& name_or_file);
+
+}  // namespace erpo::envs
+
+#endif  // ERPO_ENVS_ENVIRONMENT_LOADER_H_

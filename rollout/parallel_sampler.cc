@@ -1,0 +1,124 @@
+#include "rollout/parallel_sampler.h"
+
+#include <algorithm>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+
+namespace erpo::rollout {
+
+std::vector<Shard> CutShards(int64_t batch_size, int64_t shard_size) {
+  std::vector<Shard> shards;
+  for (int64_t first = 0; first < batch_size; first += shard_size) {
+    shards.push_back(Shard{first, std::min(shard_size, batch_size - first)});
+  }
+  return shards;
+}
+
+absl::StatusOr<std::unique_ptr<ParallelSampler>> ParallelSampler::Create(
+    std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options, int num_threads) {
+  if (num_threads < 1 || num_threads > 256) {
+    return absl::InvalidArgumentError(absl::StrCat("threads must be in [1, 256]; got ", num_threads));
+  }
+  std::unique_ptr<ParallelSampler> sampler(new ParallelSampler());
+  for (int i = 0; i < num_threads; ++i) {
+    auto engine = RolloutEngine::Create(mdp, options);
+    if (!engine.ok()) return engine.status();
+    sampler->engines_.push_back(*std::move(engine));
+  }
+  for (int i = 1; i < num_threads; ++i) {
+    sampler->threads_.emplace_back([s = sampler.get(), i] { s->ThreadLoop(i); });
+  }
+  return sampler;
+}
+
+ParallelSampler::~ParallelSampler() {
+  {
+    std::lock_guard lock(mu_);
+    stopping_ = true;
+    work_ready_.notify_all();
+  }
+  for (std::thread& t : threads_) t.join();
+}
+
+void ParallelSampler::ThreadLoop(int thread_index) {
+  uint64_t seen = 0;
+  std::unique_lock lock(mu_);
+  while (true) {
+    work_ready_.wait(lock, [&] { return stopping_ || generation_ != seen; });
+    if (stopping_) return;
+    seen = generation_;
+    ++running_;
+    while (next_shard_ < num_shards_) {
+      const int shard = next_shard_++;
+      const auto* task = task_;
+      lock.unlock();
+      absl::Status st = (*task)(*engines_[thread_index], shard);
+      lock.lock();
+      if (!st.ok() && first_error_.ok()) first_error_ = st;
+    }
+    if (--running_ == 0) work_done_.notify_all();
+  }
+}
+
+absl::Status ParallelSampler::RunShards(int num_shards,
+                                        const std::function<absl::Status(RolloutEngine&, int)>& task) {
+  std::unique_lock lock(mu_);
+  task_ = &task;
+  num_shards_ = num_shards;
+  next_shard_ = 0;
+  first_error_ = absl::OkStatus();
+  ++generation_;
+  ++running_;  // the calling thread works too, as thread 0
+  work_ready_.notify_all();
+  while (next_shard_ < num_shards_) {
+    const int shard = next_shard_++;
+    lock.unlock();
+    absl::Status st = task(*engines_[0], shard);
+    lock.lock();
+    if (!st.ok() && first_error_.ok()) first_error_ = st;
+  }
+  --running_;
+  work_done_.wait(lock, [&] { return running_ == 0; });
+  task_ = nullptr;
+  return first_error_;
+}
+
+absl::StatusOr<BatchStatistics> ParallelSampler::SampleStatistics(
+    const PolicyMixture& policy, uint64_t seed, int64_t iteration, int64_t batch_size,
+    int64_t shard_size) {
+  if (batch_size < 1 || shard_size < 1) {
+    return absl::InvalidArgumentError("batch and shard sizes must be positive");
+  }
+  const std::vector<Shard> shards = CutShards(batch_size, shard_size);
+  std::vector<BatchStatistics> results(shards.size());
+  const std::function<absl::Status(RolloutEngine&, int)> task = [&](RolloutEngine& engine, int i) {
+    auto stats = engine.SampleStatistics(policy, EpisodeRange{seed, iteration, shards[i].first,
+                                                              shards[i].count});
+    if (!stats.ok()) return stats.status();
+    results[i] = *std::move(stats);
+    return absl::OkStatus();
+  };
+  if (absl::Status st = RunShards(static_cast<int>(shards.size()), task); !st.ok()) return st;
+  BatchStatistics total;
+  for (const BatchStatistics& r : results) total.Merge(r);
+  return total;
+}
+
+absl::StatusOr<std::vector<EpisodeBatch>> ParallelSampler::SampleEpisodes(
+    const PolicyMixture& policy, uint64_t seed, int64_t iteration, int64_t batch_size,
+    int64_t shard_size) {
+  if (batch_size < 1 || shard_size < 1) {
+    return absl::InvalidArgumentError("batch and shard sizes must be positive");
+  }
+  const std::vector<Shard> shards = CutShards(batch_size, shard_size);
+  std::vector<EpisodeBatch> results(shards.size());
+  const std::function<absl::Status(RolloutEngine&, int)> task = [&](RolloutEngine& engine, int i) {
+    return engine.SampleEpisodes(policy, EpisodeRange{seed, iteration, shards[i].first, shards[i].count},
+                                 &results[i]);
+  };
+  if (absl::Status st = RunShards(static_cast<int>(shards.size()), task); !st.ok()) return st;
+  return results;
+}
+
+}  // namespace erpo::rollout

@@ -1,0 +1,73 @@
+#ifndef ERPO_ROLLOUT_PARALLEL_SAMPLER_H_
+#define ERPO_ROLLOUT_PARALLEL_SAMPLER_H_
+
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "rollout/batch.h"
+#include "rollout/rollout_engine.h"
+
+namespace erpo::rollout {
+
+// A shard of an iteration's batch: episodes [first, first + count).
+struct Shard {
+  int64_t first = 0;
+  int64_t count = 0;
+};
+
+// The shards of a batch of `batch_size` episodes cut every `shard_size` episodes. Boundaries
+// depend only on these two numbers (the job spec), never on how many workers there are.
+std::vector<Shard> CutShards(int64_t batch_size, int64_t shard_size);
+
+// Samples whole batches on a fixed set of threads, one RolloutEngine each. Shards are handed
+// to whichever thread is free; their results are combined in shard order, and the statistics
+// themselves are order-independent (FixedSum), so the result does not depend on the
+// number of threads. Thread-compatible: one call at a time.
+class ParallelSampler {
+ public:
+  static absl::StatusOr<std::unique_ptr<ParallelSampler>> Create(
+      std::shared_ptr<const CompiledMdp> mdp, const RolloutOptions& options, int num_threads);
+  ~ParallelSampler();
+
+  absl::StatusOr<BatchStatistics> SampleStatistics(const PolicyMixture& policy,
+                                                         uint64_t seed, int64_t iteration,
+                                                         int64_t batch_size, int64_t shard_size);
+  absl::StatusOr<std::vector<EpisodeBatch>> SampleEpisodes(const PolicyMixture& policy,
+                                                                 uint64_t seed, int64_t iteration,
+                                                                 int64_t batch_size,
+                                                                 int64_t shard_size);
+  int num_threads() const { return static_cast<int>(engines_.size()); }
+
+ private:
+  ParallelSampler() = default;
+  // Runs task(engine, shard_index) for every shard index in [0, num_shards) across threads.
+  absl::Status RunShards(int num_shards, const std::function<absl::Status(RolloutEngine&, int)>& task);
+  void ThreadLoop(int thread_index);
+
+  std::vector<std::unique_ptr<RolloutEngine>> engines_;  // engine i belongs to thread i
+  std::vector<std::thread> threads_;                     // threads 1..n-1; the caller is 0
+
+  // std::mutex, not absl::Mutex: ThreadSanitizer sees its locks (Debian's Abseil is not built
+  // with it, so absl::Mutex looks like no synchronisation at all).
+  std::mutex mu_;
+  std::condition_variable work_ready_;
+  std::condition_variable work_done_;
+  uint64_t generation_ ABSL_GUARDED_BY(mu_) = 0;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  int running_ ABSL_GUARDED_BY(mu_) = 0;
+  int next_shard_ ABSL_GUARDED_BY(mu_) = 0;
+  int num_shards_ ABSL_GUARDED_BY(mu_) = 0;
+  const std::function<absl::Status(RolloutEngine&, int)>* task_ ABSL_GUARDED_BY(mu_) = nullptr;
+  absl::Status first_error_ ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace erpo::rollout
+
+#endif  // ERPO_ROLLOUT_PARALLEL_SAMPLER_H_

@@ -1,0 +1,101 @@
+// Convergence of ERPO with the project's default preset: from the base level's exact optimum,
+// the training policy pi_train (what Algorithm 1 returns) reaches at least 0.99 of the shifted
+// level's optimal return, by the oracle's exact evaluation, when the job stops (by its stopping
+// rule, its max_iterations, or this test's iteration bound, whichever comes first).
+//
+// The preset is read at run time ("default" picks by the level's dynamics): its values are
+// tuned elsewhere and must not be copied here.
+
+#include <algorithm>
+#include <chrono>
+#include <cstdint>
+#include <iostream>
+#include <optional>
+#include <string>
+#include <tuple>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "envs/oracle.h"
+#include "gtest/gtest.h"
+#include "core/erpo_params.h"
+#include "tests/core/job_helpers.h"
+
+namespace erpo::core {
+namespace {
+
+using testing_jobs::OptimalPolicyOf;
+using testing_jobs::CatalogueMdp;
+using testing_jobs::RunJob;
+
+// Bounds the test's run time (about 1 ms an iteration on FrozenLake with B = 200 on 2 cores)
+// whatever max_iterations the preset has.
+constexpr int64_t kIterationBound = 3000;
+constexpr double kRequiredOptimality = 0.99;
+constexpr int kThreads = 2;
+
+struct Level {
+  const char* name;
+  const char* base;
+};
+
+class ErpoConvergenceTest : public ::testing::TestWithParam<std::tuple<Level, uint64_t>> {};
+
+TEST_P(ErpoConvergenceTest, DefaultPresetReachesNinetyNinePercentOfOptimal) {
+  const auto& [level, seed] = GetParam();
+  const auto mdp = CatalogueMdp(level.name);
+  ASSERT_NE(mdp, nullptr);
+  auto optimum = envs::SolveOptimal(*mdp);
+  ASSERT_TRUE(optimum.ok()) << optimum.status();
+  PresetContext context;
+  context.environment_name = level.name;
+  context.stochastic_dynamics = mdp->max_branching() > 1;
+  auto params = ErpoPreset("default", context);
+  ASSERT_TRUE(params.ok()) << params.status();
+  params->seed = seed;
+  const auto start = std::chrono::steady_clock::now();
+  const auto outcome = RunJob(mdp, OptimalPolicyOf(level.base), *params, kThreads, kIterationBound,
+                              optimum->optimal_return);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_FALSE(outcome.records.empty());
+  auto final_return = envs::ExpectedReturn(*mdp, outcome.pi_train);
+  ASSERT_TRUE(final_return.ok()) << final_return.status();
+  const double optimality = envs::Optimality(*final_return, optimum->optimal_return);
+  std::optional<int64_t> first_reached;
+  double best = 0.0;
+  for (const IterationRecord& r : outcome.records) {
+    best = std::max(best, r.train_optimality.value_or(0.0));
+    if (!first_reached && r.train_optimality.value_or(0.0) >= kRequiredOptimality)
+      first_reached = r.iteration;
+  }
+  const std::string summary = absl::StrFormat(
+      "%s seed %d (%s): optimality %.4f at stop (%s after %d iterations, %d env steps, %.2f s); "
+      "best %.4f; first >= %.2f at iteration %s; base policy %.4f",
+      level.name, seed, context.stochastic_dynamics ? "stochastic" : "deterministic", optimality,
+      outcome.stop_reason.empty() ? "test bound" : outcome.stop_reason, outcome.iterations,
+      outcome.env_steps, seconds, best, kRequiredOptimality,
+      first_reached ? absl::StrCat(*first_reached) : "never",
+      outcome.records.front().train_optimality.value_or(0.0));
+  RecordProperty("summary", summary);
+  std::cout << summary << "\n";
+  EXPECT_LE(outcome.iterations, kIterationBound);
+  EXPECT_GE(optimality, kRequiredOptimality) << summary;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Levels, ErpoConvergenceTest,
+    ::testing::Combine(::testing::Values(Level{"frozenlake/level1", "frozenlake/base"},
+                                         Level{"frozenlake/level3", "frozenlake/base"},
+                                         Level{"cliffwalking/level1", "cliffwalking/base"},
+                                         Level{"distshift/level1", "distshift/base"},
+                                         Level{"wallslava/level1", "wallslava/base"}),
+                       ::testing::Values(uint64_t{1}, uint64_t{2})),
+    [](const ::testing::TestParamInfo<std::tuple<Level, uint64_t>>& param_info) {
+      std::string name = std::get<0>(param_info.param).name;
+      std::replace(name.begin(), name.end(), '/', '_');
+      return absl::StrCat(name, "_seed", std::get<1>(param_info.param));
+    });
+
+}  // namespace
+}  // namespace erpo::core

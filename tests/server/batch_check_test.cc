@@ -1,0 +1,110 @@
+#include "server/batch_check.h"
+
+#include <cstdint>
+#include <limits>
+
+#include "core/job_setup.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace erpo::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+// Regression (found by tests/fuzz worker_message): a worker's return outside the
+// environment's return bounds (1e300, infinite, NaN) passed CheckBatch and overflowed the
+// coordinator's fixed-point sums (undefined behaviour; a NaN pi_new served to every worker).
+// Rewards no longer come from the worker: CheckBatch computes each from its reward id, which
+// must name one of the environment's rewards.
+TEST(CheckBatchTest, ReturnsOutsideTheBoundsAndUnknownRewardIdsAreRejected) {
+  // Paper FrozenLake 8x8: returns in [0, 249500] (500 - t at the goal, cap 500).
+  auto env = core::BuildEnvironmentFrom(core::EnvironmentSource{"frozenlake/base", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  const auto terms = mdp.reward_terms();
+  ASSERT_GE(terms.size(), 2u);
+  rollout::EpisodeBatch good;
+  good.states = {0, 1, 2};
+  good.actions = {2, 2, 2};
+  good.reward_ids = {1, 0, static_cast<uint16_t>(terms.size() - 1)};
+  good.episode_offsets = {0, 1, 3};
+  good.returns = {0.0, 0.0};
+  ShardBatch checked = good;
+  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp).ok());
+  for (const uint16_t bad : {static_cast<uint16_t>(terms.size()), uint16_t{0xFFFF}}) {
+    ShardBatch batch = good;
+    std::get<rollout::EpisodeBatch>(batch).reward_ids[1] = bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "reward id " << bad;
+  }
+  ShardBatch missing = good;
+  std::get<rollout::EpisodeBatch>(missing).reward_ids.pop_back();
+  EXPECT_FALSE(CheckBatch(missing, 0, 2, mdp).ok());
+  for (const double bad : {1e300, -1e300, -1.0, 3e5, std::numeric_limits<double>::infinity(),
+                           std::numeric_limits<double>::quiet_NaN()}) {
+    ShardBatch batch = good;
+    std::get<rollout::EpisodeBatch>(batch).returns[1] = bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "return " << bad;
+  }
+}
+
+// The same for sufficient statistics: an infinite min or max made the min-max fitness NaN.
+TEST(CheckBatchTest, StatisticsMinMaxOutsideTheReturnBoundsAreRejected) {
+  auto env = core::BuildEnvironmentFrom(core::EnvironmentSource{"frozenlake/base", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  rollout::BatchStatistics good;
+  good.pairs = {rollout::VisitStat{0, 1, {}}};
+  good.states = {rollout::VisitStat{0, 1, {}}};
+  good.episodes = 1;
+  good.steps = 1;
+  good.min_value = 0.0;
+  good.max_value = 1.0;
+  ShardBatch checked = good;
+  ASSERT_TRUE(CheckBatch(checked, 0, 1, mdp).ok());
+  for (const double infinite : {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
+    rollout::BatchStatistics stats = good;
+    (infinite > 0 ? stats.max_value : stats.min_value) = infinite;
+    ShardBatch batch = stats;
+    EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok()) << infinite;
+  }
+}
+
+// Regression: a worker could send a sum of 2^100 for one pair; it passed every check (keys,
+// counts, min and max) and dominated the update. A key's mean must lie within the batch's own
+// min and max.
+TEST(CheckBatchTest, StatisticsMeanOutsideTheBatchsMinAndMaxIsRejected) {
+  auto env = core::BuildEnvironmentFrom(core::EnvironmentSource{"frozenlake/base", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  rollout::BatchStatistics good;
+  good.pairs = {rollout::VisitStat{0, 2, {}}, rollout::VisitStat{5, 1, {}}};
+  good.pairs[0].sum.Add(0.5);
+  good.pairs[0].sum.Add(1.0);
+  good.pairs[1].sum.Add(0.5);
+  good.states = {rollout::VisitStat{0, 2, good.pairs[0].sum}};
+  good.episodes = 2;
+  good.steps = 4;
+  good.min_value = 0.5;
+  good.max_value = 1.0;
+  ShardBatch checked = good;
+  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp).ok());
+  const rollout::FixedSum huge = rollout::FixedSum::FromHalves(int64_t{1} << 4, 0);  // 2^68 / 2^32 = 2^36
+  for (int which = 0; which < 3; ++which) {
+    rollout::BatchStatistics stats = good;
+    rollout::VisitStat& v = which == 0 ? stats.pairs[0] : which == 1 ? stats.pairs[1] : stats.states[0];
+    v.sum = huge;
+    ShardBatch batch = stats;
+    const absl::Status st = CheckBatch(batch, 0, 2, mdp);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << which;
+    EXPECT_THAT(st.message(), HasSubstr("mean outside the batch's min and max")) << which;
+  }
+  rollout::BatchStatistics below = good;
+  below.pairs[1].sum = rollout::FixedSum();
+  below.pairs[1].sum.Add(0.25);  // one visit at 0.25, under the batch's min of 0.5
+  ShardBatch batch = below;
+  EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok());
+}
+
+}  // namespace
+}  // namespace erpo::server
