@@ -1,3 +1,4 @@
+#include "base/mutex.h"
 #include "client/compare_command.h"
 
 #include <algorithm>
@@ -346,7 +347,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     }
   }
 
-  std::mutex mu;
+  base::Mutex mu;
   std::atomic<size_t> next{0};
   size_t finished = 0;
   std::vector<RunningSlot> slots(static_cast<size_t>(jobs));
@@ -364,14 +365,14 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     for (size_t i = next++; i < total; i = next++) {
       const experiments::RunKey& key = todo[i];
       {
-        std::lock_guard<std::mutex> lock(mu);
+        base::MutexLock lock(mu);
         slot.budget = budgets->For(key.level);
         slot.label = absl::StrCat(key.level, " ", key.method, " seed ", key.seed);
         slot.steps = 0;
       }
       experiments::RunResult result =
           experiments::RunMethod(contexts.at(key.level), key, budgets->For(key.level), settings, &slot.steps);
-      std::lock_guard<std::mutex> lock(mu);
+      base::MutexLock lock(mu);
       slot.label.clear();
       if (results_out.is_open())
         results_out << experiments::RunResultToJson(result).dump() << "\n" << std::flush;
@@ -395,7 +396,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
     progress = std::thread([&] {
       while (!all_done) {
         std::this_thread::sleep_for(std::chrono::milliseconds(500));
-        std::lock_guard<std::mutex> lock(mu);
+        base::MutexLock lock(mu);
         if (all_done) break;
         constexpr int kWidth = 30;
         const int filled = static_cast<int>(kWidth * finished / total);

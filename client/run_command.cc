@@ -57,7 +57,7 @@ nlohmann::json OptionalJson(const std::optional<double>& v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
 }
 
-std::string OptionalText(const std::optional<double>& v, const char* format) {
+std::string OptionalText(const std::optional<double>& v, const absl::FormatSpec<double>& format) {
   return v ? absl::StrFormat(format, *v) : std::string("-");
 }
 

@@ -9,14 +9,16 @@ set -euo pipefail
 # GoogleTest/GoogleMock for tests; Google Benchmark for the benchmarks; nlohmann-json for the
 # JSON the CLI prints and reads (job files, policy files); SQLite for the coordinator's job store;
 # openssl for the TLS tests, which make their certificates at test time; python3-matplotlib for
-# experiments/plot_curves.py (learning-curve figures from erpo compare's results) and its test.
+# experiments/plot_curves.py (learning-curve figures from erpo compare's results) and its test;
+# clang-14 for tests/thread_safety, which checks the lock annotations GCC ignores (and for the
+# libFuzzer build of tests/fuzz/run).
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libabsl-dev libeigen3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libsqlite3-dev openssl
-  python3-matplotlib
+  python3-matplotlib clang-14
 )
 
 missing=()

@@ -34,52 +34,58 @@ absl::StatusOr<std::unique_ptr<ParallelSampler>> ParallelSampler::Create(
 
 ParallelSampler::~ParallelSampler() {
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     stopping_ = true;
-    work_ready_.notify_all();
+    work_ready_.NotifyAll();
   }
   for (std::thread& t : threads_) t.join();
 }
 
 void ParallelSampler::ThreadLoop(int thread_index) {
   uint64_t seen = 0;
-  std::unique_lock lock(mu_);
+  base::MutexLock lock(mu_);
   while (true) {
-    work_ready_.wait(lock, [&] { return stopping_ || generation_ != seen; });
+    work_ready_.Wait(lock, [&] {
+      mu_.AssertHeld();
+      return stopping_ || generation_ != seen;
+    });
     if (stopping_) return;
     seen = generation_;
     ++running_;
     while (next_shard_ < num_shards_) {
       const int shard = next_shard_++;
       const auto* task = task_;
-      lock.unlock();
+      lock.Unlock();
       absl::Status st = (*task)(*engines_[thread_index], shard);
-      lock.lock();
+      lock.Lock();
       if (!st.ok() && first_error_.ok()) first_error_ = st;
     }
-    if (--running_ == 0) work_done_.notify_all();
+    if (--running_ == 0) work_done_.NotifyAll();
   }
 }
 
 absl::Status ParallelSampler::RunShards(int num_shards,
                                         const std::function<absl::Status(RolloutEngine&, int)>& task) {
-  std::unique_lock lock(mu_);
+  base::MutexLock lock(mu_);
   task_ = &task;
   num_shards_ = num_shards;
   next_shard_ = 0;
   first_error_ = absl::OkStatus();
   ++generation_;
   ++running_;  // the calling thread works too, as thread 0
-  work_ready_.notify_all();
+  work_ready_.NotifyAll();
   while (next_shard_ < num_shards_) {
     const int shard = next_shard_++;
-    lock.unlock();
+    lock.Unlock();
     absl::Status st = task(*engines_[0], shard);
-    lock.lock();
+    lock.Lock();
     if (!st.ok() && first_error_.ok()) first_error_ = st;
   }
   --running_;
-  work_done_.wait(lock, [&] { return running_ == 0; });
+  work_done_.Wait(lock, [&] {
+    mu_.AssertHeld();
+    return running_ == 0;
+  });
   task_ = nullptr;
   return first_error_;
 }

@@ -9,6 +9,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/mutex.h"
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "rollout/batch.h"
@@ -54,11 +55,10 @@ class ParallelSampler {
   std::vector<std::unique_ptr<RolloutEngine>> engines_;  // engine i belongs to thread i
   std::vector<std::thread> threads_;                     // threads 1..n-1; the caller is 0
 
-  // std::mutex, not absl::Mutex: ThreadSanitizer sees its locks (Debian's Abseil is not built
-  // with it, so absl::Mutex looks like no synchronisation at all).
-  std::mutex mu_;
-  std::condition_variable work_ready_;
-  std::condition_variable work_done_;
+  // base::Mutex (base/mutex.h): checked by clang's analysis, and seen by ThreadSanitizer.
+  base::Mutex mu_;
+  base::CondVar work_ready_;
+  base::CondVar work_done_;
   uint64_t generation_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   int running_ ABSL_GUARDED_BY(mu_) = 0;

@@ -11,7 +11,7 @@ target_link_libraries(erpo_store PUBLIC erpo::envs absl::status absl::statusor a
 
 # The coordinator's domain core: jobs, their threads, the lease scheduler, and the checks of
 # what workers send (batch_check). No gRPC.
-add_library(erpo_jobs batch_check.cc job_manager.cc)
+add_library(erpo_jobs batch_check.cc job_manager.cc lease_scheduler.cc)
 add_library(erpo::jobs ALIAS erpo_jobs)
 target_link_libraries(erpo_jobs PUBLIC erpo::core erpo::store erpo::rollout absl::synchronization
                       absl::time PRIVATE nlohmann_json::nlohmann_json)

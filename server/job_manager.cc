@@ -1,3 +1,4 @@
+#include "base/mutex.h"
 #include "server/job_manager.h"
 
 #include <algorithm>
@@ -215,9 +216,9 @@ struct JobManager::Job {
   JobRequest request;  // without base_policy, which only CreateJob needs (the store keeps it)
   core::AdaptationSetup setup;
   std::shared_ptr<core::AdaptationJob> adaptation;
-  std::shared_mutex policy_mu;
-  envs::PolicyTable committed_pi_new;  // pi_new as of the last committed iteration: GetPolicy's
-  int64_t committed_iterations = 0;
+  base::SharedMutex policy_mu;
+  envs::PolicyTable committed_pi_new ABSL_GUARDED_BY(policy_mu);  // pi_new as of the last committed iteration: GetPolicy's
+  int64_t committed_iterations ABSL_GUARDED_BY(policy_mu) = 0;
 
   // What views show, fixed at creation so that it outlives a release.
   std::optional<std::pair<int, int>> base_policy_shape;
@@ -236,61 +237,33 @@ struct JobManager::Job {
   bool cancel_requested = false;
   absl::Time started = absl::Now();
 
-  struct Shard {
-    int64_t first = 0;
-    int64_t count = 0;
-    bool done = false;                   // its result was accepted
-    std::optional<ShardBatch> result;    // whole episodes; statistics go into `merged`
-    bool pending = false;  // in `pending`
-    int copies = 0;        // leases made of it
-    absl::Time offered_at;  // of the first lease
-  };
+  // The iteration being sampled (the scheduler has its shards): what offers carry.
   bool sampling = false;
   bool want_episodes = false;
   int64_t iteration = 0;
   double w = 0.0;
   int64_t version = 0;
-  std::vector<Shard> shards;
-  std::deque<int> pending;
+  std::vector<std::optional<ShardBatch>> results;  // whole episodes, per shard
+  int total_shards = 0;
   int done_shards = 0;  // accepted and, for statistics, merged
   // The iteration's statistics, merged by the streams as their shards arrive (outside mu_), so
   // the job thread is left with no merging of its own: merging ten shards of gridworld/100x100
   // took it 0.4 ms of each 13 ms iteration, while the workers waited for their next policy.
-  std::mutex merge_mu;
-  rollout::BatchStatistics merged;      // guarded by merge_mu
-  int64_t merged_iteration = -1;     // guarded by merge_mu
-  absl::Duration done_time;  // summed over the done shards, from first offer to result
+  base::Mutex merge_mu;
+  rollout::BatchStatistics merged ABSL_GUARDED_BY(merge_mu);
+  int64_t merged_iteration ABSL_GUARDED_BY(merge_mu) = -1;
   std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
   bool all_changed = true;
 };
 
+// A connected worker as policy sync sees it (the scheduler keeps its slots and leases).
 struct JobManager::Worker {
   std::string name;
-  int slots = 1;
-  int outstanding = 0;
-  bool silent = false;  // a lease of it expired and it has not been heard from since
   struct Known {
     bool has_old = false;
     int64_t new_version = -1;
   };
   std::map<std::string, Known> known;  // per job: what the worker has been sent
-  // Per job whose leases it failed: no lease of that job for it before `until`, 10 ms after
-  // the first failure, doubling to 5 s, forgotten at its next accepted result. A worker that
-  // cannot serve a job (it cannot build the environment, say) otherwise took the shard back
-  // at once and failed it again, a lease a round trip, while other workers could have served it.
-  struct Refusals {
-    int failures = 0;
-    absl::Time until;
-  };
-  std::map<std::string, Refusals> failed;
-};
-
-struct JobManager::Lease {
-  std::shared_ptr<Job> job;
-  int64_t iteration = 0;
-  int shard = 0;
-  uint64_t worker = 0;
-  absl::Time deadline;
 };
 
 // The job thread's batch source: puts the iteration's shards up for lease and waits for them.
@@ -301,7 +274,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
     ERPO_RETURN_IF_ERROR(Sample(request, false).status());
     rollout::BatchStatistics total;
-    std::lock_guard lock(job_->merge_mu);
+    base::MutexLock lock(job_->merge_mu);
     std::swap(total, job_->merged);
     return total;
   }
@@ -318,7 +291,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   absl::StatusOr<std::vector<ShardBatch>> Sample(const rollout::SampleRequest& request, bool episodes) {
     std::vector<ShardBatch> results;
     {
-      std::unique_lock lock(manager_->mu_);
+      base::MutexLock lock(manager_->mu_);
       Job& job = *job_;
       job.sampling = true;
       job.want_episodes = episodes;
@@ -327,36 +300,34 @@ class JobManager::RemoteSource : public rollout::BatchSource {
       job.version = request.iteration;
       job.all_changed = request.all_states_changed;
       job.changed_rows.assign(request.changed_states.begin(), request.changed_states.end());
-      job.shards.clear();
-      job.pending.clear();
       job.done_shards = 0;
-      job.done_time = absl::ZeroDuration();
       {
-        std::lock_guard merge_lock(job.merge_mu);
+        base::MutexLock merge_lock(job.merge_mu);
         job.merged = rollout::BatchStatistics();
         job.merged_iteration = request.iteration;
       }
-      for (const rollout::Shard& s : rollout::CutShards(request.batch_size, request.shard_size)) {
-        job.pending.push_back(static_cast<int>(job.shards.size()));
-        job.shards.push_back(Job::Shard{s.first, s.count, false, std::nullopt, true, 0, absl::Time()});
-      }
+      const std::vector<rollout::Shard> shards = rollout::CutShards(request.batch_size, request.shard_size);
+      job.results.assign(episodes ? shards.size() : 0, std::nullopt);
+      manager_->scheduler_.BeginIteration(job.id, request.iteration, shards);
       manager_->WorkChanged();
-      const int total = static_cast<int>(job.shards.size());
+      const int total = static_cast<int>(shards.size());
+      job.total_shards = total;
       while (job.done_shards < total && !job.cancel_requested && !manager_->shutdown_) {
-        manager_->job_progress_.wait_for(lock, std::chrono::milliseconds(100));
-        manager_->RequeueExpired();
+        manager_->job_progress_.WaitFor(lock, std::chrono::milliseconds(100));
+        manager_->scheduler_.Expire(absl::Now());
+        manager_->WorkChanged();
       }
       job.sampling = false;
-      job.pending.clear();
+      manager_->scheduler_.EndIteration(job.id);
       if (job.done_shards < total) {
-        job.shards.clear();
+        job.results.clear();
         return absl::CancelledError(job.cancel_requested ? "cancelled" : "coordinator shutting down");
       }
       if (episodes) {
-        results.reserve(job.shards.size());
-        for (Job::Shard& s : job.shards) results.push_back(*std::move(s.result));
+        results.reserve(job.results.size());
+        for (std::optional<ShardBatch>& r : job.results) results.push_back(*std::move(r));
       }
-      job.shards.clear();
+      job.results.clear();
     }
     return results;
   }
@@ -366,11 +337,11 @@ class JobManager::RemoteSource : public rollout::BatchSource {
 };
 
 JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
-    : store_(std::move(store)), options_(options) {}
+    : store_(std::move(store)), options_(options), scheduler_(options.lease_timeout) {}
 
 JobManager::~JobManager() {
   Shutdown();
-  std::lock_guard lock(threads_mu_);
+  base::MutexLock lock(threads_mu_);
   for (JobThread& t : threads_) t.thread.join();
 }
 
@@ -388,7 +359,12 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
     absl::StatusOr<std::shared_ptr<Job>> job =
         request.ok() ? manager->CreateJob(s.job_id, *request) : request.status();
     if (job.ok() && s.summary.empty()) {
-      ERPO_RETURN_IF_ERROR(manager->store_->SetSummary(s.job_id, EncodeSummary(manager->ViewOf(**job))));
+      std::string summary;
+      {
+        base::MutexLock lock(manager->mu_);
+        summary = EncodeSummary(manager->ViewOf(**job));
+      }
+      ERPO_RETURN_IF_ERROR(manager->store_->SetSummary(s.job_id, summary));
     }
     if (IsFinal(s.state)) continue;
     std::shared_ptr<Job> j;
@@ -396,9 +372,12 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       j = *job;
       ERPO_ASSIGN_OR_RETURN(std::optional<std::string> snapshot, manager->store_->LatestSnapshot(s.job_id));
       absl::Status restored = snapshot ? j->adaptation->Restore(*snapshot) : absl::OkStatus();
-      j->committed_pi_new = j->adaptation->pi_new();
-      j->committed_iterations = j->adaptation->iteration();
-      j->snapshot_current = restored.ok() && j->committed_iterations == s.iterations;
+      {
+        base::WriterMutexLock lock(j->policy_mu);  // not shared yet: uncontended
+        j->committed_pi_new = j->adaptation->pi_new();
+        j->committed_iterations = j->adaptation->iteration();
+      }
+      j->snapshot_current = restored.ok() && j->adaptation->iteration() == s.iterations;
       ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> iterations, manager->store_->ListIterations(s.job_id, 0));
       for (const StoredIteration& it : iterations) {
         auto report = DecodeReport(it.record);
@@ -420,9 +399,9 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
     j->created_unix_ms = s.created_unix_ms;
     j->updated_unix_ms = s.updated_unix_ms;
     {
-      std::lock_guard lock(manager->mu_);
+      base::MutexLock lock(manager->mu_);
       manager->jobs_[j->id] = j;
-      manager->job_order_.push_back(j->id);
+      manager->scheduler_.AddJob(j->id);
     }
     manager->StartJob(j);
   }
@@ -481,7 +460,10 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
   options.oracle = options_.oracle;
   ERPO_ASSIGN_OR_RETURN(job->adaptation, core::AdaptationJob::Create(std::move(options)));
-  job->committed_pi_new = job->adaptation->pi_new();
+  {
+    base::WriterMutexLock lock(job->policy_mu);  // not shared yet: uncontended
+    job->committed_pi_new = job->adaptation->pi_new();
+  }
   setup.pi_old = envs::PolicyTable();  // the adaptation job holds pi_old
   setup.base_q_values.clear();
   job->setup = std::move(setup);
@@ -498,23 +480,26 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
   stored.job_id = id;
   stored.spec = spec;
   stored.state = JobState::kQueued;
-  stored.summary = EncodeSummary(ViewOf(*job));
+  {
+    base::MutexLock lock(mu_);  // the job is not shared yet; ViewOf's contract all the same
+    stored.summary = EncodeSummary(ViewOf(*job));
+  }
   ERPO_RETURN_IF_ERROR(store_->CreateJob(stored));  // acknowledged only once durable
   // The store's stamp, so the job shows the same time once it is answered for from there.
   const absl::StatusOr<StoredJob> created = store_->GetJob(id, /*with_spec=*/false);
   job->created_unix_ms = job->updated_unix_ms = created.ok() ? created->created_unix_ms : NowUnixMs();
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     if (shutdown_) return absl::UnavailableError("the coordinator is shutting down");
     jobs_[id] = job;
-    job_order_.push_back(id);
+    scheduler_.AddJob(id);
   }
   StartJob(job);
   return id;
 }
 
 void JobManager::StartJob(const std::shared_ptr<Job>& job) {
-  std::lock_guard lock(threads_mu_);
+  base::MutexLock lock(threads_mu_);
   // Without this a coordinator kept one dead thread's stack (8 MiB of address space, two
   // mappings) per job it ever ran, until it stopped (found by the soak, tests/soak/).
   std::erase_if(threads_, [](JobThread& t) {
@@ -534,21 +519,21 @@ void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, cons
   // Ended between snapshots: save the last committed state, so the store can answer for it.
   bool save_snapshot = false;
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     save_snapshot = job->adaptation && !job->snapshot_current &&
                     job->adaptation->iteration() == static_cast<int64_t>(job->reports.size());
   }
   const bool saved = save_snapshot && store_->SaveSnapshot(job->id, job->adaptation->iteration(),
                                                            job->adaptation->Snapshot()).ok();
   const absl::Status stored = store_->SetState(job->id, state, message);
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   if (saved) job->snapshot_current = true;
   job->state = stored.ok() ? state : JobState::kFailed;
   job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message(), " (recording: ", message, ")");
   job->updated_unix_ms = NowUnixMs();
   // Where the store does not say what memory does (its write failed), the job stays here.
   if (stored.ok() && job->snapshot_current) KeepEnded(job);
-  job_progress_.notify_all();
+  job_progress_.NotifyAll();
 }
 
 void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
@@ -558,13 +543,8 @@ void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
     ended_in_memory_.pop_front();
     // Those still holding it (its thread's last steps, an old lease, a GetPolicy) free it.
     jobs_.erase(id);
-    const auto at = std::find(job_order_.begin(), job_order_.end(), id);
-    if (static_cast<size_t>(at - job_order_.begin()) < next_job_) --next_job_;
-    job_order_.erase(at);
-    for (auto& [worker_id, worker] : workers_) {
-      worker->known.erase(id);
-      worker->failed.erase(id);
-    }
+    scheduler_.RemoveJob(id);
+    for (auto& [worker_id, worker] : workers_) worker->known.erase(id);
     ++counters_.jobs_evicted;
   }
 }
@@ -585,26 +565,32 @@ class JobManager::Committer {
   ~Committer() {
     Drain().IgnoreError();  // the job thread has taken any error from Submit or Drain
     {
-      std::lock_guard lock(mu_);
+      base::MutexLock lock(mu_);
       stop_ = true;
     }
-    changed_.notify_all();
+    changed_.NotifyAll();
     thread_.join();
   }
 
   // Waits for the previous commit, then hands this one over; the previous one's error if any.
   absl::Status Submit(Commit commit) {
-    std::unique_lock lock(mu_);
-    changed_.wait(lock, [this] { return Idle(); });
+    base::MutexLock lock(mu_);
+    changed_.Wait(lock, [this] {
+      mu_.AssertHeld();
+      return Idle();
+    });
     if (!error_.ok()) return error_;
     next_ = std::move(commit);
-    changed_.notify_all();
+    changed_.NotifyAll();
     return absl::OkStatus();
   }
 
   absl::Status Drain() {
-    std::unique_lock lock(mu_);
-    changed_.wait(lock, [this] { return Idle(); });
+    base::MutexLock lock(mu_);
+    changed_.Wait(lock, [this] {
+      mu_.AssertHeld();
+      return Idle();
+    });
     return error_;
   }
 
@@ -616,8 +602,11 @@ class JobManager::Committer {
     while (true) {
       Commit commit;
       {
-        std::unique_lock lock(mu_);
-        changed_.wait(lock, [this] { return HasWork(); });
+        base::MutexLock lock(mu_);
+        changed_.Wait(lock, [this] {
+          mu_.AssertHeld();
+          return HasWork();
+        });
         if (!next_) return;
         commit = *std::move(next_);
         next_.reset();
@@ -628,27 +617,27 @@ class JobManager::Committer {
                                                           commit.snapshot);
       if (st.ok()) {
         {
-          std::unique_lock lock(job_->policy_mu);
+          base::WriterMutexLock lock(job_->policy_mu);
           job_->committed_pi_new = std::move(commit.pi_new);
           job_->committed_iterations = iteration + 1;
         }
-        std::lock_guard lock(manager_->mu_);
+        base::MutexLock lock(manager_->mu_);
         job_->reports.push_back(commit.report);
         job_->snapshot_current = commit.snapshot.has_value();
         job_->updated_unix_ms = NowUnixMs();
-        manager_->job_progress_.notify_all();
+        manager_->job_progress_.NotifyAll();
       }
-      std::lock_guard lock(mu_);
+      base::MutexLock lock(mu_);
       if (!st.ok()) error_ = st;
       busy_ = false;
-      changed_.notify_all();
+      changed_.NotifyAll();
     }
   }
 
   JobManager* manager_;
   std::shared_ptr<Job> job_;
-  std::mutex mu_;
-  std::condition_variable changed_;  // next_, busy_ or stop_ changed
+  base::Mutex mu_;
+  base::CondVar changed_;  // next_, busy_ or stop_ changed
   std::optional<Commit> next_ ABSL_GUARDED_BY(mu_);
   bool busy_ ABSL_GUARDED_BY(mu_) = false;
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
@@ -662,7 +651,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
       return;
     }
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     job->state = JobState::kRunning;
     job->updated_unix_ms = NowUnixMs();
   }
@@ -677,7 +666,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   Committer committer(this, job);
   while (!job->adaptation->done()) {
     {
-      std::lock_guard lock(mu_);
+      base::MutexLock lock(mu_);
       if (job->cancel_requested || shutdown_) break;
     }
     absl::StatusOr<core::IterationRecord> record = job->adaptation->RunIteration(source);
@@ -690,7 +679,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
     std::optional<IterationReport> replayed;
     {
-      std::lock_guard lock(mu_);
+      base::MutexLock lock(mu_);
       if (record->iteration < static_cast<int64_t>(job->reports.size())) {
         replayed = job->reports[static_cast<size_t>(record->iteration)];
       }
@@ -724,7 +713,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   }
   bool cancelled = false;
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     cancelled = job->cancel_requested;
   }
   if (job->adaptation->done()) {
@@ -755,7 +744,7 @@ JobView JobManager::ViewOf(const Job& job) const {
 
 absl::StatusOr<JobView> JobManager::GetJob(absl::string_view job_id) {
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) return ViewOf(*it->second);
   }
   return StoredView(job_id);
@@ -795,7 +784,7 @@ absl::StatusOr<JobManager::JobPage> JobManager::ListJobs(int page_size, absl::st
   views.reserve(stored.size());
   std::vector<size_t> older;  // stored without a summary: their specs are read below
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     for (const StoredJob& s : stored) {
       if (auto it = jobs_.find(s.job_id); it != jobs_.end()) {
         views.push_back(ViewOf(*it->second));  // in memory: newer than the store
@@ -813,12 +802,12 @@ absl::StatusOr<JobManager::JobPage> JobManager::ListJobs(int page_size, absl::st
 
 absl::StatusOr<JobView> JobManager::Cancel(absl::string_view job_id) {
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) {
       Job& job = *it->second;
       if (!IsFinal(job.state)) {
         job.cancel_requested = true;
-        job_progress_.notify_all();
+        job_progress_.NotifyAll();
       }
       return ViewOf(job);
     }
@@ -831,10 +820,11 @@ absl::StatusOr<JobManager::WatchResult> JobManager::Watch(absl::string_view job_
   if (from_iteration < 0) return absl::InvalidArgumentError("from_iteration must be >= 0");
   std::shared_ptr<Job> job;
   {
-    std::unique_lock lock(mu_);
+    base::MutexLock lock(mu_);
     if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) job = it->second;
     if (job != nullptr) {
-      job_progress_.wait_for(lock, absl::ToChronoMilliseconds(timeout), [&] {
+      job_progress_.WaitFor(lock, absl::ToChronoMilliseconds(timeout), [&] {
+        mu_.AssertHeld();
         return static_cast<int64_t>(job->reports.size()) > from_iteration || IsFinal(job->state) || shutdown_;
       });
       WatchResult result;
@@ -860,7 +850,7 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
                                                                             PolicyWhich which) {
   std::shared_ptr<Job> job;
   {
-    std::lock_guard lock(mu_);
+    base::MutexLock lock(mu_);
     if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) job = it->second;
   }
   if (job == nullptr) {  // ended: from the store
@@ -872,7 +862,7 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
   envs::PolicyTable pi_new;
   int64_t iterations = 0;
   {
-    std::shared_lock lock(job->policy_mu);
+    base::ReaderMutexLock lock(job->policy_mu);
     pi_new = job->committed_pi_new;
     iterations = job->committed_iterations;
   }
@@ -902,151 +892,67 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::Reload(absl::string
                                             job->adaptation->iteration(), ", not of the last committed (",
                                             stored.iterations, ")"));
   }
-  job->committed_pi_new = job->adaptation->pi_new();
-  job->committed_iterations = stored.iterations;
+  {
+    base::WriterMutexLock lock(job->policy_mu);  // not shared yet: uncontended
+    job->committed_pi_new = job->adaptation->pi_new();
+    job->committed_iterations = stored.iterations;
+  }
   job->message = stored.message;
   return job;
 }
 
 uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   const uint64_t id = next_worker_++;
   auto worker = std::make_unique<Worker>();
   worker->name = std::string(name);
-  worker->slots = std::clamp(slots, 1, 256);
   workers_[id] = std::move(worker);
+  scheduler_.AddWorker(id, slots);
   counters_.workers = static_cast<int>(workers_.size());
   WorkChanged();
   return id;
 }
 
-void JobManager::OfferAgain(const Lease& lease) {
-  Job& job = *lease.job;
-  if (!job.sampling || job.iteration != lease.iteration) return;  // that iteration is over
-  Job::Shard& shard = job.shards[lease.shard];
-  if (shard.done || shard.pending) return;
-  shard.pending = true;
-  job.pending.push_front(lease.shard);
-  ++counters_.leases_reoffered;
-  WorkChanged();
-}
-
 void JobManager::UnregisterWorker(uint64_t worker) {
-  std::lock_guard lock(mu_);
-  for (auto it = leases_.begin(); it != leases_.end();) {
-    Lease& lease = *it->second;
-    if (lease.worker != worker) {
-      ++it;
-      continue;
-    }
-    OfferAgain(lease);
-    it = leases_.erase(it);
-  }
+  base::MutexLock lock(mu_);
+  scheduler_.RemoveWorker(worker);  // its leases are offered again
   workers_.erase(worker);
   counters_.workers = static_cast<int>(workers_.size());
   WorkChanged();
 }
 
-void JobManager::RequeueExpired() {
-  const absl::Time now = absl::Now();
-  for (auto it = leases_.begin(); it != leases_.end();) {
-    Lease& lease = *it->second;
-    if (lease.deadline > now) {
-      ++it;
-      continue;
-    }
-    OfferAgain(lease);
-    if (auto w = workers_.find(lease.worker); w != workers_.end()) {
-      --w->second->outstanding;
-      w->second->silent = true;
-    }
-    it = leases_.erase(it);
-  }
-}
-
-std::optional<LeaseOffer> JobManager::TakeLease(uint64_t worker_id, Worker& worker) {
-  // Up to four leases a slot: the others queue at the worker, so it never waits a round trip
-  // (about 1 ms on the development VM) for work, and no more than that is buffered.
-  if (worker.silent || worker.outstanding >= 4 * worker.slots || job_order_.empty()) return std::nullopt;
-  const auto BackingOff = [&worker](const std::string& job_id) {
-    auto refused = worker.failed.find(job_id);
-    return refused != worker.failed.end() && absl::Now() < refused->second.until;
-  };
-  const size_t n = job_order_.size();
-  for (size_t k = 0; k < n; ++k) {
-    const size_t index = (next_job_ + k) % n;
-    const std::shared_ptr<Job>& job = jobs_.at(job_order_[index]);
-    if (!job->sampling || job->pending.empty() || BackingOff(job->id)) continue;
-    next_job_ = index + 1;  // round-robin: the next lease starts with the next job
-    const int shard_index = job->pending.front();
-    job->pending.pop_front();
-    job->shards[shard_index].pending = false;
-    return MakeOffer(worker_id, worker, job, shard_index);
-  }
-  // Nothing pending: a free worker takes a second copy of a shard another worker still holds
-  // in an iteration that is more than half done, so one slow worker does not stall the job.
-  // The copies sample the same episodes; the first result wins.
-  if (worker.outstanding > 0) return std::nullopt;
-  for (const std::string& id : job_order_) {
-    const std::shared_ptr<Job>& job = jobs_.at(id);
-    if (!job->sampling || job->done_shards == 0 || BackingOff(id) ||
-        2 * job->done_shards < static_cast<int>(job->shards.size())) {
-      continue;
-    }
-    // A shard is straggling once it has taken three times the iteration's mean so far.
-    const absl::Duration patience =
-        std::max(absl::Milliseconds(50), 3 * job->done_time / job->done_shards);
-    const absl::Time now = absl::Now();
-    for (int s = 0; s < static_cast<int>(job->shards.size()); ++s) {
-      Job::Shard& shard = job->shards[s];
-      if (shard.done || shard.pending || shard.copies >= 2 || now - shard.offered_at < patience) continue;
-      bool held_here = false;
-      for (const auto& [lease_id, lease] : leases_) {
-        held_here |= lease->job == job && lease->shard == s && lease->worker == worker_id;
-      }
-      if (held_here) continue;
-      ++counters_.leases_duplicated;
-      return MakeOffer(worker_id, worker, job, s);
-    }
-  }
-  return std::nullopt;
-}
-
-LeaseOffer JobManager::MakeOffer(uint64_t worker_id, Worker& worker, const std::shared_ptr<Job>& job,
-                               int shard_index) {
-  Job::Shard& shard = job->shards[shard_index];
-  if (shard.copies++ == 0) shard.offered_at = absl::Now();
+LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, Worker& worker, const Job& job) {
   LeaseOffer offer;
-  offer.lease_id = next_lease_++;
-  offer.job_id = job->id;
-  offer.env = job->request.env;
-  offer.iteration = job->iteration;
-  offer.first_episode = shard.first;
-  offer.count = shard.count;
-  const core::ErpoParams& params = job->adaptation->params();
+  offer.lease_id = lease.id;
+  offer.job_id = job.id;
+  offer.env = job.request.env;
+  offer.iteration = lease.iteration;
+  offer.first_episode = lease.first;
+  offer.count = lease.count;
+  const core::ErpoParams& params = job.adaptation->params();
   offer.seed = params.seed;
-  offer.w = job->w;
-  offer.policy_version = job->version;
+  offer.w = job.w;
+  offer.policy_version = job.version;
   offer.fitness_mode = params.fitness_mode;
   offer.gamma = params.gamma;
-  offer.whole_episodes = job->want_episodes;
+  offer.whole_episodes = job.want_episodes;
   offer.deadline_ms = absl::ToInt64Milliseconds(options_.lease_timeout);
   // While a job samples, its policies do not change (the update waits for every shard), so
   // reading them here needs no policy lock.
-  Worker::Known& known = worker.known[job->id];
+  Worker::Known& known = worker.known[job.id];
   if (!known.has_old) {
-    offer.policy_updates.push_back(FullRows(job->adaptation->pi_old(), true, 0));
+    offer.policy_updates.push_back(FullRows(job.adaptation->pi_old(), true, 0));
     known.has_old = true;
   }
-  if (known.new_version != job->version) {
-    const envs::PolicyTable& pi_new = job->adaptation->pi_new();
-    if (known.new_version == job->version - 1 && !job->all_changed) {
+  if (known.new_version != job.version) {
+    const envs::PolicyTable& pi_new = job.adaptation->pi_new();
+    if (known.new_version == job.version - 1 && !job.all_changed) {
       PolicyRowsUpdate delta;
-      delta.version = job->version;
+      delta.version = job.version;
       delta.from_version = known.new_version;
       delta.num_states = pi_new.num_states();
       delta.num_actions = pi_new.num_actions();
-      delta.rows = job->changed_rows;
+      delta.rows = job.changed_rows;
       std::sort(delta.rows.begin(), delta.rows.end());
       for (const int32_t s : delta.rows) {
         const auto row = pi_new.row(s);
@@ -1054,39 +960,35 @@ LeaseOffer JobManager::MakeOffer(uint64_t worker_id, Worker& worker, const std::
       }
       offer.policy_updates.push_back(std::move(delta));
     } else {
-      offer.policy_updates.push_back(FullRows(pi_new, false, job->version));
+      offer.policy_updates.push_back(FullRows(pi_new, false, job.version));
     }
-    known.new_version = job->version;
+    known.new_version = job.version;
   }
-  auto lease = std::make_unique<Lease>();
-  lease->job = job;
-  lease->iteration = job->iteration;
-  lease->shard = shard_index;
-  lease->worker = worker_id;
-  lease->deadline = absl::Now() + options_.lease_timeout;
-  leases_[offer.lease_id] = std::move(lease);
-  ++worker.outstanding;
-  ++counters_.leases_offered;
   return offer;
 }
 
 void JobManager::WorkChanged() {
-  ++work_generation_;
-  work_available_.notify_all();
+  if (scheduler_.work_generation() == notified_generation_) return;
+  notified_generation_ = scheduler_.work_generation();
+  work_available_.NotifyAll();
 }
 
 std::optional<LeaseOffer> JobManager::TryLease(uint64_t worker_id, uint64_t* generation) {
-  std::lock_guard lock(mu_);
-  *generation = work_generation_;
+  base::MutexLock lock(mu_);
+  *generation = scheduler_.work_generation();
   auto w = workers_.find(worker_id);
   if (shutdown_ || w == workers_.end()) return std::nullopt;
-  return TakeLease(worker_id, *w->second);
+  std::optional<LeaseScheduler::Lease> lease = scheduler_.Take(worker_id, absl::Now());
+  if (!lease) return std::nullopt;
+  return MakeOffer(*lease, *w->second, *jobs_.at(lease->job_id));
 }
 
 void JobManager::WaitForWork(uint64_t generation, absl::Duration timeout) {
-  std::unique_lock lock(mu_);
-  work_available_.wait_for(lock, absl::ToChronoMilliseconds(timeout),
-                           [&] { return shutdown_ || work_generation_ != generation; });
+  base::MutexLock lock(mu_);
+  work_available_.WaitFor(lock, absl::ToChronoMilliseconds(timeout), [&] {
+    mu_.AssertHeld();
+    return shutdown_ || scheduler_.work_generation() != generation;
+  });
 }
 
 absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int64_t policy_version,
@@ -1098,16 +1000,13 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   int64_t count = 0;
   bool want_episodes = false;
   {
-    std::lock_guard lock(mu_);
-    auto it = leases_.find(lease_id);
-    if (it != leases_.end() && it->second->worker == worker_id) {
-      const Job& job = *it->second->job;
-      if (job.sampling && job.iteration == it->second->iteration) {
-        mdp = job.setup.mdp;
-        first = job.shards[it->second->shard].first;
-        count = job.shards[it->second->shard].count;
-        want_episodes = job.want_episodes;
-      }
+    base::MutexLock lock(mu_);
+    if (const LeaseScheduler::Lease* lease = scheduler_.Current(worker_id, lease_id)) {
+      const Job& job = *jobs_.at(lease->job_id);
+      mdp = job.setup.mdp;
+      first = lease->first;
+      count = lease->count;
+      want_episodes = job.want_episodes;
     }
   }
   const bool episodes = std::holds_alternative<rollout::EpisodeBatch>(batch);
@@ -1116,99 +1015,81 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
                                  ? absl::InvalidArgumentError("result is in the wrong form for the lease")
                                  : CheckBatch(batch, first, count, *mdp);
 
-  std::unique_lock lock(mu_);
-  auto it = leases_.find(lease_id);
-  if (it == leases_.end() || it->second->worker != worker_id) {
+  base::MutexLock lock(mu_);
+  // The lease as it was, for the job and shard, before Complete ends it.
+  const LeaseScheduler::Lease* current = scheduler_.Current(worker_id, lease_id);
+  const std::shared_ptr<Job> job = current != nullptr ? jobs_.at(current->job_id) : nullptr;
+  const int shard = current != nullptr ? current->shard : -1;
+  const int64_t iteration = current != nullptr ? current->iteration : -1;
+  const LeaseScheduler::Outcome outcome =
+      scheduler_.Complete(worker_id, lease_id, policy_version, valid.ok(), absl::Now());
+  // The worker's stream takes its next lease itself once this returns; others are woken only
+  // where the result gave them work (a re-offered shard, copies of stragglers).
+  WorkChanged();
+  if (outcome == LeaseScheduler::Outcome::kStale) {
     ++counters_.results_stale;  // expired, re-offered to someone else, or never this worker's
     return absl::OkStatus();
   }
-  std::unique_ptr<Lease> lease = std::move(it->second);
-  leases_.erase(it);
-  if (auto w = workers_.find(worker_id); w != workers_.end()) --w->second->outstanding;
-  Job& job = *lease->job;
-  // The worker's stream takes its next lease itself once this returns. Others are woken only
-  // where a result can give them work: copies of stragglers, once nothing is pending.
-  if (job.pending.empty()) WorkChanged();
-  if (!job.sampling || job.iteration != lease->iteration || job.version != policy_version ||
-      job.shards[lease->shard].done) {
-    ++counters_.results_stale;
-    // The lease has ended without a result: its shard goes back to the queue unless the
-    // iteration is over or the shard done (a result for another policy version than the
-    // lease's left the shard with no lease at all, and the job stalled for good).
-    OfferAgain(*lease);
-    return absl::OkStatus();
-  }
-  if (!valid.ok()) {
+  if (outcome == LeaseScheduler::Outcome::kRejected) {
     ++counters_.results_rejected;
-    OfferAgain(*lease);
     return valid;
   }
-  Job::Shard& shard = job.shards[lease->shard];
-  shard.done = true;
-  job.done_time += absl::Now() - shard.offered_at;
   ++counters_.results_accepted;
-  if (auto w = workers_.find(worker_id); w != workers_.end()) w->second->failed.erase(job.id);
   if (auto* stats = std::get_if<rollout::BatchStatistics>(&batch)) {
     // Merged outside mu_, which every RPC takes. The shard counts as done only once merged, so
     // the job thread cannot take the iteration's statistics, and start the next, before then.
-    lock.unlock();  // `lease` holds the job
+    lock.Unlock();  // `job` holds the job
     {
-      std::lock_guard merge_lock(job.merge_mu);
-      if (job.merged_iteration == lease->iteration) job.merged.Merge(*stats);
+      base::MutexLock merge_lock(job->merge_mu);
+      if (job->merged_iteration == iteration) job->merged.Merge(*stats);
     }
-    lock.lock();
-    if (!job.sampling || job.iteration != lease->iteration) return absl::OkStatus();  // ended meanwhile
+    lock.Lock();
+    if (!job->sampling || job->iteration != iteration) return absl::OkStatus();  // ended meanwhile
   } else {
-    job.shards[lease->shard].result = std::move(batch);
+    job->results[shard] = std::move(batch);
   }
-  ++job.done_shards;
+  ++job->done_shards;
   // The job thread waits for the whole iteration; waking it for every shard cost a context
   // switch each.
-  if (job.done_shards == static_cast<int>(job.shards.size())) job_progress_.notify_all();
+  if (job->done_shards == job->total_shards) job_progress_.NotifyAll();
   return absl::OkStatus();
 }
 
 void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string_view /*message*/) {
-  std::lock_guard lock(mu_);
-  auto it = leases_.find(lease_id);
-  if (it == leases_.end() || it->second->worker != worker_id) return;
-  Lease& lease = *it->second;
-  OfferAgain(lease);
-  if (auto w = workers_.find(worker_id); w != workers_.end()) {
-    --w->second->outstanding;
-    w->second->known.erase(lease.job->id);  // resend its policies: the worker may have lost them
-    Worker::Refusals& refusals = w->second->failed[lease.job->id];
-    refusals.until = absl::Now() + std::min(absl::Milliseconds(10) * (int64_t{1} << std::min(refusals.failures, 9)),
-                                            absl::Seconds(5));
-    ++refusals.failures;
-  }
-  leases_.erase(it);
+  base::MutexLock lock(mu_);
+  const std::optional<std::string> job_id = scheduler_.Fail(worker_id, lease_id, absl::Now());
+  if (!job_id) return;
+  // Resend its policies: the worker may have lost them.
+  if (auto w = workers_.find(worker_id); w != workers_.end()) w->second->known.erase(*job_id);
   WorkChanged();
 }
 
 void JobManager::Heard(uint64_t worker) {
-  std::lock_guard lock(mu_);
-  if (auto w = workers_.find(worker); w != workers_.end() && w->second->silent) {
-    w->second->silent = false;
-    WorkChanged();
-  }
+  base::MutexLock lock(mu_);
+  scheduler_.Heard(worker);
+  WorkChanged();
 }
 
 bool JobManager::shutting_down() {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   return shutdown_;
 }
 
 void JobManager::Shutdown() {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   shutdown_ = true;
-  WorkChanged();
-  job_progress_.notify_all();
+  work_available_.NotifyAll();
+  job_progress_.NotifyAll();
 }
 
 ManagerCounters JobManager::counters() {
-  std::lock_guard lock(mu_);
-  return counters_;
+  base::MutexLock lock(mu_);
+  ManagerCounters counters = counters_;
+  const LeaseScheduler::Counters& leases = scheduler_.counters();
+  counters.leases_offered = leases.leases_offered;
+  counters.leases_reoffered = leases.leases_reoffered;
+  counters.leases_duplicated = leases.leases_duplicated;
+  return counters;
 }
 
 }  // namespace erpo::server

@@ -14,6 +14,7 @@
 #include <variant>
 #include <vector>
 
+#include "base/mutex.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
@@ -26,6 +27,7 @@
 #include "core/job_setup.h"
 #include "server/batch_check.h"
 #include "server/job_store.h"
+#include "server/lease_scheduler.h"
 
 namespace erpo::server {
 
@@ -201,7 +203,6 @@ class JobManager {
  private:
   struct Job;
   struct Worker;
-  struct Lease;
   struct Commit;
   class RemoteSource;
   class Committer;
@@ -219,32 +220,32 @@ class JobManager {
   JobView ViewOf(const Job& job) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The view of a job that is not in memory (it has ended), from the store.
   absl::StatusOr<JobView> StoredView(absl::string_view job_id);
-  void RequeueExpired() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Puts the lease's shard back at the front of its job's queue if it still needs a result.
-  void OfferAgain(const Lease& lease) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  std::optional<LeaseOffer> TakeLease(uint64_t worker_id, Worker& worker)
+  // The offer for a lease the scheduler granted: the lease, the job's sampling parameters and
+  // the policy rows the worker lacks (per-worker policy sync: full rows, or the rows the last
+  // update changed when the worker holds the previous version).
+  LeaseOffer MakeOffer(const LeaseScheduler::Lease& lease, Worker& worker, const Job& job)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  LeaseOffer MakeOffer(uint64_t worker_id, Worker& worker, const std::shared_ptr<Job>& job,
-                       int shard_index) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // A new work generation: wakes WaitForWork.
+  // Wakes WaitForWork if the scheduler's work generation moved since the last wake-up.
   void WorkChanged() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   std::unique_ptr<JobStore> store_;
   ManagerOptions options_;
 
-  // std::mutex, not absl::Mutex, here and below: ThreadSanitizer sees its locks (Debian's
-  // Abseil is not built with it, so absl::Mutex looks like no synchronisation at all).
-  std::mutex mu_;
-  std::condition_variable work_available_;  // work_generation_ changed
-  uint64_t work_generation_ ABSL_GUARDED_BY(mu_) = 0;
-  std::condition_variable job_progress_;    // a shard finished, a job committed or ended, or cancel
+  // Lock order: mu_ (jobs, workers, leases, the scheduler), then a job's merge_mu (its running
+  // statistics; RemoteSource resets them under mu_), never the reverse. No other lock is
+  // taken while one is held: threads_mu_ (job threads), a job's policy_mu (its committed
+  // pi_new) and a Committer's mu_ are each released before another is taken, and the store
+  // (its own mu_) is written with none of them held. tests/thread_safety checks what each lock
+  // guards; ThreadSanitizer's lock-order detector (tests/sanitizers tsan) checks the nesting
+  // at run time, since clang's analysis cannot name another object's mutex.
+  base::Mutex mu_;
+  base::CondVar work_available_;  // the scheduler's work generation changed, or shutdown
+  LeaseScheduler scheduler_ ABSL_GUARDED_BY(mu_);
+  uint64_t notified_generation_ ABSL_GUARDED_BY(mu_) = 0;
+  base::CondVar job_progress_;    // a shard finished, a job committed or ended, or cancel
   std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);
-  std::vector<std::string> job_order_ ABSL_GUARDED_BY(mu_);  // submission order
-  size_t next_job_ ABSL_GUARDED_BY(mu_) = 0;                  // round-robin position
   std::map<uint64_t, std::unique_ptr<Worker>> workers_ ABSL_GUARDED_BY(mu_);
   uint64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
-  std::map<uint64_t, std::unique_ptr<Lease>> leases_ ABSL_GUARDED_BY(mu_);  // outstanding
-  uint64_t next_lease_ ABSL_GUARDED_BY(mu_) = 1;
   std::deque<std::shared_ptr<Job>> ended_in_memory_ ABSL_GUARDED_BY(mu_);  // oldest first
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
@@ -254,7 +255,7 @@ class JobManager {
     std::thread thread;
     std::shared_ptr<std::atomic<bool>> ended;
   };
-  std::mutex threads_mu_;
+  base::Mutex threads_mu_;
   std::vector<JobThread> threads_ ABSL_GUARDED_BY(threads_mu_);
 };
 

@@ -437,7 +437,7 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
     return absl::InvalidArgumentError(absl::StrCat(
         "CreateJob: a new job has no committed iterations; got iterations = ", job.iterations));
   }
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   const int64_t now = now_unix_ms_();
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
@@ -462,7 +462,7 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
 
 absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
                                 absl::string_view message) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   const int64_t now = now_unix_ms_();
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
@@ -486,7 +486,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
     return absl::InvalidArgumentError(
         absl::StrCat("CommitIteration: iteration must be >= 0, got ", iteration));
   }
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   const int64_t now = now_unix_ms_();
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "CommitIteration: begin"));
@@ -534,7 +534,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
 
 absl::Status JobStore::SaveSnapshot(absl::string_view job_id, int64_t iterations,
                                     absl::string_view snapshot) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "SaveSnapshot: begin"));
   ERPO_ASSIGN_OR_RETURN(const int64_t committed, CommittedIterations(db_, job_id, "SaveSnapshot: read job"));
@@ -549,7 +549,7 @@ absl::Status JobStore::SaveSnapshot(absl::string_view job_id, int64_t iterations
 }
 
 absl::Status JobStore::SetSummary(absl::string_view job_id, absl::string_view summary) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
       Statement::Prepare(db_, "UPDATE jobs SET summary = ?2 WHERE job_id = ?1", "SetSummary"));
@@ -561,7 +561,7 @@ absl::Status JobStore::SetSummary(absl::string_view job_id, absl::string_view su
 }
 
 absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id, bool with_spec) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
       Statement::Prepare(db_, absl::StrCat("SELECT ", JobColumns(with_spec), kLastIterationJoin,
@@ -575,7 +575,7 @@ absl::StatusOr<StoredJob> JobStore::GetJob(absl::string_view job_id, bool with_s
 
 absl::StatusOr<std::vector<StoredJob>> JobStore::ListJobs(bool with_specs, const std::optional<ListAfter>& after,
                                                           int64_t limit) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   ERPO_ASSIGN_OR_RETURN(
       Statement stmt,
       Statement::Prepare(db_, absl::StrCat("SELECT ", JobColumns(with_specs), kLastIterationJoin,
@@ -603,7 +603,7 @@ absl::StatusOr<std::vector<StoredIteration>> JobStore::ListIterations(absl::stri
     return absl::InvalidArgumentError(
         absl::StrCat("ListIterations: from_iteration must be >= 0, got ", from_iteration));
   }
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   // One read transaction, so the existence check and the rows see the same database.
   Transaction txn(db_);
   ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/false, "ListIterations: begin"));
@@ -626,7 +626,7 @@ absl::StatusOr<std::vector<StoredIteration>> JobStore::ListIterations(absl::stri
 }
 
 absl::StatusOr<std::optional<std::string>> JobStore::LatestSnapshot(absl::string_view job_id) {
-  std::lock_guard lock(mu_);
+  base::MutexLock lock(mu_);
   // The LEFT JOIN tells an unknown job (no row) from a job without a snapshot (NULL data).
   ERPO_ASSIGN_OR_RETURN(Statement stmt,
                         Statement::Prepare(db_,

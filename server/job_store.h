@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "base/mutex.h"
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -131,7 +132,7 @@ class JobStore {
   // Constant after construction.
   const std::function<int64_t()> now_unix_ms_;
 
-  std::mutex mu_;  // std::mutex so ThreadSanitizer sees it (see rollout/parallel_sampler.h)
+  base::Mutex mu_;  // innermost: taken with no other lock of the coordinator held
   // The connection; SQLite is opened without its own mutex, so every use is under mu_.
   sqlite3* const db_ ABSL_PT_GUARDED_BY(mu_);
 };

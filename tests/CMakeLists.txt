@@ -11,3 +11,8 @@ add_subdirectory(benchmarks)
 add_subdirectory(integration)
 add_subdirectory(soak)
 add_subdirectory(fuzz)
+
+# The lock discipline under clang's thread-safety analysis: GCC ignores ABSL_GUARDED_BY and the
+# other annotations (base/mutex.h), so this is what checks them, on this build's own flags.
+add_test(NAME ThreadSafety.clang COMMAND ${PROJECT_SOURCE_DIR}/tests/thread_safety ${CMAKE_BINARY_DIR})
+set_tests_properties(ThreadSafety.clang PROPERTIES TIMEOUT 300 LABELS lint)

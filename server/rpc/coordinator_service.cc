@@ -1,3 +1,4 @@
+#include "base/mutex.h"
 #include "server/rpc/coordinator_service.h"
 
 #include <algorithm>
@@ -334,7 +335,7 @@ grpc::Status WorkerServiceImpl::Connect(
   // Leases are taken and written under send_mu, by the reader as soon as a result frees a slot
   // (no wake-up of another thread for it) and by this thread when new work appears, so each
   // worker gets its policy rows before the leases that need them.
-  std::mutex send_mu;
+  base::Mutex send_mu;
   bool broken = false;  // a write failed; guarded by send_mu
   absl::Time last_write = absl::Now();  // guarded by send_mu
   std::atomic<bool> more{false};  // a slot came free while send_mu was held
@@ -346,10 +347,9 @@ grpc::Status WorkerServiceImpl::Connect(
     uint64_t generation = 0;
     more = true;
     while (more) {
-      std::unique_lock<std::mutex> lock(send_mu, std::defer_lock);
       if (wait) {
-        lock.lock();
-      } else if (!lock.try_lock()) {
+        send_mu.Lock();
+      } else if (!send_mu.TryLock()) {
         break;
       }
       more = false;
@@ -359,6 +359,7 @@ grpc::Status WorkerServiceImpl::Connect(
         broken = !WriteOffer(stream, *offer);
         last_write = absl::Now();
       }
+      send_mu.Unlock();
     }
     return generation;
   };
@@ -408,7 +409,7 @@ grpc::Status WorkerServiceImpl::Connect(
   while (reading && !manager_->shutting_down()) {
     const uint64_t generation = send_leases(/*wait=*/true);
     {
-      std::lock_guard<std::mutex> lock(send_mu);
+      base::MutexLock lock(send_mu);
       if (broken) break;
       if (absl::Now() - last_write > absl::Seconds(5)) {
         v1::CoordinatorMessage beat;

@@ -297,58 +297,8 @@ TEST(JobManagerTest, ResultForAnotherPolicyVersionIsStaleAndItsShardOfferedAgain
   ExpectBitIdentical(policy, InProcessPolicy(request));
 }
 
-// A worker that fails a job's leases (it cannot build the environment, say) does not take
-// them straight back: it backs off, 10 ms after the first failure and doubling, while another
-// worker serves the job at once; its next accepted result ends the back-off.
-TEST(JobManagerTest, WorkerThatFailsALeaseBacksOffFromThatJob) {
-  auto manager = *JobManager::Open(FreshDir("failing"), {});
-  const std::string id = *manager->Submit(FrozenLakeRequest(2));
-  const uint64_t failing = manager->RegisterWorker("failing", 1);
-  std::optional<LeaseOffer> offer = NextLease(*manager, failing, absl::Seconds(2));
-  ASSERT_TRUE(offer.has_value());
-  int failures = 0;
-  const absl::Time start = absl::Now();
-  // For 300 ms the worker fails every lease it gets and asks for the next at once.
-  while (absl::Now() - start < absl::Milliseconds(300)) {
-    if (offer) {
-      manager->LeaseFailed(failing, offer->lease_id, "cannot build the environment");
-      ++failures;
-    }
-    uint64_t generation = 0;
-    offer = manager->TryLease(failing, &generation);
-  }
-  // Back-offs of 10, 20, 40, 80 and 160 ms fit five failures in 300 ms; without them it was a
-  // failure a call, thousands.
-  EXPECT_GE(failures, 2);
-  EXPECT_LE(failures, 6);
-  uint64_t generation = 0;
-  if (offer) manager->LeaseFailed(failing, offer->lease_id, "cannot build the environment");
-  EXPECT_FALSE(manager->TryLease(failing, &generation).has_value());
-  ThreadWorker healthy(manager.get());  // takes the shards at once
-  EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
-  manager->UnregisterWorker(failing);
-}
-
-TEST(JobManagerTest, LeasesAlternateBetweenJobs) {
-  auto manager = *JobManager::Open(FreshDir("fair"), {});
-  const std::string a = *manager->Submit(FrozenLakeRequest(2, 1));
-  const std::string b = *manager->Submit(FrozenLakeRequest(2, 2));
-  const uint64_t w = manager->RegisterWorker("w", 4);
-  absl::SleepFor(absl::Milliseconds(200));  // both jobs post their first iteration's shards
-  std::vector<std::string> order;
-  for (int i = 0; i < 4; ++i) {
-    auto offer = NextLease(*manager, w, absl::Seconds(1));
-    ASSERT_TRUE(offer.has_value());
-    order.push_back(offer->job_id);
-  }
-  EXPECT_NE(order[0], order[1]);
-  EXPECT_EQ(order[0], order[2]);
-  EXPECT_EQ(order[1], order[3]);
-  manager->UnregisterWorker(w);
-  ThreadWorker worker(manager.get());
-  EXPECT_EQ(WaitFinal(*manager, a).state, JobState::kDone);
-  EXPECT_EQ(WaitFinal(*manager, b).state, JobState::kDone);
-}
+// The scheduler's own rules (round-robin, slots, back-off, expiry, copies) are unit-tested on a
+// fake clock in lease_scheduler_test.cc; the tests here run them through real job threads.
 
 // The RPC layer's lease loop: TryLease, and when it finds none, WaitForWork on the generation
 // it saw. Work that appears between the two (here a job submitted in between) must not be
