@@ -8,7 +8,8 @@ target_link_libraries(erpo_client_service PUBLIC erpo::wire erpo::channel erpo::
                       absl::status absl::statusor absl::strings absl::str_format
                       nlohmann_json::nlohmann_json)
 
-add_library(erpo_client compare_command.cc envs_command.cc render_command.cc run_command.cc)
+add_library(erpo_client compare_command.cc envs_command.cc render_command.cc render_map.cc
+            render_svg.cc render_text.cc run_command.cc)
 add_library(erpo::client ALIAS erpo_client)
 target_link_libraries(erpo_client PUBLIC erpo::client_service erpo::core erpo::rollout erpo::experiments
                       erpo::envs erpo::base absl::status absl::statusor absl::strings absl::str_format

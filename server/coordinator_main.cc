@@ -5,24 +5,23 @@
 #include <sys/file.h>
 #include <unistd.h>
 
-#include <condition_variable>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <iterator>
-#include <optional>
 #include <iostream>
+#include <iterator>
 #include <memory>
-#include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/strings/numbers.h"
-#include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "base/batch_memory.h"
+#include "base/mutex.h"
+#include "base/command_line.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -34,25 +33,34 @@
 namespace {
 
 constexpr char kUsage[] =
-    "Usage: erpo-coordinator [--listen HOST:PORT] [--state-dir DIR] [--lease-timeout SECONDS]\n"
+    "erpo-coordinator [--listen HOST:PORT] [--state-dir DIR] [--lease-timeout SECONDS]\n"
     "                        [--oracle-limit N] [--client-token-file F --worker-token-file F]\n"
-    "                        [--tls-cert F --tls-key F [--tls-client-ca F]]\n"
-    "\n"
+    "                        [--tls-cert F --tls-key F [--tls-client-ca F]]";
+constexpr char kSummary[] =
     "Serves the erpo client API (submit, watch, fetch policies) and the worker API on one port.\n"
     "Jobs, their per-iteration records and policy snapshots are kept in DIR/erpo.db; a restart on\n"
-    "the same DIR resumes every running job from its last committed iteration.\n"
-    "\n"
-    "Flags:\n"
-    "  --listen HOST:PORT       address to listen on (default 127.0.0.1:7431; port 0 picks one,\n"
-    "                           printed on the first line of standard output)\n"
-    "  --state-dir DIR          state directory (default ./erpo-state)\n"
-    "  --lease-timeout SECONDS  a shard not returned within this is offered again (default 60)\n"
-    "  --oracle-limit N         skip exact evaluation above N outcome evaluations (default 2e9)\n"
-    "  --client-token-file F    bearer token clients must send (first line of F); with\n"
-    "  --worker-token-file F    the one workers must send; the two must differ\n"
-    "  --tls-cert F, --tls-key F  serve TLS with this certificate chain and private key (PEM)\n"
-    "  --tls-client-ca F        mutual TLS: require client certificates signed by this CA\n"
-    "  --help                   show this help\n";
+    "the same DIR resumes every running job from its last committed iteration.";
+
+const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
+  static const auto* flags = new std::vector<erpo::base::FlagSpec>{
+      {"listen", "HOST:PORT",
+       "address to listen on (default 127.0.0.1:7431; port 0 picks one,\n"
+       "printed on the first line of standard output)"},
+      {"state-dir", "DIR", "state directory (default ./erpo-state)"},
+      {"lease-timeout", "SECONDS",
+       "a shard not returned within this is offered again (default 60)"},
+      {"oracle-limit", "N", "skip exact evaluation above N outcome evaluations (default 2e9)"},
+      {"client-token-file", "F", "bearer token clients must send (first line of F)"},
+      {"worker-token-file", "F",
+       "bearer token workers must send (first line of F); give both token\n"
+       "files or neither, and the two must differ"},
+      {"tls-cert", "F", "serve TLS with this certificate chain (PEM), with --tls-key"},
+      {"tls-key", "F", "private key of --tls-cert (PEM)"},
+      {"tls-client-ca", "F", "mutual TLS: require client certificates signed by this CA"},
+      {"help", "", "show this help"},
+  };
+  return *flags;
+}
 
 std::optional<std::string> ReadFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -83,46 +91,35 @@ int main(int argc, char** argv) {
   // Abseil's lock-order checking costs a graph lookup per lock; the locking here is simple.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   spdlog::set_default_logger(spdlog::stderr_color_mt("coordinator"));  // stdout: the address
-  std::string listen = "127.0.0.1:7431";
-  std::string state_dir = "erpo-state";
-  erpo::server::ManagerOptions options;
-  std::string client_token_file, worker_token_file, tls_cert, tls_key, tls_client_ca;
-  for (int i = 1; i < argc; ++i) {
-    const std::string flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      std::cout << kUsage;
-      return 0;
-    }
-    if (i + 1 >= argc) return UsageError(absl::StrCat(flag, " needs a value, or is unknown"));
-    const std::string value = argv[++i];
-    if (flag == "--listen") {
-      listen = value;
-    } else if (flag == "--state-dir") {
-      state_dir = value;
-    } else if (flag == "--lease-timeout") {
-      double seconds = 0;
-      if (!absl::SimpleAtod(value, &seconds) || !(seconds >= 0.1 && seconds <= 86400)) {
-        return UsageError("--lease-timeout must be seconds in [0.1, 86400]");
-      }
-      options.lease_timeout = absl::Seconds(seconds);
-    } else if (flag == "--client-token-file") {
-      client_token_file = value;
-    } else if (flag == "--worker-token-file") {
-      worker_token_file = value;
-    } else if (flag == "--tls-cert") {
-      tls_cert = value;
-    } else if (flag == "--tls-key") {
-      tls_key = value;
-    } else if (flag == "--tls-client-ca") {
-      tls_client_ca = value;
-    } else if (flag == "--oracle-limit") {
-      double limit = 0;
-      if (!absl::SimpleAtod(value, &limit) || !(limit >= 0)) return UsageError("--oracle-limit must be >= 0");
-      options.oracle.max_work = static_cast<int64_t>(limit);
-    } else {
-      return UsageError(absl::StrCat("unknown flag '", flag, "'"));
-    }
+  auto line =
+      erpo::base::CommandLine::ParseProgram("erpo-coordinator", argc, argv, CoordinatorFlags());
+  if (!line.ok()) return UsageError(std::string(line.status().message()));
+  if (line->Has("help")) {
+    std::cout << erpo::base::FormatHelp(kUsage, kSummary, CoordinatorFlags());
+    return 0;
   }
+  const std::string listen = line->Get("listen").value_or("127.0.0.1:7431");
+  const std::string state_dir = line->Get("state-dir").value_or("erpo-state");
+  erpo::server::ManagerOptions options;
+  if (auto text = line->Get("lease-timeout")) {
+    double seconds = 0;
+    if (!absl::SimpleAtod(*text, &seconds) || !(seconds >= 0.1 && seconds <= 86400)) {
+      return UsageError("--lease-timeout must be seconds in [0.1, 86400]");
+    }
+    options.lease_timeout = absl::Seconds(seconds);
+  }
+  if (auto text = line->Get("oracle-limit")) {
+    double limit = 0;
+    if (!absl::SimpleAtod(*text, &limit) || !(limit >= 0)) {
+      return UsageError("--oracle-limit must be >= 0");
+    }
+    options.oracle.max_work = static_cast<int64_t>(limit);
+  }
+  const std::string client_token_file = line->Get("client-token-file").value_or("");
+  const std::string worker_token_file = line->Get("worker-token-file").value_or("");
+  const std::string tls_cert = line->Get("tls-cert").value_or("");
+  const std::string tls_key = line->Get("tls-key").value_or("");
+  const std::string tls_client_ca = line->Get("tls-client-ca").value_or("");
   // Before any thread starts (gRPC starts some as soon as credentials are made), so all of
   // them share the one arena. It also keeps RSS flat: with glibc's default of up to 8 arenas
   // a core, whose freed memory it seldom returns, the soak saw RSS grow ~20 KiB per job run
@@ -185,12 +182,12 @@ int main(int argc, char** argv) {
   // Even with one arena, free memory between live blocks stays mapped: the soak's RSS grew
   // some 4.6 KiB a job while the live heap did not grow. Every 10 s it is given back, all but
   // the warm top of the heap.
-  std::mutex trim_mu;
-  std::condition_variable trim_stop;
-  bool stopping = false;
+  erpo::base::Mutex trim_mu;
+  erpo::base::CondVar trim_stop;
+  bool stopping = false;  // guarded by trim_mu (a local, which the analysis cannot annotate)
   std::thread trimmer([&] {
-    std::unique_lock lock(trim_mu);
-    while (!trim_stop.wait_for(lock, std::chrono::seconds(10), [&] { return stopping; })) malloc_trim(warm_heap_bytes);
+    erpo::base::MutexLock lock(trim_mu);
+    while (!trim_stop.WaitFor(lock, std::chrono::seconds(10), [&] { return stopping; })) malloc_trim(warm_heap_bytes);
   });
   std::thread waiter([&] {
     int signal = 0;
@@ -202,10 +199,10 @@ int main(int argc, char** argv) {
   server->Wait();
   waiter.join();
   {
-    std::lock_guard lock(trim_mu);
+    erpo::base::MutexLock lock(trim_mu);
     stopping = true;
   }
-  trim_stop.notify_all();
+  trim_stop.NotifyAll();
   trimmer.join();
   manager->reset();
   return 0;

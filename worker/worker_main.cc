@@ -4,11 +4,12 @@
 #include <iostream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/numbers.h"
-#include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "base/batch_memory.h"
+#include "base/command_line.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "worker/worker_client.h"
@@ -16,22 +17,27 @@
 namespace {
 
 constexpr char kUsage[] =
-    "Usage: erpo-worker [--coordinator HOST:PORT] [--threads N] [--name NAME] [--token-file F]\n"
-    "                   [--tls-ca F [--tls-cert F --tls-key F]]\n"
-    "\n"
+    "erpo-worker [--coordinator HOST:PORT] [--threads N] [--name NAME] [--token-file F]\n"
+    "                   [--tls-ca F [--tls-cert F --tls-key F]]";
+constexpr char kSummary[] =
     "Connects to an erpo coordinator (reconnecting with backoff when it is away), samples the\n"
     "episodes of the leases it is given and streams them back. SIGTERM or SIGINT: it stops\n"
-    "taking leases, finishes those it holds and exits.\n"
-    "\n"
-    "Flags:\n"
-    "  --coordinator HOST:PORT  coordinator address (default 127.0.0.1:7431)\n"
-    "  --threads N              leases sampled at once, in [1, 256] (default: the machine's cores)\n"
-    "  --name NAME              worker name in the coordinator's logs (default host:pid)\n"
-    "  --token-file F           bearer token of the worker API (first line of F)\n"
-    "  --tls-ca F               connect with TLS, trusting this CA (PEM)\n"
-    "  --tls-cert F, --tls-key F  client certificate and key for mutual TLS (PEM)\n"
-    "  --slow MS                fault tests: hold every result MS milliseconds before sending it\n"
-    "  --help                   show this help\n";
+    "taking leases, finishes those it holds and exits.";
+
+const std::vector<erpo::base::FlagSpec>& WorkerFlags() {
+  static const auto* flags = new std::vector<erpo::base::FlagSpec>{
+      {"coordinator", "HOST:PORT", "coordinator address (default 127.0.0.1:7431)"},
+      {"threads", "N", "leases sampled at once, in [1, 256] (default: the machine's cores)"},
+      {"name", "NAME", "worker name in the coordinator's logs (default host:pid)"},
+      {"token-file", "F", "bearer token of the worker API (first line of F)"},
+      {"tls-ca", "F", "connect with TLS, trusting this CA (PEM)"},
+      {"tls-cert", "F", "client certificate for mutual TLS (PEM), with --tls-key"},
+      {"tls-key", "F", "private key of --tls-cert (PEM)"},
+      {"slow", "MS", "fault tests: hold every result MS milliseconds before sending it"},
+      {"help", "", "show this help"},
+  };
+  return *flags;
+}
 
 erpo::worker::WorkerClient* g_client = nullptr;
 
@@ -50,37 +56,28 @@ int main(int argc, char** argv) {
   erpo::base::KeepBatchMemoryForReuse();
   erpo::worker::WorkerOptions options;
   options.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  for (int i = 1; i < argc; ++i) {
-    const std::string flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      std::cout << kUsage;
-      return 0;
+  auto line = erpo::base::CommandLine::ParseProgram("erpo-worker", argc, argv, WorkerFlags());
+  if (!line.ok()) return UsageError(std::string(line.status().message()));
+  if (line->Has("help")) {
+    std::cout << erpo::base::FormatHelp(kUsage, kSummary, WorkerFlags());
+    return 0;
+  }
+  options.coordinator = line->Get("coordinator").value_or(options.coordinator);
+  if (auto threads = line->Get("threads")) {
+    if (!absl::SimpleAtoi(*threads, &options.threads) || options.threads < 1 ||
+        options.threads > 256) {
+      return UsageError("--threads must be an integer in [1, 256]");
     }
-    if (i + 1 >= argc) return UsageError(absl::StrCat(flag, " needs a value, or is unknown"));
-    const std::string value = argv[++i];
-    if (flag == "--coordinator") {
-      options.coordinator = value;
-    } else if (flag == "--threads") {
-      if (!absl::SimpleAtoi(value, &options.threads) || options.threads < 1 || options.threads > 256) {
-        return UsageError("--threads must be an integer in [1, 256]");
-      }
-    } else if (flag == "--name") {
-      options.name = value;
-    } else if (flag == "--token-file") {
-      options.token_file = value;
-    } else if (flag == "--tls-ca") {
-      options.tls_ca = value;
-    } else if (flag == "--tls-cert") {
-      options.tls_cert = value;
-    } else if (flag == "--tls-key") {
-      options.tls_key = value;
-    } else if (flag == "--slow") {
-      if (!absl::SimpleAtoi(value, &options.result_delay_ms) || options.result_delay_ms < 0 ||
-          options.result_delay_ms > 600000) {
-        return UsageError("--slow must be milliseconds in [0, 600000]");
-      }
-    } else {
-      return UsageError(absl::StrCat("unknown flag '", flag, "'"));
+  }
+  options.name = line->Get("name").value_or(options.name);
+  options.token_file = line->Get("token-file").value_or(options.token_file);
+  options.tls_ca = line->Get("tls-ca").value_or(options.tls_ca);
+  options.tls_cert = line->Get("tls-cert").value_or(options.tls_cert);
+  options.tls_key = line->Get("tls-key").value_or(options.tls_key);
+  if (auto slow = line->Get("slow")) {
+    if (!absl::SimpleAtoi(*slow, &options.result_delay_ms) || options.result_delay_ms < 0 ||
+        options.result_delay_ms > 600000) {
+      return UsageError("--slow must be milliseconds in [0, 600000]");
     }
   }
   erpo::base::WarmHeapForService();  // before any thread starts, so all share the one arena

@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/statusor.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -69,6 +70,80 @@ TEST(CommandLineTest, FormatHelpAlignsTheFlags) {
             "  --output FORMAT   output format\n"
             "  --verbose         a switch\n"
             "  --tag T           repeatable\n");
+}
+
+TEST(CommandLineTest, FormatHelpIndentsFurtherLinesOfAFlagsHelp) {
+  const std::string help =
+      FormatHelp("x", "Does x.",
+                 {{"listen", "HOST:PORT", "where to listen;\nport 0 picks one"},
+                  {"help", "", "show this help"}});
+  EXPECT_EQ(help,
+            "Usage: x\n\nDoes x.\n\nFlags:\n"
+            "  --listen HOST:PORT   where to listen;\n"
+            "                       port 0 picks one\n"
+            "  --help               show this help\n");
+}
+
+// Flags of a standalone program in the tests of ParseProgram.
+const std::vector<FlagSpec>& ProgramFlags() {
+  static const auto* flags = new std::vector<FlagSpec>{
+      {"threads", "N", "threads"},
+      {"name", "NAME", "a name"},
+      {"help", "", "show this help"},
+  };
+  return *flags;
+}
+
+absl::StatusOr<CommandLine> ParseArgv(std::vector<const char*> argv) {
+  return CommandLine::ParseProgram("erpo-worker", static_cast<int>(argv.size()), argv.data(),
+                                   ProgramFlags());
+}
+
+TEST(CommandLineTest, ParseProgramSkipsArgvZero) {
+  auto line = ParseArgv({"/usr/bin/erpo-worker", "--threads", "4", "--name=w"});
+  ASSERT_TRUE(line.ok()) << line.status();
+  EXPECT_EQ(line->Get("threads"), "4");
+  EXPECT_EQ(line->Get("name"), "w");
+  EXPECT_FALSE(line->Has("help"));
+  EXPECT_TRUE(line->positional().empty());
+  auto bare = ParseArgv({"erpo-worker"});
+  ASSERT_TRUE(bare.ok()) << bare.status();
+  EXPECT_FALSE(bare->Has("threads"));
+}
+
+TEST(CommandLineTest, ParseProgramTakesDashHForHelpWhereAFlagStands) {
+  auto help = ParseArgv({"erpo-worker", "--threads", "2", "-h"});
+  ASSERT_TRUE(help.ok()) << help.status();
+  EXPECT_TRUE(help->Has("help"));
+  // As a flag's value "-h" is the value.
+  auto value = ParseArgv({"erpo-worker", "--name", "-h"});
+  ASSERT_TRUE(value.ok()) << value.status();
+  EXPECT_EQ(value->Get("name"), "-h");
+  EXPECT_FALSE(value->Has("help"));
+  // Parse, for the erpo CLI's commands, keeps "-h" a positional argument.
+  auto cli = CommandLine::Parse("x", {"-h"}, ProgramFlags());
+  ASSERT_TRUE(cli.ok()) << cli.status();
+  EXPECT_FALSE(cli->Has("help"));
+  EXPECT_THAT(cli->positional(), ElementsAre("-h"));
+}
+
+TEST(CommandLineTest, ParseProgramErrorsNameTheProgram) {
+  auto unknown = ParseArgv({"erpo-worker", "--colour", "red"});
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_THAT(unknown.status().message(),
+              ::testing::AllOf(HasSubstr("unknown flag --colour for 'erpo-worker'"),
+                               HasSubstr("--threads, --name, --help"),
+                               ::testing::Not(HasSubstr("erpo erpo-worker"))));
+  auto missing = ParseArgv({"erpo-worker", "--threads"});
+  ASSERT_FALSE(missing.ok());
+  EXPECT_THAT(missing.status().message(), HasSubstr("--threads needs a value (N)"));
+  auto positional = ParseArgv({"erpo-worker", "--threads", "2", "extra"});
+  ASSERT_FALSE(positional.ok());
+  EXPECT_THAT(positional.status().message(),
+              HasSubstr("unexpected argument 'extra'; erpo-worker takes flags only"));
+  auto after_dashes = ParseArgv({"erpo-worker", "--", "--threads"});
+  ASSERT_FALSE(after_dashes.ok());
+  EXPECT_THAT(after_dashes.status().message(), HasSubstr("unexpected argument '--threads'"));
 }
 
 }  // namespace

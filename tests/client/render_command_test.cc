@@ -1,6 +1,7 @@
 #include "client/render_command.h"
 
 #include <algorithm>
+#include <array>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -8,12 +9,16 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include "absl/strings/str_split.h"
 #include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
+#include "client/render_map.h"
+#include "client/render_svg.h"
+#include "client/render_text.h"
 #include "envs/environment.h"
 #include "envs/environment_spec.h"
 #include "envs/policy_table.h"
@@ -534,6 +539,57 @@ TEST(RenderCommandTest, HelpListsEveryFlag) {
     EXPECT_THAT(run.out, HasSubstr(flag));
   }
   EXPECT_TRUE(run.err.empty());
+}
+
+// render_map.h: what the text and the SVG renderer both draw in a cell.
+TEST(RenderMapTest, GridCellHeadingIsTheCompassDirectionOfEachFamilysMoves) {
+  using Family = envs::Family;
+  const envs::Environment lake = Build(kTinyLake);
+  const auto& lake_map = std::get<envs::GridMap>(lake.layout);
+  // FrozenLake (and GridWorld) 0 Left, 1 Down, 2 Right, 3 Up; (1, 1) is state 4.
+  // CliffWalking 0 Up, 1 Right, 2 Down, 3 Left.
+  constexpr std::array<int, 4> kLakeHeadings = {2, 1, 0, 3};
+  constexpr std::array<int, 4> kCliffHeadings = {3, 0, 1, 2};
+  std::vector<int> actions(9, 0);
+  for (size_t action = 0; action < 4; ++action) {
+    actions[4] = static_cast<int>(action);
+    EXPECT_EQ(GridCellHeading(Family::kFrozenLake, lake_map, actions, 1, 1, {}),
+              kLakeHeadings[action]);
+    EXPECT_EQ(GridCellHeading(Family::kCliffWalking, lake_map, actions, 1, 1, {}),
+              kCliffHeadings[action]);
+  }
+  // Minigrid: MinigridCellHeading, unset where the policy only turns.
+  const envs::Environment corridor = Build(kCorridor);
+  const auto& corridor_map = std::get<envs::GridMap>(corridor.layout);
+  std::vector<int> turns = CorridorActions();
+  turns[static_cast<size_t>(CorridorState(1, 0))] = envs::minigrid_action::kForward;
+  RenderOptions facing_east;
+  facing_east.minigrid_facing = 0;
+  EXPECT_EQ(GridCellHeading(Family::kMinigrid, corridor_map, turns, 1, 1, facing_east), 0);
+  EXPECT_EQ(GridCellHeading(Family::kMinigrid, corridor_map, turns, 2, 1, facing_east),
+            std::nullopt);
+}
+
+TEST(RenderMapTest, TaxiCellActionReadsTheViewsStateAndTaxiMoveHeadingItsDirection) {
+  auto env = envs::LoadEnvironment("taxi/base");
+  ASSERT_TRUE(env.ok()) << env.status();
+  const auto& map = std::get<envs::TaxiMap>((*env)->layout);
+  std::vector<int> actions(static_cast<size_t>((*env)->mdp.num_states()));
+  for (size_t s = 0; s < actions.size(); ++s) actions[s] = static_cast<int>(s % 6);
+  RenderOptions view;
+  view.taxi_passenger = kPassengerInTaxi;
+  view.taxi_destination = 2;
+  for (int row = 0; row < map.rows; ++row) {
+    for (int col = 0; col < map.cols; ++col) {
+      EXPECT_EQ(TaxiCellAction(map, actions, row, col, view),
+                envs::TaxiState(row, col, kPassengerInTaxi, 2, map.cols) % 6);
+    }
+  }
+  using namespace envs::taxi_action;
+  EXPECT_EQ(TaxiMoveHeading(kSouth), 1);
+  EXPECT_EQ(TaxiMoveHeading(kNorth), 3);
+  EXPECT_EQ(TaxiMoveHeading(kEast), 0);
+  EXPECT_EQ(TaxiMoveHeading(kWest), 2);
 }
 
 }  // namespace
