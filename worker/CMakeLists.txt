@@ -1,6 +1,15 @@
 # worker: erpo-worker, the RPC layer over the rollout engine (rollout/).
-add_library(erpo_worker_rpc worker_client.cc)
-target_link_libraries(erpo_worker_rpc PUBLIC erpo::rollout erpo::wire erpo::channel gRPC::grpc++ spdlog::spdlog
-                      absl::time)
+
+# The worker's per-job tables (environments, compiled MDPs, policy versions) under an LRU byte
+# budget. No gRPC, no protobuf.
+add_library(erpo_job_table_cache job_table_cache.cc)
+add_library(erpo::job_table_cache ALIAS erpo_job_table_cache)
+target_link_libraries(erpo_job_table_cache PUBLIC erpo::rollout erpo::envs absl::status absl::span
+                      PRIVATE absl::strings)
+
+# The stream to the coordinator (WorkerStream) and the reconnecting client, and erpo-worker.
+add_library(erpo_worker_rpc worker_client.cc worker_stream.cc)
+target_link_libraries(erpo_worker_rpc PUBLIC erpo::job_table_cache erpo::rollout erpo::wire erpo::channel
+                      gRPC::grpc++ spdlog::spdlog absl::time)
 add_executable(erpo-worker worker_main.cc)
 target_link_libraries(erpo-worker PRIVATE erpo_worker_rpc erpo::base)

@@ -19,9 +19,9 @@ struct WorkerOptions {
 };
 
 // erpo-worker's RPC layer (worker.proto): connects to the coordinator, reconnecting with
-// backoff; keeps per job the environment, its sampling tables and the policy versions it was
-// sent; samples each lease with the rollout engine and streams the result back. Holds no
-// state that must outlive a lease.
+// backoff, and serves each stream with a WorkerStream (which samples the leases and keeps the
+// job tables in a JobTableCache). Holds no state that must outlive a lease.
+// Thread-safe: Run is called from one thread; Stop from any thread or a signal handler.
 class WorkerClient {
  public:
   explicit WorkerClient(WorkerOptions options);
@@ -34,13 +34,14 @@ class WorkerClient {
   void Stop() { stopping_ = true; }
 
  private:
-  struct Connection;
   // One stream's life; false when the coordinator could not be reached or the stream broke
   // (reconnect), true when it ended because of Stop.
   bool Serve(uint64_t incarnation);
 
+  // Constant after construction.
   WorkerOptions options_;
-  std::atomic<bool> stopping_{false};
+
+  std::atomic<bool> stopping_{false};  // set by Stop, or when a stream cannot be opened at all
 };
 
 }  // namespace erpo::worker
