@@ -4,6 +4,10 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/time/time.h"
 #include "gtest/gtest.h"
 #include "tests/integration/cluster.h"
 
@@ -81,6 +85,119 @@ TEST(IntegrationDeterminism, ExponentialTransformWholeEpisodesOneAndTwoWorkers) 
   plain.params.erase("transform");
   ASSERT_NO_FATAL_FAILURE(RunToPolicy(cluster, plain, &minmax));
   EXPECT_GT(DifferingEntries(policies[0], minmax), 0);
+}
+
+// Workers by slots: one erpo-worker per entry, started with `--threads` of that entry. A
+// worker samples as many leases at once as it has slots and returns each result as soon as
+// its slot finishes it, so with several slots results arrive out of shard order even from one
+// worker; a mix of slot counts also makes workers of different speeds.
+using SlotLayout = std::vector<int>;
+
+std::string LayoutName(const SlotLayout& layout) {
+  return absl::StrCat(layout.size(), layout.size() == 1 ? " worker" : " workers", " with ",
+                      absl::StrJoin(layout, "+"), " slots");
+}
+
+// The layouts every multi-slot test serves its job on: 2 and 3 slots alone, and a 1-slot worker
+// beside a 3-slot one.
+const std::vector<SlotLayout>& MultiSlotLayouts() {
+  static const auto* const layouts = new std::vector<SlotLayout>{{2}, {3}, {1, 3}};
+  return *layouts;
+}
+
+// Polls the coordinator until it counts exactly `connected` workers. Cluster::WaitForWorkers
+// accepts at least that many, which workers killed a moment ago may still make up.
+absl::Status WaitForExactlyWorkers(Cluster& cluster, int connected, absl::Duration timeout) {
+  const absl::Time deadline = absl::Now() + timeout;
+  int seen = -1;
+  while (absl::Now() < deadline) {
+    grpc::ClientContext context;
+    v1::ListJobsResponse list;
+    if (cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list).ok()) {
+      seen = list.counters().workers();
+      if (seen == connected) return absl::OkStatus();
+    }
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  return absl::DeadlineExceededError(
+      absl::StrCat(seen, " workers connected, wanted exactly ", connected));
+}
+
+// Replaces the cluster's workers with `layout` and waits until all of them are connected, so
+// the next job's shards are spread over every slot from its first iteration on rather than
+// all taken by whichever worker connected first.
+void StartLayout(Cluster& cluster, const SlotLayout& layout) {
+  cluster.KillWorkers();
+  IT_ASSERT_OK(WaitForExactlyWorkers(cluster, 0, absl::Seconds(10)));
+  for (const int slots : layout) IT_ASSERT_OK(cluster.AddWorkers(1, /*threads=*/slots));
+  IT_ASSERT_OK(WaitForExactlyWorkers(cluster, static_cast<int>(layout.size()), absl::Seconds(20)));
+}
+
+// Serves `job` on each of MultiSlotLayouts() in turn and expects every final policy to be
+// bit-identical to `erpo run`'s of the same job; `last_done`, if given, gets the last layout's
+// final job.
+void ExpectMultiSlotLayoutsMatchInProcess(const JobParams& job, int iterations,
+                                          v1::Job* last_done = nullptr) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy in_process, RunInProcess(job, cluster.dir()));
+  for (const SlotLayout& layout : MultiSlotLayouts()) {
+    SCOPED_TRACE(LayoutName(layout));
+    ASSERT_NO_FATAL_FAILURE(StartLayout(cluster, layout));
+    Policy policy;
+    v1::Job done;
+    ASSERT_NO_FATAL_FAILURE(RunToPolicy(cluster, job, &policy, &done));
+    EXPECT_EQ(done.iterations(), iterations);
+    EXPECT_EQ(DifferingEntries(policy, in_process), 0)
+        << "the policy of " << LayoutName(layout) << " is not bit-identical to erpo run's";
+    if (last_done != nullptr) *last_done = done;
+  }
+}
+
+TEST(IntegrationDeterminism, TwoAndThreeSlotWorkersAndAMixMatchInProcess) {
+  // Level1Job's ten shards an iteration against 8 to 16 leases held at once: every slot has a
+  // shard to sample in every iteration.
+  ASSERT_NO_FATAL_FAILURE(ExpectMultiSlotLayoutsMatchInProcess(Level1Job(), 30));
+}
+
+TEST(IntegrationDeterminism, TwoAndThreeSlotWorkersAndAMixMatchInProcessWithWholeEpisodes) {
+  // transform=exp: the workers send whole episodes (the EpisodeBatch path), which the
+  // coordinator must take in shard order whatever order the slots finish them in.
+  JobParams job = Level1Job();
+  job.params["transform"] = "exp";
+  job.params["max_iterations"] = "20";
+  ASSERT_NO_FATAL_FAILURE(ExpectMultiSlotLayoutsMatchInProcess(job, 20));
+}
+
+// Taxi in the paper's rewards (2500 a delivery, a 2000-step cap): returns in the thousands, and
+// a batch of 2000 episodes cut into 40 shards, so a 3-slot worker samples three at once and
+// holds twelve, and the sums the coordinator merges are large.
+JobParams TaxiLargeBatchJob() {
+  JobParams job;
+  job.env = "taxi/level2";
+  job.base = "taxi/base";
+  job.params = {{"batch_size", "2000"}, {"shard_size", "50"}, {"max_iterations", "12"}};
+  job.seed = 11;
+  return job;
+}
+
+TEST(IntegrationDeterminism, TaxiLargeBatchOnMultiSlotWorkersMatchesInProcess) {
+  v1::Job done;
+  ASSERT_NO_FATAL_FAILURE(ExpectMultiSlotLayoutsMatchInProcess(TaxiLargeBatchJob(), 12, &done));
+  // The level is what this test is about: large returns over a large batch.
+  EXPECT_EQ(done.last().episodes(), 2000);
+  EXPECT_GT(done.last().mean_return(), 1000.0);
+}
+
+TEST(IntegrationDeterminism, TaxiLargeBatchOnMultiSlotWorkersMatchesInProcessWithWholeEpisodes) {
+  // The exponential transform standardises the batch's returns: a mean and spread of
+  // thousands, taken over 2000 episodes that arrive in 40 shards in any order.
+  JobParams job = TaxiLargeBatchJob();
+  job.params["transform"] = "exp";
+  v1::Job done;
+  ASSERT_NO_FATAL_FAILURE(ExpectMultiSlotLayoutsMatchInProcess(job, 12, &done));
+  EXPECT_EQ(done.last().episodes(), 2000);
+  EXPECT_GT(done.last().mean_return(), 1000.0);
 }
 
 TEST(IntegrationConcurrency, FourConcurrentJobsMatchSingleJobRuns) {
