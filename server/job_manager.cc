@@ -13,328 +13,14 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/status_macros.h"
-#include "nlohmann/json.hpp"
 #include "rollout/parallel_sampler.h"
+#include "server/job_codec.h"
+#include "server/job_manager_internal.h"
 
 namespace erpo::server {
-namespace {
-
-using nlohmann::json;
-
-int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
-
-json SourceJson(const core::EnvironmentSource& source) {
-  return source.catalogue_name.empty() ? json{{"spec_text", source.spec_text}}
-                                       : json{{"catalogue_name", source.catalogue_name}};
-}
-
-core::EnvironmentSource SourceFromJson(const json& j) {
-  return core::EnvironmentSource{j.value("catalogue_name", std::string()), j.value("spec_text", std::string())};
-}
-
-json OptionalJson(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
-std::optional<double> OptionalFromJson(const json& j, const char* key) {
-  if (!j.contains(key) || j[key].is_null()) return std::nullopt;
-  return j[key].get<double>();
-}
-
-std::string EncodeReport(const IterationReport& report) {
-  const core::IterationRecord& r = report.record;
-  return json{{"iteration", r.iteration},
-              {"w", r.w},
-              {"mean_return", r.mean_return},
-              {"episodes", r.episodes},
-              {"env_steps", r.env_steps},
-              {"total_env_steps", r.total_env_steps},
-              {"states_updated", r.states_updated},
-              {"train_return", OptionalJson(r.train_return)},
-              {"greedy_return", OptionalJson(r.greedy_return)},
-              {"train_optimality", OptionalJson(r.train_optimality)},
-              {"greedy_optimality", OptionalJson(r.greedy_optimality)},
-              {"wall_seconds", report.wall_seconds}}
-      .dump();
-}
-
-absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
-  const json j = json::parse(text.begin(), text.end(), nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return absl::DataLossError("an iteration record is not JSON");
-  // As in DecodeJobRequest: a field of the wrong type throws; a damaged record is DATA_LOSS.
-  IterationReport report;
-  core::IterationRecord& r = report.record;
-  try {
-    r.iteration = j.value("iteration", int64_t{0});
-    r.w = j.value("w", 0.0);
-    r.mean_return = j.value("mean_return", 0.0);
-    r.episodes = j.value("episodes", int64_t{0});
-    r.env_steps = j.value("env_steps", int64_t{0});
-    r.total_env_steps = j.value("total_env_steps", int64_t{0});
-    r.states_updated = j.value("states_updated", int64_t{0});
-    r.train_return = OptionalFromJson(j, "train_return");
-    r.greedy_return = OptionalFromJson(j, "greedy_return");
-    r.train_optimality = OptionalFromJson(j, "train_optimality");
-    r.greedy_optimality = OptionalFromJson(j, "greedy_optimality");
-    report.wall_seconds = j.value("wall_seconds", 0.0);
-  } catch (const json::exception& e) {
-    return absl::DataLossError(absl::StrCat("an iteration record is damaged: ", e.what()));
-  }
-  return report;
-}
-
-// What a listing shows of a job beyond the store's own columns: the request without its base
-// policy's table, that table's shape, and what came from resolving the request.
-std::string EncodeSummary(const JobView& view) {
-  JobRequest request = view.request;
-  request.base_policy.reset();
-  json j = {{"request", json::parse(EncodeJobRequest(request))},
-            {"optimal_return", OptionalJson(view.optimal_return)},
-            {"max_iterations", view.max_iterations},
-            {"params", view.params_text}};
-  if (view.base_policy_shape) j["base_policy_shape"] = {view.base_policy_shape->first, view.base_policy_shape->second};
-  return j.dump();
-}
-
-// A view of a job from the store alone. What cannot be read (a damaged summary or record) is
-// left out: a listing shows the rest.
-JobView ViewOfStored(const StoredJob& stored) {
-  JobView view;
-  view.job_id = stored.job_id;
-  view.state = stored.state;
-  view.message = stored.message;
-  view.iterations = stored.iterations;
-  view.created_unix_ms = stored.created_unix_ms;
-  view.updated_unix_ms = stored.updated_unix_ms;
-  if (!stored.last_record.empty()) {
-    if (auto last = DecodeReport(stored.last_record); last.ok()) {
-      view.last = *last;
-      view.total_env_steps = last->record.total_env_steps;
-    }
-  }
-  if (stored.summary.empty()) {  // stored by a version without summaries: the spec has the request
-    if (auto request = DecodeJobRequest(stored.spec); request.ok()) {
-      view.request = *std::move(request);
-      if (view.request.base_policy) {
-        view.base_policy_shape.emplace(view.request.base_policy->num_states(), view.request.base_policy->num_actions());
-        view.request.base_policy.reset();
-      }
-    }
-    return view;
-  }
-  const json j = json::parse(stored.summary, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return view;
-  try {
-    if (j.contains("request")) {
-      if (auto request = DecodeJobRequest(j["request"].dump()); request.ok()) view.request = *std::move(request);
-    }
-    view.optimal_return = OptionalFromJson(j, "optimal_return");
-    view.max_iterations = j.value("max_iterations", 0);
-    view.params_text = j.value("params", std::string());
-    if (j.contains("base_policy_shape")) {
-      view.base_policy_shape.emplace(j["base_policy_shape"].at(0).get<int>(), j["base_policy_shape"].at(1).get<int>());
-    }
-  } catch (const json::exception&) {
-    // A damaged summary: the fields read so far stand.
-  }
-  return view;
-}
-
-PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64_t version) {
-  PolicyRowsUpdate update;
-  update.old_policy = old_policy;
-  update.version = version;
-  update.from_version = -1;
-  update.num_states = table.num_states();
-  update.num_actions = table.num_actions();
-  update.rows.resize(static_cast<size_t>(table.num_states()));
-  for (int s = 0; s < table.num_states(); ++s) update.rows[static_cast<size_t>(s)] = s;
-  update.probabilities.assign(table.data().begin(), table.data().end());
-  return update;
-}
-
-}  // namespace
-
-std::string EncodeJobRequest(const JobRequest& request) {
-  json j = {{"env", SourceJson(request.env)},
-            {"preset", request.preset},
-            {"params", request.params},
-            {"seed", request.seed},
-            {"evaluate", request.evaluate}};
-  if (request.base_env) j["base_env"] = SourceJson(*request.base_env);
-  if (request.base_policy) {
-    const envs::PolicyTable& p = *request.base_policy;
-    j["base_policy"] = {{"states", p.num_states()},
-                        {"actions", p.num_actions()},
-                        {"probabilities", std::vector<double>(p.data().begin(), p.data().end())}};
-  }
-  return j.dump();
-}
-
-absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text) {
-  const json j = json::parse(text.begin(), text.end(), nullptr, false);
-  if (j.is_discarded() || !j.is_object() || !j.contains("env")) {
-    return absl::DataLossError("a stored job spec is not a job request");
-  }
-  // json's typed reads throw on a field of the wrong type; a damaged record must fail its job
-  // (JobManager::Open), not terminate the coordinator.
-  try {
-    JobRequest request;
-    request.env = SourceFromJson(j["env"]);
-    if (j.contains("base_env")) request.base_env = SourceFromJson(j["base_env"]);
-    if (j.contains("base_policy")) {
-      const json& p = j["base_policy"];
-      const int states = p.value("states", 0);
-      const int actions = p.value("actions", 0);
-      const auto values = p.value("probabilities", std::vector<double>());
-      if (states < 1 || actions < 1 || values.size() != static_cast<size_t>(states) * actions) {
-        return absl::DataLossError("a stored base policy has the wrong size");
-      }
-      envs::PolicyTable table(states, actions);
-      for (int s = 0; s < states; ++s) {
-        std::copy_n(values.begin() + static_cast<std::ptrdiff_t>(s) * actions, actions, table.row(s).begin());
-      }
-      request.base_policy = std::move(table);
-    }
-    request.preset = j.value("preset", std::string());
-    request.params = j.value("params", std::map<std::string, std::string>());
-    request.seed = j.value("seed", uint64_t{0});
-    request.evaluate = j.value("evaluate", false);
-    return request;
-  } catch (const json::exception& e) {
-    return absl::DataLossError(absl::StrCat("a stored job spec is not a job request: ", e.what()));
-  }
-}
-
 bool IsFinal(JobState state) {
   return state == JobState::kDone || state == JobState::kFailed || state == JobState::kCancelled;
 }
-
-// A job and, while it samples an iteration, that iteration's shards. `adaptation` belongs to
-// the job thread (TakeLease reads its policies while the job waits for its shards);
-// `committed_pi_new` and `committed_iterations` are guarded by `policy_mu`; the rest by the
-// manager's mu_.
-struct JobManager::Job {
-  std::string id;
-  JobRequest request;  // without base_policy, which only CreateJob needs (the store keeps it)
-  core::AdaptationSetup setup;
-  std::shared_ptr<core::AdaptationJob> adaptation;
-  base::SharedMutex policy_mu;
-  envs::PolicyTable committed_pi_new ABSL_GUARDED_BY(policy_mu);  // pi_new as of the last committed iteration: GetPolicy's
-  int64_t committed_iterations ABSL_GUARDED_BY(policy_mu) = 0;
-
-  // What views show, fixed at creation so that it outlives a release.
-  std::optional<std::pair<int, int>> base_policy_shape;
-  std::optional<double> optimal_return;
-  int max_iterations = 0;
-  std::string params_text;
-  // The store's latest snapshot is of the last committed iteration, so the store alone can
-  // answer for the job once it has ended.
-  bool snapshot_current = false;
-
-  JobState state = JobState::kQueued;
-  std::string message;
-  int64_t created_unix_ms = 0;
-  int64_t updated_unix_ms = 0;
-  std::vector<IterationReport> reports;  // committed, in order
-  bool cancel_requested = false;
-  absl::Time started = absl::Now();
-
-  // The iteration being sampled (the scheduler has its shards): what offers carry.
-  bool sampling = false;
-  bool want_episodes = false;
-  int64_t iteration = 0;
-  double w = 0.0;
-  int64_t version = 0;
-  std::vector<std::optional<ShardBatch>> results;  // whole episodes, per shard
-  int total_shards = 0;
-  int done_shards = 0;  // accepted and, for statistics, merged
-  // The iteration's statistics, merged by the streams as their shards arrive (outside mu_), so
-  // the job thread is left with no merging of its own: merging ten shards of gridworld/100x100
-  // took it 0.4 ms of each 13 ms iteration, while the workers waited for their next policy.
-  base::Mutex merge_mu;
-  rollout::BatchStatistics merged ABSL_GUARDED_BY(merge_mu);
-  int64_t merged_iteration ABSL_GUARDED_BY(merge_mu) = -1;
-  std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
-  bool all_changed = true;
-};
-
-// A connected worker as policy sync sees it (the scheduler keeps its slots and leases).
-struct JobManager::Worker {
-  std::string name;
-  struct Known {
-    bool has_old = false;
-    int64_t new_version = -1;
-  };
-  std::map<std::string, Known> known;  // per job: what the worker has been sent
-};
-
-// The job thread's batch source: puts the iteration's shards up for lease and waits for them.
-class JobManager::RemoteSource : public rollout::BatchSource {
- public:
-  RemoteSource(JobManager* manager, std::shared_ptr<Job> job) : manager_(manager), job_(std::move(job)) {}
-
-  absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
-    ERPO_RETURN_IF_ERROR(Sample(request, false).status());
-    rollout::BatchStatistics total;
-    base::MutexLock lock(job_->merge_mu);
-    std::swap(total, job_->merged);
-    return total;
-  }
-
-  absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest& request) override {
-    ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
-    std::vector<rollout::EpisodeBatch> batches;
-    batches.reserve(results.size());
-    for (ShardBatch& r : results) batches.push_back(std::get<rollout::EpisodeBatch>(std::move(r)));
-    return batches;
-  }
-
- private:
-  absl::StatusOr<std::vector<ShardBatch>> Sample(const rollout::SampleRequest& request, bool episodes) {
-    std::vector<ShardBatch> results;
-    {
-      base::MutexLock lock(manager_->mu_);
-      Job& job = *job_;
-      job.sampling = true;
-      job.want_episodes = episodes;
-      job.iteration = request.iteration;
-      job.w = request.w;
-      job.version = request.iteration;
-      job.all_changed = request.all_states_changed;
-      job.changed_rows.assign(request.changed_states.begin(), request.changed_states.end());
-      job.done_shards = 0;
-      {
-        base::MutexLock merge_lock(job.merge_mu);
-        job.merged = rollout::BatchStatistics();
-        job.merged_iteration = request.iteration;
-      }
-      const std::vector<rollout::Shard> shards = rollout::CutShards(request.batch_size, request.shard_size);
-      job.results.assign(episodes ? shards.size() : 0, std::nullopt);
-      manager_->scheduler_.BeginIteration(job.id, request.iteration, shards);
-      manager_->WorkChanged();
-      const int total = static_cast<int>(shards.size());
-      job.total_shards = total;
-      while (job.done_shards < total && !job.cancel_requested && !manager_->shutdown_) {
-        manager_->job_progress_.WaitFor(lock, std::chrono::milliseconds(100));
-        manager_->scheduler_.Expire(absl::Now());
-        manager_->WorkChanged();
-      }
-      job.sampling = false;
-      manager_->scheduler_.EndIteration(job.id);
-      if (job.done_shards < total) {
-        job.results.clear();
-        return absl::CancelledError(job.cancel_requested ? "cancelled" : "coordinator shutting down");
-      }
-      if (episodes) {
-        results.reserve(job.results.size());
-        for (std::optional<ShardBatch>& r : job.results) results.push_back(*std::move(r));
-      }
-      job.results.clear();
-    }
-    return results;
-  }
-
-  JobManager* manager_;
-  std::shared_ptr<Job> job_;
-};
 
 JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
     : store_(std::move(store)), options_(options), scheduler_(options.lease_timeout) {}
@@ -544,184 +230,9 @@ void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
     // Those still holding it (its thread's last steps, an old lease, a GetPolicy) free it.
     jobs_.erase(id);
     scheduler_.RemoveJob(id);
-    for (auto& [worker_id, worker] : workers_) worker->known.erase(id);
+    policy_sync_.ForgetJob(id);
     ++counters_.jobs_evicted;
   }
-}
-
-// One iteration's durable record, and what GetPolicy serves once it is committed.
-struct JobManager::Commit {
-  IterationReport report;
-  std::optional<std::string> snapshot;
-  envs::PolicyTable pi_new;
-};
-
-// Commits a job's iterations in order on a thread of its own, one at a time, so iteration i's
-// fsync overlaps the sampling of i + 1; announces each (watchers, GetPolicy) once durable.
-class JobManager::Committer {
- public:
-  Committer(JobManager* manager, std::shared_ptr<Job> job)
-      : manager_(manager), job_(std::move(job)), thread_([this] { Loop(); }) {}
-  ~Committer() {
-    Drain().IgnoreError();  // the job thread has taken any error from Submit or Drain
-    {
-      base::MutexLock lock(mu_);
-      stop_ = true;
-    }
-    changed_.NotifyAll();
-    thread_.join();
-  }
-
-  // Waits for the previous commit, then hands this one over; the previous one's error if any.
-  absl::Status Submit(Commit commit) {
-    base::MutexLock lock(mu_);
-    changed_.Wait(lock, [this] {
-      mu_.AssertHeld();
-      return Idle();
-    });
-    if (!error_.ok()) return error_;
-    next_ = std::move(commit);
-    changed_.NotifyAll();
-    return absl::OkStatus();
-  }
-
-  absl::Status Drain() {
-    base::MutexLock lock(mu_);
-    changed_.Wait(lock, [this] {
-      mu_.AssertHeld();
-      return Idle();
-    });
-    return error_;
-  }
-
- private:
-  bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !next_.has_value() && !busy_; }
-  bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return next_.has_value() || stop_; }
-
-  void Loop() {
-    while (true) {
-      Commit commit;
-      {
-        base::MutexLock lock(mu_);
-        changed_.Wait(lock, [this] {
-          mu_.AssertHeld();
-          return HasWork();
-        });
-        if (!next_) return;
-        commit = *std::move(next_);
-        next_.reset();
-        busy_ = true;
-      }
-      const int64_t iteration = commit.report.record.iteration;
-      absl::Status st = manager_->store_->CommitIteration(job_->id, iteration, EncodeReport(commit.report),
-                                                          commit.snapshot);
-      if (st.ok()) {
-        {
-          base::WriterMutexLock lock(job_->policy_mu);
-          job_->committed_pi_new = std::move(commit.pi_new);
-          job_->committed_iterations = iteration + 1;
-        }
-        base::MutexLock lock(manager_->mu_);
-        job_->reports.push_back(commit.report);
-        job_->snapshot_current = commit.snapshot.has_value();
-        job_->updated_unix_ms = NowUnixMs();
-        manager_->job_progress_.NotifyAll();
-      }
-      base::MutexLock lock(mu_);
-      if (!st.ok()) error_ = st;
-      busy_ = false;
-      changed_.NotifyAll();
-    }
-  }
-
-  JobManager* manager_;
-  std::shared_ptr<Job> job_;
-  base::Mutex mu_;
-  base::CondVar changed_;  // next_, busy_ or stop_ changed
-  std::optional<Commit> next_ ABSL_GUARDED_BY(mu_);
-  bool busy_ ABSL_GUARDED_BY(mu_) = false;
-  bool stop_ ABSL_GUARDED_BY(mu_) = false;
-  absl::Status error_ ABSL_GUARDED_BY(mu_);
-  std::thread thread_;
-};
-
-void JobManager::RunJob(std::shared_ptr<Job> job) {
-  if (job->state != JobState::kRunning) {
-    if (absl::Status st = store_->SetState(job->id, JobState::kRunning, ""); !st.ok()) {
-      FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
-      return;
-    }
-    base::MutexLock lock(mu_);
-    job->state = JobState::kRunning;
-    job->updated_unix_ms = NowUnixMs();
-  }
-  job->started = absl::Now();
-  // Small policies are snapshotted with every iteration; large ones (a 10^6-state table is 32
-  // MB) at most every few seconds and at the end. A restart resumes from the last snapshot
-  // and replays the iterations after it: deterministic, so they come out as committed.
-  const size_t snapshot_bytes = job->adaptation->pi_new().data().size() * sizeof(double);
-  const bool snapshot_always = snapshot_bytes <= options_.snapshot_every_iteration_bytes;
-  absl::Time last_snapshot = absl::Now();
-  RemoteSource source(this, job);
-  Committer committer(this, job);
-  while (!job->adaptation->done()) {
-    {
-      base::MutexLock lock(mu_);
-      if (job->cancel_requested || shutdown_) break;
-    }
-    absl::StatusOr<core::IterationRecord> record = job->adaptation->RunIteration(source);
-    if (!record.ok()) {
-      if (absl::IsCancelled(record.status())) break;
-      committer.Drain().IgnoreError();  // the job fails with the iteration's own error
-      FinishJob(job, JobState::kFailed, std::string(record.status().message()));
-      return;
-    }
-    IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
-    std::optional<IterationReport> replayed;
-    {
-      base::MutexLock lock(mu_);
-      if (record->iteration < static_cast<int64_t>(job->reports.size())) {
-        replayed = job->reports[static_cast<size_t>(record->iteration)];
-      }
-    }
-    if (replayed) {  // committed before a restart: check it came out the same, and go on
-      if (replayed->record.mean_return != record->mean_return ||
-          replayed->record.total_env_steps != record->total_env_steps) {
-        FinishJob(job, JobState::kFailed,
-                  absl::StrCat("replaying iteration ", record->iteration,
-                               " after a restart gave a different batch than was committed"));
-        return;
-      }
-      continue;
-    }
-    std::optional<std::string> snapshot;
-    if (snapshot_always || job->adaptation->done() || absl::Now() - last_snapshot >= options_.snapshot_interval) {
-      snapshot = job->adaptation->Snapshot();
-      last_snapshot = absl::Now();
-    }
-    // Committed (while the next iteration samples) before it is announced.
-    const absl::Status committed =
-        committer.Submit(Commit{report, std::move(snapshot), job->adaptation->pi_new()});
-    if (!committed.ok()) {
-      FinishJob(job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
-      return;
-    }
-  }
-  if (absl::Status st = committer.Drain(); !st.ok()) {
-    FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
-    return;
-  }
-  bool cancelled = false;
-  {
-    base::MutexLock lock(mu_);
-    cancelled = job->cancel_requested;
-  }
-  if (job->adaptation->done()) {
-    FinishJob(job, JobState::kDone, job->adaptation->stop_reason());
-  } else if (cancelled) {
-    FinishJob(job, JobState::kCancelled, "cancelled by a client");
-  }
-  // Otherwise the coordinator is shutting down: the job stays running in the store.
 }
 
 JobView JobManager::ViewOf(const Job& job) const {
@@ -916,12 +427,13 @@ uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
 void JobManager::UnregisterWorker(uint64_t worker) {
   base::MutexLock lock(mu_);
   scheduler_.RemoveWorker(worker);  // its leases are offered again
+  policy_sync_.ForgetWorker(worker);
   workers_.erase(worker);
   counters_.workers = static_cast<int>(workers_.size());
   WorkChanged();
 }
 
-LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, Worker& worker, const Job& job) {
+LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, const Job& job) {
   LeaseOffer offer;
   offer.lease_id = lease.id;
   offer.job_id = job.id;
@@ -939,31 +451,9 @@ LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, Worker& wor
   offer.deadline_ms = absl::ToInt64Milliseconds(options_.lease_timeout);
   // While a job samples, its policies do not change (the update waits for every shard), so
   // reading them here needs no policy lock.
-  Worker::Known& known = worker.known[job.id];
-  if (!known.has_old) {
-    offer.policy_updates.push_back(FullRows(job.adaptation->pi_old(), true, 0));
-    known.has_old = true;
-  }
-  if (known.new_version != job.version) {
-    const envs::PolicyTable& pi_new = job.adaptation->pi_new();
-    if (known.new_version == job.version - 1 && !job.all_changed) {
-      PolicyRowsUpdate delta;
-      delta.version = job.version;
-      delta.from_version = known.new_version;
-      delta.num_states = pi_new.num_states();
-      delta.num_actions = pi_new.num_actions();
-      delta.rows = job.changed_rows;
-      std::sort(delta.rows.begin(), delta.rows.end());
-      for (const int32_t s : delta.rows) {
-        const auto row = pi_new.row(s);
-        delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
-      }
-      offer.policy_updates.push_back(std::move(delta));
-    } else {
-      offer.policy_updates.push_back(FullRows(pi_new, false, job.version));
-    }
-    known.new_version = job.version;
-  }
+  offer.policy_updates = policy_sync_.UpdatesFor(lease.worker, job.id, job.adaptation->pi_old(),
+                                                 job.adaptation->pi_new(), job.version, job.changed_rows,
+                                                 job.all_changed);
   return offer;
 }
 
@@ -980,7 +470,7 @@ std::optional<LeaseOffer> JobManager::TryLease(uint64_t worker_id, uint64_t* gen
   if (shutdown_ || w == workers_.end()) return std::nullopt;
   std::optional<LeaseScheduler::Lease> lease = scheduler_.Take(worker_id, absl::Now());
   if (!lease) return std::nullopt;
-  return MakeOffer(*lease, *w->second, *jobs_.at(lease->job_id));
+  return MakeOffer(*lease, *jobs_.at(lease->job_id));
 }
 
 void JobManager::WaitForWork(uint64_t generation, absl::Duration timeout) {
@@ -1060,7 +550,7 @@ void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string
   const std::optional<std::string> job_id = scheduler_.Fail(worker_id, lease_id, absl::Now());
   if (!job_id) return;
   // Resend its policies: the worker may have lost them.
-  if (auto w = workers_.find(worker_id); w != workers_.end()) w->second->known.erase(*job_id);
+  policy_sync_.Forget(worker_id, *job_id);
   WorkChanged();
 }
 

@@ -26,64 +26,14 @@
 #include "core/adaptation_job.h"
 #include "core/job_setup.h"
 #include "server/batch_check.h"
+#include "server/job_records.h"
 #include "server/job_store.h"
 #include "server/lease_scheduler.h"
+#include "server/policy_sync.h"
 
 namespace erpo::server {
 
-// A job as a client submits it, in domain terms (the RPC layer converts the wire form).
-struct JobRequest {
-  core::EnvironmentSource env;
-  // pi_old: the exact optimum of `base_env`, or `base_policy`.
-  std::optional<core::EnvironmentSource> base_env;
-  std::optional<envs::PolicyTable> base_policy;
-  std::string preset;                         // empty: "default"
-  std::map<std::string, std::string> params;  // overrides, applied in key order
-  uint64_t seed = 0;                          // 0: the preset's
-  bool evaluate = false;                      // exact evaluation after every iteration
-};
-
-// The request as JSON text, for the store, and back. Doubles round-trip exactly.
-std::string EncodeJobRequest(const JobRequest& request);
-absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text);
-
-// One committed iteration as the manager reports it.
-struct IterationReport {
-  core::IterationRecord record;
-  double wall_seconds = 0.0;  // since the job started running in this process
-};
-
-// A job's public state.
-struct JobView {
-  std::string job_id;
-  JobRequest request;  // without base_policy's table (a table can be large): its shape is below
-  std::optional<std::pair<int, int>> base_policy_shape;  // states, actions
-  JobState state = JobState::kQueued;
-  std::string message;
-  int64_t iterations = 0;
-  int64_t total_env_steps = 0;
-  std::optional<double> optimal_return;
-  std::optional<IterationReport> last;
-  int64_t created_unix_ms = 0;
-  int64_t updated_unix_ms = 0;
-  int max_iterations = 0;
-  std::string params_text;  // core::FormatErpoParams of the resolved parameters
-};
-
-bool IsFinal(JobState state);
-
 enum class PolicyWhich { kTrain, kNew, kGreedy };
-
-// Rows of pi_old or pi_new that a worker needs before it can serve a lease.
-struct PolicyRowsUpdate {
-  bool old_policy = false;   // pi_old (version 0) or pi_new
-  int64_t version = 0;
-  int64_t from_version = -1;  // -1: `rows` is every state
-  int num_states = 0;
-  int num_actions = 0;
-  std::vector<int32_t> rows;
-  std::vector<double> probabilities;  // rows.size() * num_actions
-};
 
 // One shard handed to a worker.
 struct LeaseOffer {
@@ -221,10 +171,8 @@ class JobManager {
   // The view of a job that is not in memory (it has ended), from the store.
   absl::StatusOr<JobView> StoredView(absl::string_view job_id);
   // The offer for a lease the scheduler granted: the lease, the job's sampling parameters and
-  // the policy rows the worker lacks (per-worker policy sync: full rows, or the rows the last
-  // update changed when the worker holds the previous version).
-  LeaseOffer MakeOffer(const LeaseScheduler::Lease& lease, Worker& worker, const Job& job)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // the policy rows the worker lacks (PolicySync).
+  LeaseOffer MakeOffer(const LeaseScheduler::Lease& lease, const Job& job) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Wakes WaitForWork if the scheduler's work generation moved since the last wake-up.
   void WorkChanged() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
@@ -241,6 +189,7 @@ class JobManager {
   base::Mutex mu_;
   base::CondVar work_available_;  // the scheduler's work generation changed, or shutdown
   LeaseScheduler scheduler_ ABSL_GUARDED_BY(mu_);
+  PolicySync policy_sync_ ABSL_GUARDED_BY(mu_);
   uint64_t notified_generation_ ABSL_GUARDED_BY(mu_) = 0;
   base::CondVar job_progress_;    // a shard finished, a job committed or ended, or cancel
   std::map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);

@@ -20,6 +20,7 @@
 #include "erpo/v1/jobs.pb.h"
 #include "google/protobuf/stubs/logging.h"
 #include "core/adaptation_job.h"
+#include "server/job_codec.h"
 #include "server/job_manager.h"
 #include "server/rpc/coordinator_service.h"
 #include "tests/fuzz/fuzz_check.h"

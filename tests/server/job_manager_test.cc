@@ -711,22 +711,5 @@ TEST(JobManagerTest, ResumeReplaysIterationsCommittedWithoutASnapshot) {
   ExpectBitIdentical(policy, InProcessPolicy(request));
 }
 
-// Regression (found by tests/fuzz job_spec): a stored job request with a field of the wrong
-// type ("preset": 5) made DecodeJobRequest throw json's type_error, which terminated the
-// coordinator in JobManager::Open instead of failing that one job.
-TEST(JobRequestCodingTest, StoredRequestWithAFieldOfTheWrongTypeIsDataLoss) {
-  const char* const texts[] = {
-      R"({"env": {"catalogue_name": "frozenlake/level1"}, "preset": 5})",
-      R"({"env": 5})",
-      R"({"env": {"catalogue_name": "x"}, "base_policy": {"states": "two"}})",
-      R"({"env": {"catalogue_name": "x"}, "params": {"alpha": 1.5}})",
-      R"({"env": {"catalogue_name": "x"}, "seed": "one"})",
-  };
-  for (const char* text : texts) {
-    auto request = DecodeJobRequest(text);
-    EXPECT_EQ(request.status().code(), absl::StatusCode::kDataLoss) << text;
-  }
-}
-
 }  // namespace
 }  // namespace erpo::server

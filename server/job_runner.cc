@@ -1,0 +1,254 @@
+// A job's thread (JobManager::RunJob): the ERPO loop over a RemoteSource, whose shards the
+// lease scheduler hands to workers, and a Committer that makes each iteration durable while
+// the next one samples.
+
+#include <chrono>
+#include <utility>
+#include <vector>
+
+#include "base/status_macros.h"
+#include "rollout/parallel_sampler.h"
+#include "server/job_codec.h"
+#include "server/job_manager.h"
+#include "server/job_manager_internal.h"
+
+namespace erpo::server {
+
+class JobManager::RemoteSource : public rollout::BatchSource {
+ public:
+  RemoteSource(JobManager* manager, std::shared_ptr<Job> job) : manager_(manager), job_(std::move(job)) {}
+
+  absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
+    ERPO_RETURN_IF_ERROR(Sample(request, false).status());
+    rollout::BatchStatistics total;
+    base::MutexLock lock(job_->merge_mu);
+    std::swap(total, job_->merged);
+    return total;
+  }
+
+  absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest& request) override {
+    ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
+    std::vector<rollout::EpisodeBatch> batches;
+    batches.reserve(results.size());
+    for (ShardBatch& r : results) batches.push_back(std::get<rollout::EpisodeBatch>(std::move(r)));
+    return batches;
+  }
+
+ private:
+  absl::StatusOr<std::vector<ShardBatch>> Sample(const rollout::SampleRequest& request, bool episodes) {
+    std::vector<ShardBatch> results;
+    {
+      base::MutexLock lock(manager_->mu_);
+      Job& job = *job_;
+      job.sampling = true;
+      job.want_episodes = episodes;
+      job.iteration = request.iteration;
+      job.w = request.w;
+      job.version = request.iteration;
+      job.all_changed = request.all_states_changed;
+      job.changed_rows.assign(request.changed_states.begin(), request.changed_states.end());
+      job.done_shards = 0;
+      {
+        base::MutexLock merge_lock(job.merge_mu);
+        job.merged = rollout::BatchStatistics();
+        job.merged_iteration = request.iteration;
+      }
+      const std::vector<rollout::Shard> shards = rollout::CutShards(request.batch_size, request.shard_size);
+      job.results.assign(episodes ? shards.size() : 0, std::nullopt);
+      manager_->scheduler_.BeginIteration(job.id, request.iteration, shards);
+      manager_->WorkChanged();
+      const int total = static_cast<int>(shards.size());
+      job.total_shards = total;
+      while (job.done_shards < total && !job.cancel_requested && !manager_->shutdown_) {
+        manager_->job_progress_.WaitFor(lock, std::chrono::milliseconds(100));
+        manager_->scheduler_.Expire(absl::Now());
+        manager_->WorkChanged();
+      }
+      job.sampling = false;
+      manager_->scheduler_.EndIteration(job.id);
+      if (job.done_shards < total) {
+        job.results.clear();
+        return absl::CancelledError(job.cancel_requested ? "cancelled" : "coordinator shutting down");
+      }
+      if (episodes) {
+        results.reserve(job.results.size());
+        for (std::optional<ShardBatch>& r : job.results) results.push_back(*std::move(r));
+      }
+      job.results.clear();
+    }
+    return results;
+  }
+
+  JobManager* manager_;
+  std::shared_ptr<Job> job_;
+};
+
+// Commits a job's iterations in order on a thread of its own, one at a time, so iteration i's
+// fsync overlaps the sampling of i + 1; announces each (watchers, GetPolicy) once durable.
+class JobManager::Committer {
+ public:
+  Committer(JobManager* manager, std::shared_ptr<Job> job)
+      : manager_(manager), job_(std::move(job)), thread_([this] { Loop(); }) {}
+  ~Committer() {
+    Drain().IgnoreError();  // the job thread has taken any error from Submit or Drain
+    {
+      base::MutexLock lock(mu_);
+      stop_ = true;
+    }
+    changed_.NotifyAll();
+    thread_.join();
+  }
+
+  // Waits for the previous commit, then hands this one over; the previous one's error if any.
+  absl::Status Submit(Commit commit) {
+    base::MutexLock lock(mu_);
+    changed_.Wait(lock, [this] {
+      mu_.AssertHeld();
+      return Idle();
+    });
+    if (!error_.ok()) return error_;
+    next_ = std::move(commit);
+    changed_.NotifyAll();
+    return absl::OkStatus();
+  }
+
+  absl::Status Drain() {
+    base::MutexLock lock(mu_);
+    changed_.Wait(lock, [this] {
+      mu_.AssertHeld();
+      return Idle();
+    });
+    return error_;
+  }
+
+ private:
+  bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !next_.has_value() && !busy_; }
+  bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return next_.has_value() || stop_; }
+
+  void Loop() {
+    while (true) {
+      Commit commit;
+      {
+        base::MutexLock lock(mu_);
+        changed_.Wait(lock, [this] {
+          mu_.AssertHeld();
+          return HasWork();
+        });
+        if (!next_) return;
+        commit = *std::move(next_);
+        next_.reset();
+        busy_ = true;
+      }
+      const int64_t iteration = commit.report.record.iteration;
+      absl::Status st = manager_->store_->CommitIteration(job_->id, iteration, EncodeReport(commit.report),
+                                                          commit.snapshot);
+      if (st.ok()) {
+        {
+          base::WriterMutexLock lock(job_->policy_mu);
+          job_->committed_pi_new = std::move(commit.pi_new);
+          job_->committed_iterations = iteration + 1;
+        }
+        base::MutexLock lock(manager_->mu_);
+        job_->reports.push_back(commit.report);
+        job_->snapshot_current = commit.snapshot.has_value();
+        job_->updated_unix_ms = NowUnixMs();
+        manager_->job_progress_.NotifyAll();
+      }
+      base::MutexLock lock(mu_);
+      if (!st.ok()) error_ = st;
+      busy_ = false;
+      changed_.NotifyAll();
+    }
+  }
+
+  JobManager* manager_;
+  std::shared_ptr<Job> job_;
+  base::Mutex mu_;
+  base::CondVar changed_;  // next_, busy_ or stop_ changed
+  std::optional<Commit> next_ ABSL_GUARDED_BY(mu_);
+  bool busy_ ABSL_GUARDED_BY(mu_) = false;
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status error_ ABSL_GUARDED_BY(mu_);
+  std::thread thread_;
+};
+
+void JobManager::RunJob(std::shared_ptr<Job> job) {
+  if (job->state != JobState::kRunning) {
+    if (absl::Status st = store_->SetState(job->id, JobState::kRunning, ""); !st.ok()) {
+      FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
+      return;
+    }
+    base::MutexLock lock(mu_);
+    job->state = JobState::kRunning;
+    job->updated_unix_ms = NowUnixMs();
+  }
+  job->started = absl::Now();
+  // Small policies are snapshotted with every iteration; large ones (a 10^6-state table is 32
+  // MB) at most every few seconds and at the end. A restart resumes from the last snapshot
+  // and replays the iterations after it: deterministic, so they come out as committed.
+  const size_t snapshot_bytes = job->adaptation->pi_new().data().size() * sizeof(double);
+  const bool snapshot_always = snapshot_bytes <= options_.snapshot_every_iteration_bytes;
+  absl::Time last_snapshot = absl::Now();
+  RemoteSource source(this, job);
+  Committer committer(this, job);
+  while (!job->adaptation->done()) {
+    {
+      base::MutexLock lock(mu_);
+      if (job->cancel_requested || shutdown_) break;
+    }
+    absl::StatusOr<core::IterationRecord> record = job->adaptation->RunIteration(source);
+    if (!record.ok()) {
+      if (absl::IsCancelled(record.status())) break;
+      committer.Drain().IgnoreError();  // the job fails with the iteration's own error
+      FinishJob(job, JobState::kFailed, std::string(record.status().message()));
+      return;
+    }
+    IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
+    std::optional<IterationReport> replayed;
+    {
+      base::MutexLock lock(mu_);
+      if (record->iteration < static_cast<int64_t>(job->reports.size())) {
+        replayed = job->reports[static_cast<size_t>(record->iteration)];
+      }
+    }
+    if (replayed) {  // committed before a restart: check it came out the same, and go on
+      if (replayed->record.mean_return != record->mean_return ||
+          replayed->record.total_env_steps != record->total_env_steps) {
+        FinishJob(job, JobState::kFailed,
+                  absl::StrCat("replaying iteration ", record->iteration,
+                               " after a restart gave a different batch than was committed"));
+        return;
+      }
+      continue;
+    }
+    std::optional<std::string> snapshot;
+    if (snapshot_always || job->adaptation->done() || absl::Now() - last_snapshot >= options_.snapshot_interval) {
+      snapshot = job->adaptation->Snapshot();
+      last_snapshot = absl::Now();
+    }
+    // Committed (while the next iteration samples) before it is announced.
+    const absl::Status committed =
+        committer.Submit(Commit{report, std::move(snapshot), job->adaptation->pi_new()});
+    if (!committed.ok()) {
+      FinishJob(job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
+      return;
+    }
+  }
+  if (absl::Status st = committer.Drain(); !st.ok()) {
+    FinishJob(job, JobState::kFailed, absl::StrCat("store: ", st.message()));
+    return;
+  }
+  bool cancelled = false;
+  {
+    base::MutexLock lock(mu_);
+    cancelled = job->cancel_requested;
+  }
+  if (job->adaptation->done()) {
+    FinishJob(job, JobState::kDone, job->adaptation->stop_reason());
+  } else if (cancelled) {
+    FinishJob(job, JobState::kCancelled, "cancelled by a client");
+  }
+  // Otherwise the coordinator is shutting down: the job stays running in the store.
+}
+
+}  // namespace erpo::server

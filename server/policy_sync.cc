@@ -1,0 +1,67 @@
+#include "server/policy_sync.h"
+
+#include <algorithm>
+#include <utility>
+
+namespace erpo::server {
+namespace {
+
+PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64_t version) {
+  PolicyRowsUpdate update;
+  update.old_policy = old_policy;
+  update.version = version;
+  update.from_version = -1;
+  update.num_states = table.num_states();
+  update.num_actions = table.num_actions();
+  update.rows.resize(static_cast<size_t>(table.num_states()));
+  for (int s = 0; s < table.num_states(); ++s) update.rows[static_cast<size_t>(s)] = s;
+  update.probabilities.assign(table.data().begin(), table.data().end());
+  return update;
+}
+
+}  // namespace
+
+std::vector<PolicyRowsUpdate> PolicySync::UpdatesFor(uint64_t worker, const std::string& job_id,
+                                                     const envs::PolicyTable& pi_old,
+                                                     const envs::PolicyTable& pi_new, int64_t version,
+                                                     absl::Span<const int32_t> changed_rows,
+                                                     bool all_changed) {
+  std::vector<PolicyRowsUpdate> updates;
+  Sent& sent = sent_[worker][job_id];
+  if (!sent.has_old) {
+    updates.push_back(FullRows(pi_old, true, 0));
+    sent.has_old = true;
+  }
+  if (sent.new_version != version) {
+    if (sent.new_version == version - 1 && !all_changed) {
+      PolicyRowsUpdate delta;
+      delta.version = version;
+      delta.from_version = sent.new_version;
+      delta.num_states = pi_new.num_states();
+      delta.num_actions = pi_new.num_actions();
+      delta.rows.assign(changed_rows.begin(), changed_rows.end());
+      std::sort(delta.rows.begin(), delta.rows.end());
+      for (const int32_t s : delta.rows) {
+        const auto row = pi_new.row(s);
+        delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
+      }
+      updates.push_back(std::move(delta));
+    } else {
+      updates.push_back(FullRows(pi_new, false, version));
+    }
+    sent.new_version = version;
+  }
+  return updates;
+}
+
+void PolicySync::Forget(uint64_t worker, const std::string& job_id) {
+  if (auto w = sent_.find(worker); w != sent_.end()) w->second.erase(job_id);
+}
+
+void PolicySync::ForgetJob(const std::string& job_id) {
+  for (auto& [worker, jobs] : sent_) jobs.erase(job_id);
+}
+
+void PolicySync::ForgetWorker(uint64_t worker) { sent_.erase(worker); }
+
+}  // namespace erpo::server

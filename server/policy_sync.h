@@ -1,0 +1,54 @@
+#ifndef ERPO_SERVER_POLICY_SYNC_H_
+#define ERPO_SERVER_POLICY_SYNC_H_
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/types/span.h"
+#include "envs/policy_table.h"
+
+namespace erpo::server {
+
+// Rows of pi_old or pi_new that a worker needs before it can serve a lease.
+struct PolicyRowsUpdate {
+  bool old_policy = false;   // pi_old (version 0) or pi_new
+  int64_t version = 0;
+  int64_t from_version = -1;  // -1: `rows` is every state
+  int num_states = 0;
+  int num_actions = 0;
+  std::vector<int32_t> rows;
+  std::vector<double> probabilities;  // rows.size() * num_actions
+};
+
+// What each worker has been sent of each job's policies, and so what it lacks for a lease:
+// pi_old once per job; pi_new in full, or, when the worker holds the previous version and the
+// last update changed only some rows, just those rows (a delta: on gridworld/100x100 most
+// updates change a few hundred of 10^4 rows). Thread-compatible: JobManager calls it under
+// its mu_.
+class PolicySync {
+ public:
+  // The updates, in the order to apply them, that bring the worker to pi_old and pi_new at
+  // `version`; `changed_rows` are the rows the update to `version` changed (all when
+  // `all_changed`). Records them as sent: the next call for the same version returns none.
+  std::vector<PolicyRowsUpdate> UpdatesFor(uint64_t worker, const std::string& job_id,
+                                           const envs::PolicyTable& pi_old,
+                                           const envs::PolicyTable& pi_new, int64_t version,
+                                           absl::Span<const int32_t> changed_rows, bool all_changed);
+  // The worker may have lost what it was sent of the job (it failed a lease): resend in full.
+  void Forget(uint64_t worker, const std::string& job_id);
+  void ForgetJob(const std::string& job_id);
+  void ForgetWorker(uint64_t worker);
+
+ private:
+  struct Sent {
+    bool has_old = false;
+    int64_t new_version = -1;
+  };
+  std::map<uint64_t, std::map<std::string, Sent>> sent_;  // per worker, per job
+};
+
+}  // namespace erpo::server
+
+#endif  // ERPO_SERVER_POLICY_SYNC_H_

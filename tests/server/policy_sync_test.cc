@@ -1,0 +1,93 @@
+#include "server/policy_sync.h"
+
+#include <cstdint>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace erpo::server {
+namespace {
+
+using ::testing::ElementsAre;
+using ::testing::ElementsAreArray;
+
+// A 3-state, 2-action policy whose rows differ by `shift`.
+envs::PolicyTable Policy(double shift) {
+  envs::PolicyTable p = envs::PolicyTable::Uniform(3, 2);
+  for (int s = 0; s < 3; ++s) {
+    const double a = 0.1 * (s + 1) + shift;
+    p.row(s)[0] = a;
+    p.row(s)[1] = 1.0 - a;
+  }
+  return p;
+}
+
+TEST(PolicySyncTest, AWorkerGetsPiOldOnceAndPiNewInFullFirst) {
+  PolicySync sync;
+  const envs::PolicyTable pi_old = Policy(0.0);
+  const envs::PolicyTable pi_new = Policy(0.05);
+  const auto first = sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true);
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_TRUE(first[0].old_policy);
+  EXPECT_THAT(first[0].rows, ElementsAre(0, 1, 2));
+  EXPECT_THAT(first[0].probabilities, ElementsAreArray(pi_old.data()));
+  EXPECT_FALSE(first[1].old_policy);
+  EXPECT_EQ(first[1].version, 0);
+  EXPECT_EQ(first[1].from_version, -1);
+  EXPECT_THAT(first[1].probabilities, ElementsAreArray(pi_new.data()));
+  EXPECT_TRUE(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true).empty()) << "already sent";
+  EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, {}, true).size(), 2u) << "another worker";
+  EXPECT_EQ(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, {}, true).size(), 2u) << "another job";
+}
+
+TEST(PolicySyncTest, TheNextVersionIsADeltaOfTheChangedRowsInStateOrder) {
+  PolicySync sync;
+  const envs::PolicyTable pi_old = Policy(0.0);
+  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, {}, true);
+  envs::PolicyTable next = Policy(0.05);
+  next.row(2)[0] = 0.9;
+  next.row(2)[1] = 0.1;
+  next.row(0)[0] = 0.2;
+  next.row(0)[1] = 0.8;
+  const std::vector<int32_t> changed = {2, 0};
+  const auto delta = sync.UpdatesFor(1, "a", pi_old, next, 1, changed, false);
+  ASSERT_EQ(delta.size(), 1u);
+  EXPECT_EQ(delta[0].version, 1);
+  EXPECT_EQ(delta[0].from_version, 0);
+  EXPECT_THAT(delta[0].rows, ElementsAre(0, 2));
+  EXPECT_THAT(delta[0].probabilities, ElementsAre(0.2, 0.8, 0.9, 0.1));
+}
+
+TEST(PolicySyncTest, AWorkerThatSkippedAVersionOrAnUpdateOfEveryRowGetsFullRows) {
+  PolicySync sync;
+  const envs::PolicyTable pi_old = Policy(0.0);
+  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, {}, true);
+  const std::vector<int32_t> changed = {1};
+  const auto skipped = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 2, changed, false);
+  ASSERT_EQ(skipped.size(), 1u);
+  EXPECT_EQ(skipped[0].from_version, -1);
+  EXPECT_EQ(skipped[0].rows.size(), 3u);
+  const auto all = sync.UpdatesFor(1, "a", pi_old, Policy(0.15), 3, changed, true);
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].from_version, -1);
+}
+
+TEST(PolicySyncTest, ForgottenWorkersAndJobsAreSentEverythingAgain) {
+  PolicySync sync;
+  const envs::PolicyTable pi_old = Policy(0.0);
+  const envs::PolicyTable pi_new = Policy(0.05);
+  for (uint64_t w : {1u, 2u}) {
+    for (const char* job : {"a", "b"}) sync.UpdatesFor(w, job, pi_old, pi_new, 0, {}, true);
+  }
+  sync.Forget(1, "a");
+  EXPECT_EQ(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true).size(), 2u);
+  EXPECT_TRUE(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, {}, true).empty());
+  sync.ForgetJob("b");
+  EXPECT_EQ(sync.UpdatesFor(2, "b", pi_old, pi_new, 0, {}, true).size(), 2u);
+  sync.ForgetWorker(2);
+  EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, {}, true).size(), 2u);
+}
+
+}  // namespace
+}  // namespace erpo::server
