@@ -18,7 +18,8 @@ target_link_libraries(erpo_jobs PUBLIC erpo::core erpo::store erpo::rollout absl
                       absl::time PRIVATE nlohmann_json::nlohmann_json)
 
 # The RPC layer and the coordinator executable.
-add_library(erpo_coordinator_rpc rpc/auth.cc rpc/coordinator_service.cc)
+add_library(erpo_coordinator_rpc rpc/auth.cc rpc/conversions.cc rpc/coordinator_service.cc
+            rpc/coordinator_worker_stream.cc)
 target_link_libraries(erpo_coordinator_rpc PUBLIC erpo::jobs erpo::wire gRPC::grpc++ spdlog::spdlog)
 add_executable(erpo-coordinator coordinator_main.cc)
 target_link_libraries(erpo-coordinator PRIVATE erpo_coordinator_rpc erpo::base gRPC::grpc++_reflection)

@@ -1,16 +1,15 @@
-#include "base/mutex.h"
 #include "server/rpc/coordinator_service.h"
 
 #include <algorithm>
-#include <atomic>
 #include <mutex>
-#include <thread>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "proto/wire.h"
+#include "server/rpc/conversions.h"
+#include "server/rpc/coordinator_worker_stream.h"
 #include "spdlog/spdlog.h"
 
 namespace erpo::server::rpc {
@@ -40,14 +39,6 @@ absl::StatusOr<core::EnvironmentSource> SourceFromProto(const v1::EnvironmentRef
   }
 }
 
-void SourceToProto(const core::EnvironmentSource& source, v1::EnvironmentRef* out) {
-  if (!source.catalogue_name.empty()) {
-    out->set_catalogue_name(source.catalogue_name);
-  } else {
-    out->set_spec_text(source.spec_text);
-  }
-}
-
 v1::JobState StateToProto(JobState state) {
   switch (state) {
     case JobState::kQueued: return v1::JOB_STATE_QUEUED;
@@ -72,13 +63,6 @@ void ReportToProto(const IterationReport& report, v1::IterationEvent* out) {
   if (r.train_optimality) out->set_train_optimality(*r.train_optimality);
   if (r.greedy_optimality) out->set_greedy_optimality(*r.greedy_optimality);
   out->set_wall_seconds(report.wall_seconds);
-}
-
-// Messages stay well under gRPC's default 4 MiB.
-constexpr size_t kChunkBytes = 2u << 20;
-
-int RowsPerChunk(int actions) {
-  return static_cast<int>(std::max<size_t>(1, kChunkBytes / (sizeof(double) * static_cast<size_t>(actions) + 4)));
 }
 
 }  // namespace
@@ -265,171 +249,11 @@ grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, con
   return grpc::Status::OK;
 }
 
-namespace {
-
-// Writes a lease, after the policy rows the worker lacks for it; false once the stream broke.
-bool WriteOffer(grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream,
-                const LeaseOffer& offer) {
-  bool written = true;
-  for (const PolicyRowsUpdate& update : offer.policy_updates) {
-    const int per_chunk = RowsPerChunk(update.num_actions);
-    const int total = static_cast<int>(update.rows.size());
-    for (int begin = 0; written && (begin < total || (total == 0 && begin == 0)); begin += per_chunk) {
-      const int end = std::min(total, begin + per_chunk);
-      v1::CoordinatorMessage message;
-      v1::PolicyRows* rows = message.mutable_policy_rows();
-      rows->set_job_id(offer.job_id);
-      rows->set_kind(update.old_policy ? v1::POLICY_KIND_OLD : v1::POLICY_KIND_NEW);
-      rows->set_version(update.version);
-      rows->set_from_version(update.from_version);
-      rows->set_states(update.num_states);
-      rows->set_actions(update.num_actions);
-      rows->mutable_rows()->Add(update.rows.begin() + begin, update.rows.begin() + end);
-      const auto values = update.probabilities.begin() + static_cast<ptrdiff_t>(begin) * update.num_actions;
-      rows->mutable_probabilities()->Add(values, values + static_cast<ptrdiff_t>(end - begin) * update.num_actions);
-      rows->set_last(end == total);
-      written = stream->Write(message);
-      if (total == 0) break;
-    }
-  }
-  v1::CoordinatorMessage message;
-  v1::Lease* lease = message.mutable_lease();
-  lease->set_lease_id(offer.lease_id);
-  lease->set_job_id(offer.job_id);
-  SourceToProto(offer.env, lease->mutable_env());
-  lease->set_iteration(offer.iteration);
-  lease->set_first_episode(offer.first_episode);
-  lease->set_count(offer.count);
-  lease->set_seed(offer.seed);
-  lease->set_w(offer.w);
-  lease->set_policy_version(offer.policy_version);
-  lease->set_fitness_mode(offer.fitness_mode == rollout::FitnessMode::kReturnToGo ? v1::FITNESS_MODE_RETURN_TO_GO
-                                                                             : v1::FITNESS_MODE_EPISODE_RETURN);
-  lease->set_gamma(offer.gamma);
-  lease->set_whole_episodes(offer.whole_episodes);
-  lease->set_deadline_ms(offer.deadline_ms);
-  return written && stream->Write(message);
-}
-
-}  // namespace
-
 grpc::Status WorkerServiceImpl::Connect(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kWorker); !st.ok()) return st;
-  v1::WorkerMessage first;
-  if (!stream->Read(&first) || !first.has_hello()) return Invalid("the first message must be hello");
-  const v1::Hello& hello = first.hello();
-  if (hello.slots() < 1 || hello.slots() > 256) return Invalid("hello.slots: must be in [1, 256]");
-  if (hello.protocol() != wire::kWorkerProtocol) {
-    return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
-                        absl::StrCat("hello.protocol: the worker speaks worker protocol ", hello.protocol(),
-                                     ", this coordinator ", wire::kWorkerProtocol,
-                                     "; run an erpo-worker of the coordinator's build"));
-  }
-  const std::string name = absl::StrCat(hello.worker_id(), "#", hello.incarnation());
-  const uint64_t worker = manager_->RegisterWorker(name, hello.slots());
-  spdlog::info("worker {} connected with {} slots", name, hello.slots());
-
-  std::atomic<bool> reading{true};
-  std::atomic<bool> draining{false};
-  // Leases are taken and written under send_mu, by the reader as soon as a result frees a slot
-  // (no wake-up of another thread for it) and by this thread when new work appears, so each
-  // worker gets its policy rows before the leases that need them.
-  base::Mutex send_mu;
-  bool broken = false;  // a write failed; guarded by send_mu
-  absl::Time last_write = absl::Now();  // guarded by send_mu
-  std::atomic<bool> more{false};  // a slot came free while send_mu was held
-  // Writes every lease the worker can take now; returns the work generation that held for.
-  // The reader does not wait for the lock (the stream's thread may be writing a large table):
-  // it leaves `more` set, which the holder sees before it lets go, or after, and then the
-  // reader's try_lock finds the lock free.
-  auto send_leases = [&](bool wait) {
-    uint64_t generation = 0;
-    more = true;
-    while (more) {
-      if (wait) {
-        send_mu.Lock();
-      } else if (!send_mu.TryLock()) {
-        break;
-      }
-      more = false;
-      while (!broken && !draining) {
-        std::optional<LeaseOffer> offer = manager_->TryLease(worker, &generation);
-        if (!offer) break;
-        broken = !WriteOffer(stream, *offer);
-        last_write = absl::Now();
-      }
-      send_mu.Unlock();
-    }
-    return generation;
-  };
-  std::thread reader([&] {
-    v1::WorkerMessage message;
-    while (stream->Read(&message)) {
-      manager_->Heard(worker);
-      switch (message.message_case()) {
-        case v1::WorkerMessage::kResult: {
-          const v1::Result& r = message.result();
-          absl::StatusOr<ShardBatch> batch =
-              r.has_statistics() ? absl::StatusOr<ShardBatch>(wire::FromProto(r.statistics()))
-                                 : absl::StatusOr<ShardBatch>(wire::FromProto(r.episodes()));
-          absl::Status st = batch.ok() ? manager_->SubmitResult(worker, r.lease_id(), r.policy_version(),
-                                                                *std::move(batch))
-                                       : batch.status();
-          if (!st.ok()) {
-            // A worker that sends malformed data is not trusted with more: it is disconnected
-            // and its leases are offered again.
-            spdlog::warn("worker {}: result of lease {} rejected, disconnecting it: {}", name, r.lease_id(),
-                         std::string(st.message()));
-            context->TryCancel();
-            reading = false;
-            return;
-          }
-          send_leases(/*wait=*/false);
-          break;
-        }
-        case v1::WorkerMessage::kLeaseFailed:
-          spdlog::warn("worker {}: lease {} failed: {}", name, message.lease_failed().lease_id(),
-                       message.lease_failed().message());
-          manager_->LeaseFailed(worker, message.lease_failed().lease_id(), message.lease_failed().message());
-          send_leases(/*wait=*/false);
-          break;
-        case v1::WorkerMessage::kDrain:
-          draining = true;
-          break;
-        default:
-          break;  // heartbeats and repeated hellos carry nothing to act on
-      }
-    }
-    reading = false;
-  });
-
-  // No IsCancelled() here: on a sync stream it polls the call's completion queue, about ten
-  // futex calls an iteration, and a cancelled call ends the reader's Read anyway.
-  while (reading && !manager_->shutting_down()) {
-    const uint64_t generation = send_leases(/*wait=*/true);
-    {
-      base::MutexLock lock(send_mu);
-      if (broken) break;
-      if (absl::Now() - last_write > absl::Seconds(5)) {
-        v1::CoordinatorMessage beat;
-        beat.mutable_heartbeat();
-        if (!stream->Write(beat)) break;
-        last_write = absl::Now();
-      }
-    }
-    if (more) continue;  // a slot came free while the heartbeat held the lock
-    if (draining) {
-      absl::SleepFor(absl::Milliseconds(50));  // it takes no more leases; wait for it to close
-    } else {
-      manager_->WaitForWork(generation, absl::Milliseconds(200));
-    }
-  }
-  context->TryCancel();  // ends the reader's Read if the worker is still there
-  reader.join();
-  manager_->UnregisterWorker(worker);
-  spdlog::info("worker {} disconnected", name);
-  return grpc::Status::OK;
+  CoordinatorWorkerStream worker_stream(*manager_, *context, *stream);
+  return ToGrpc(worker_stream.Run());
 }
 
 }  // namespace erpo::server::rpc

@@ -47,7 +47,7 @@ class WorkerServiceImpl final : public v1::WorkerService::Service {
   WorkerServiceImpl(JobManager* manager, const Authenticator* auth) : manager_(manager), auth_(auth) {}
 
   // The protocol of worker.proto: Hello, then leases out and results in until either side
-  // ends the stream.
+  // ends the stream. A CoordinatorWorkerStream runs it.
   grpc::Status Connect(grpc::ServerContext* context,
                        grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream) override;
 

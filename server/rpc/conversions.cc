@@ -1,0 +1,27 @@
+#include "server/rpc/conversions.h"
+
+#include <algorithm>
+#include <cstddef>
+
+namespace erpo::server::rpc {
+namespace {
+
+// Messages stay well under gRPC's default 4 MiB.
+constexpr size_t kChunkBytes = 2u << 20;
+
+}  // namespace
+
+void SourceToProto(const core::EnvironmentSource& source, v1::EnvironmentRef* out) {
+  if (!source.catalogue_name.empty()) {
+    out->set_catalogue_name(source.catalogue_name);
+  } else {
+    out->set_spec_text(source.spec_text);
+  }
+}
+
+int RowsPerChunk(int actions) {
+  return static_cast<int>(
+      std::max<size_t>(1, kChunkBytes / (sizeof(double) * static_cast<size_t>(actions) + 4)));
+}
+
+}  // namespace erpo::server::rpc
