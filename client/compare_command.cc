@@ -1,4 +1,3 @@
-#include "base/mutex.h"
 #include "client/compare_command.h"
 
 #include <algorithm>
@@ -7,7 +6,6 @@
 #include <cmath>
 #include <fstream>
 #include <map>
-#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -17,9 +15,10 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "base/command_line.h"
-#include "experiments/comparison.h"
+#include "base/mutex.h"
 #include "client/exit_codes.h"
 #include "envs/catalogue.h"
+#include "experiments/comparison.h"
 
 namespace erpo::client {
 namespace {

@@ -4,10 +4,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/command_line.h"
-#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
+#include "envs/environment_loader.h"
 #include "nlohmann/json.hpp"
 
 namespace erpo::client {

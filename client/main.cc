@@ -6,13 +6,13 @@
 #include <string>
 #include <vector>
 
+#include "base/batch_memory.h"
 #include "client/compare_command.h"
 #include "client/envs_command.h"
 #include "client/exit_codes.h"
 #include "client/render_command.h"
 #include "client/run_command.h"
 #include "client/service_commands.h"
-#include "base/batch_memory.h"
 
 namespace {
 

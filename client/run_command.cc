@@ -9,15 +9,14 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/command_line.h"
-#include "envs/environment_loader.h"
-#include "client/exit_codes.h"
-#include "rollout/local_batch_source.h"
-#include "client/policy_files.h"
 #include "base/status_macros.h"
-#include "nlohmann/json.hpp"
+#include "client/exit_codes.h"
+#include "client/policy_files.h"
 #include "core/adaptation_job.h"
 #include "core/job_setup.h"
 #include "envs/environment_loader.h"
+#include "nlohmann/json.hpp"
+#include "rollout/local_batch_source.h"
 
 namespace erpo::client {
 namespace {

@@ -9,12 +9,12 @@
 
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
-#include "rollout/batch.h"
-#include "rollout/batch_source.h"
+#include "core/erpo_params.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
-#include "core/erpo_params.h"
+#include "rollout/batch.h"
+#include "rollout/batch_source.h"
 
 namespace erpo::core {
 

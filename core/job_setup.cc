@@ -5,10 +5,10 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "base/status_macros.h"
 #include "envs/catalogue.h"
 #include "envs/environment_spec.h"
 #include "rollout/batch.h"
-#include "base/status_macros.h"
 
 namespace erpo::core {
 

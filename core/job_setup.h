@@ -8,10 +8,10 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "core/erpo_params.h"
 #include "envs/environment.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
-#include "core/erpo_params.h"
 
 namespace erpo::core {
 

@@ -4,9 +4,9 @@
 #include <cstdint>
 #include <vector>
 
-#include "rollout/batch.h"
-#include "envs/policy_table.h"
 #include "core/erpo_params.h"
+#include "envs/policy_table.h"
+#include "rollout/batch.h"
 
 namespace erpo::core {
 

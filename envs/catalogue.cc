@@ -10,8 +10,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
-#include "envs/environment.h"
 #include "base/status_macros.h"
+#include "envs/environment.h"
 
 namespace erpo::envs {
 

@@ -5,8 +5,8 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
-#include "envs/gridworld_generator.h"
 #include "base/status_macros.h"
+#include "envs/gridworld_generator.h"
 
 namespace erpo::envs {
 namespace {

@@ -9,17 +9,17 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "rollout/local_batch_source.h"
+#include "base/status_macros.h"
+#include "core/adaptation_job.h"
 #include "core/job_setup.h"
 #include "envs/catalogue.h"
 #include "envs/oracle.h"
-#include "base/status_macros.h"
-#include "core/adaptation_job.h"
 #include "experiments/baselines/a2c.h"
 #include "experiments/baselines/dqn.h"
 #include "experiments/baselines/learner.h"
 #include "experiments/baselines/planners.h"
 #include "experiments/baselines/ppo.h"
+#include "rollout/local_batch_source.h"
 
 namespace erpo::experiments {
 namespace {

@@ -10,12 +10,12 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "experiments/domain_randomisation.h"
+#include "core/erpo_params.h"
 #include "envs/environment.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
+#include "experiments/domain_randomisation.h"
 #include "nlohmann/json.hpp"
-#include "core/erpo_params.h"
 
 // What `erpo compare` does for one run: a method on a level for a seed within an env-step
 // budget, recording its learning curve from the oracle. No CLI, no threads: the command

@@ -1,8 +1,8 @@
 #include "experiments/domain_randomisation.h"
 
 #include "absl/strings/str_cat.h"
-#include "envs/random.h"
 #include "base/status_macros.h"
+#include "envs/random.h"
 
 namespace erpo::experiments {
 namespace {

@@ -7,10 +7,10 @@
 #include <cstdint>
 
 #include "absl/status/statusor.h"
-#include "rollout/batch.h"
 #include "envs/policy_table.h"
 #include "erpo/v1/jobs.pb.h"
 #include "erpo/v1/worker.pb.h"
+#include "rollout/batch.h"
 
 namespace erpo::wire {
 

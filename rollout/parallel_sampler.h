@@ -1,17 +1,15 @@
 #ifndef ERPO_ROLLOUT_PARALLEL_SAMPLER_H_
 #define ERPO_ROLLOUT_PARALLEL_SAMPLER_H_
 
-#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <thread>
 #include <vector>
 
-#include "base/mutex.h"
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "base/mutex.h"
 #include "rollout/batch.h"
 #include "rollout/rollout_engine.h"
 

@@ -7,9 +7,9 @@
 
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
-#include "rollout/batch.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
+#include "rollout/batch.h"
 
 namespace erpo::rollout {
 

@@ -1,4 +1,3 @@
-#include "base/mutex.h"
 #include "server/job_manager.h"
 
 #include <algorithm>
@@ -6,12 +5,12 @@
 #include <cmath>
 #include <deque>
 #include <random>
-#include <shared_mutex>
 #include <utility>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "base/mutex.h"
 #include "base/status_macros.h"
 #include "rollout/parallel_sampler.h"
 #include "server/job_codec.h"

@@ -2,29 +2,27 @@
 #define ERPO_SERVER_JOB_MANAGER_H_
 
 #include <atomic>
-#include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
 #include <variant>
 #include <vector>
 
-#include "base/mutex.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "absl/time/time.h"
-#include "rollout/batch.h"
+#include "base/mutex.h"
+#include "core/adaptation_job.h"
+#include "core/job_setup.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
-#include "core/adaptation_job.h"
-#include "core/job_setup.h"
+#include "rollout/batch.h"
 #include "server/batch_check.h"
 #include "server/job_records.h"
 #include "server/job_store.h"

@@ -6,9 +6,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/types/span.h"
-#include "envs/random.h"
 #include "base/status_macros.h"
 #include "core/param_text.h"
+#include "envs/random.h"
 #include "experiments/baselines/actor_critic.h"
 #include "experiments/baselines/table_optimizers.h"
 

@@ -8,11 +8,11 @@
 
 #include "absl/strings/str_cat.h"
 
+#include "core/adaptation_job.h"
+#include "core/replicator.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/oracle.h"
-#include "core/adaptation_job.h"
-#include "core/replicator.h"
 #include "rollout/rollout_engine.h"
 
 namespace erpo {

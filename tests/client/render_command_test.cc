@@ -13,13 +13,13 @@
 #include <vector>
 
 #include "absl/strings/str_split.h"
-#include "envs/environment_loader.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "client/render_map.h"
 #include "client/render_svg.h"
 #include "client/render_text.h"
 #include "envs/environment.h"
+#include "envs/environment_loader.h"
 #include "envs/environment_spec.h"
 #include "envs/policy_table.h"
 #include "gmock/gmock.h"

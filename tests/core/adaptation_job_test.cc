@@ -9,13 +9,13 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "rollout/batch.h"
+#include "core/erpo_params.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "core/erpo_params.h"
+#include "rollout/batch.h"
 #include "tests/core/job_helpers.h"
 
 namespace erpo::core {

@@ -16,9 +16,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/erpo_params.h"
 #include "envs/oracle.h"
 #include "gtest/gtest.h"
-#include "core/erpo_params.h"
 #include "tests/core/job_helpers.h"
 
 namespace erpo::core {

@@ -10,14 +10,14 @@
 #include <string>
 #include <vector>
 
-#include "rollout/local_batch_source.h"
+#include "core/adaptation_job.h"
+#include "core/erpo_params.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "gtest/gtest.h"
-#include "core/adaptation_job.h"
-#include "core/erpo_params.h"
+#include "rollout/local_batch_source.h"
 
 namespace erpo::core::testing_jobs {
 

@@ -4,11 +4,11 @@
 #include <cstdint>
 #include <vector>
 
-#include "rollout/batch.h"
+#include "core/erpo_params.h"
 #include "envs/policy_table.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "core/erpo_params.h"
+#include "rollout/batch.h"
 
 namespace erpo::core {
 namespace {

@@ -33,13 +33,13 @@
 #include <cstdint>
 #include <vector>
 
-#include "rollout/batch.h"
+#include "core/replicator.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/random.h"
 #include "envs/tabular_mdp.h"
 #include "gtest/gtest.h"
-#include "core/replicator.h"
+#include "rollout/batch.h"
 
 namespace erpo::core {
 namespace {

@@ -12,9 +12,9 @@
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/random.h"
-#include "tests/envs/reference_sampler.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/envs/reference_sampler.h"
 #include "tests/envs/test_helpers.h"
 
 namespace erpo::envs {

@@ -16,14 +16,14 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/adaptation_job.h"
+#include "core/erpo_params.h"
 #include "envs/environment.h"
 #include "envs/environment_spec.h"
 #include "envs/policy_table.h"
 #include "erpo/v1/worker.pb.h"
 #include "google/protobuf/stubs/logging.h"
 #include "proto/wire.h"
-#include "core/adaptation_job.h"
-#include "core/erpo_params.h"
 #include "server/job_manager.h"
 #include "tests/fuzz/fuzz_check.h"
 

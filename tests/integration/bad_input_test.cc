@@ -15,8 +15,8 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
-#include "gtest/gtest.h"
 #include "erpo/v1/worker.grpc.pb.h"
+#include "gtest/gtest.h"
 #include "proto/wire.h"
 #include "tests/integration/cluster.h"
 

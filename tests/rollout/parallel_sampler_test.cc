@@ -6,10 +6,10 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "rollout/batch.h"
 #include "envs/policy_table.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "rollout/batch.h"
 #include "tests/rollout/test_mdps.h"
 
 namespace erpo::rollout {

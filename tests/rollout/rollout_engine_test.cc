@@ -7,11 +7,11 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "rollout/batch.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "rollout/batch.h"
 #include "tests/envs/test_helpers.h"
 #include "tests/rollout/test_mdps.h"
 

@@ -21,11 +21,11 @@
 #include <thread>
 #include <vector>
 
-#include "rollout/local_batch_source.h"
-#include "gmock/gmock.h"
-#include "gtest/gtest.h"
 #include "core/adaptation_job.h"
 #include "core/job_setup.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "rollout/local_batch_source.h"
 #include "rollout/rollout_engine.h"
 
 namespace erpo::server {

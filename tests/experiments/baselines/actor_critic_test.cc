@@ -8,8 +8,8 @@
 #include "absl/types/span.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
-#include "gtest/gtest.h"
 #include "experiments/baselines/table_optimizers.h"
+#include "gtest/gtest.h"
 
 namespace erpo::baselines {
 namespace {

@@ -8,9 +8,9 @@
 #include "absl/status/status.h"
 #include "envs/environment.h"
 #include "envs/oracle.h"
+#include "experiments/baselines/vector_env.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "experiments/baselines/vector_env.h"
 #include "tests/envs/test_helpers.h"
 
 namespace erpo::baselines {

@@ -13,8 +13,8 @@
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
-#include "gtest/gtest.h"
 #include "experiments/baselines/learner.h"
+#include "gtest/gtest.h"
 
 namespace erpo::baselines::testing_helpers {
 
