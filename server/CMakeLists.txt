@@ -20,6 +20,7 @@ target_link_libraries(erpo_jobs PUBLIC erpo::core erpo::store erpo::rollout absl
 # The RPC layer and the coordinator executable.
 add_library(erpo_coordinator_rpc rpc/auth.cc rpc/conversions.cc rpc/coordinator_service.cc
             rpc/coordinator_worker_stream.cc)
+add_library(erpo::coordinator_rpc ALIAS erpo_coordinator_rpc)
 target_link_libraries(erpo_coordinator_rpc PUBLIC erpo::jobs erpo::wire gRPC::grpc++ spdlog::spdlog)
 add_executable(erpo-coordinator coordinator_main.cc)
-target_link_libraries(erpo-coordinator PRIVATE erpo_coordinator_rpc erpo::base gRPC::grpc++_reflection)
+target_link_libraries(erpo-coordinator PRIVATE erpo::coordinator_rpc erpo::base gRPC::grpc++_reflection)

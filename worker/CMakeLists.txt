@@ -9,7 +9,8 @@ target_link_libraries(erpo_job_table_cache PUBLIC erpo::rollout erpo::envs absl:
 
 # The stream to the coordinator (WorkerStream) and the reconnecting client, and erpo-worker.
 add_library(erpo_worker_rpc worker_client.cc worker_stream.cc)
+add_library(erpo::worker_rpc ALIAS erpo_worker_rpc)
 target_link_libraries(erpo_worker_rpc PUBLIC erpo::job_table_cache erpo::rollout erpo::wire erpo::channel
                       gRPC::grpc++ spdlog::spdlog absl::time)
 add_executable(erpo-worker worker_main.cc)
-target_link_libraries(erpo-worker PRIVATE erpo_worker_rpc erpo::base)
+target_link_libraries(erpo-worker PRIVATE erpo::worker_rpc erpo::base)

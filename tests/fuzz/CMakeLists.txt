@@ -34,7 +34,7 @@ set(seeds ${CMAKE_CURRENT_BINARY_DIR}/seeds)
 # target: libraries; seed directories (the run script passes the same ones).
 set(map_libs erpo::envs)
 set(map_dirs ${corpus}/map ${PROJECT_SOURCE_DIR}/envs/catalogue)
-set(job_spec_libs erpo_coordinator_rpc erpo::jobs erpo::wire erpo::envs)
+set(job_spec_libs erpo::coordinator_rpc erpo::jobs erpo::wire erpo::envs)
 set(job_spec_dirs ${corpus}/job_spec ${seeds}/job_spec)
 set(worker_message_libs erpo::jobs erpo::wire erpo::envs)
 set(worker_message_dirs ${corpus}/worker_message ${seeds}/worker_message)
