@@ -505,13 +505,9 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
                                  : CheckBatch(batch, first, count, *mdp);
 
   base::MutexLock lock(mu_);
-  // The lease as it was, for the job and shard, before Complete ends it.
-  const LeaseScheduler::Lease* current = scheduler_.Current(worker_id, lease_id);
-  const std::shared_ptr<Job> job = current != nullptr ? jobs_.at(current->job_id) : nullptr;
-  const int shard = current != nullptr ? current->shard : -1;
-  const int64_t iteration = current != nullptr ? current->iteration : -1;
+  LeaseScheduler::Lease lease;
   const LeaseScheduler::Outcome outcome =
-      scheduler_.Complete(worker_id, lease_id, policy_version, valid.ok(), absl::Now());
+      scheduler_.Complete(worker_id, lease_id, policy_version, valid.ok(), absl::Now(), &lease);
   // The worker's stream takes its next lease itself once this returns; others are woken only
   // where the result gave them work (a re-offered shard, copies of stragglers).
   WorkChanged();
@@ -524,6 +520,8 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
     return valid;
   }
   ++counters_.results_accepted;
+  const std::shared_ptr<Job> job = jobs_.at(lease.job_id);
+  const int64_t iteration = lease.iteration;
   if (auto* stats = std::get_if<rollout::BatchStatistics>(&batch)) {
     // Merged outside mu_, which every RPC takes. The shard counts as done only once merged, so
     // the job thread cannot take the iteration's statistics, and start the next, before then.
@@ -535,7 +533,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
     lock.Lock();
     if (!job->sampling || job->iteration != iteration) return absl::OkStatus();  // ended meanwhile
   } else {
-    job->results[shard] = std::move(batch);
+    job->results[lease.shard] = std::move(batch);
   }
   ++job->done_shards;
   // The job thread waits for the whole iteration; waking it for every shard cost a context

@@ -156,12 +156,13 @@ const LeaseScheduler::Lease* LeaseScheduler::Current(uint64_t worker, uint64_t l
 }
 
 LeaseScheduler::Outcome LeaseScheduler::Complete(uint64_t worker, uint64_t lease_id, int64_t version,
-                                                 bool fits, absl::Time now) {
+                                                 bool fits, absl::Time now, Lease* ended) {
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second.worker != worker) return Outcome::kStale;  // expired, or not its
   const Lease lease = std::move(it->second);
   leases_.erase(it);
   Release(lease);
+  if (ended != nullptr) *ended = lease;
   Job& job = jobs_.at(lease.job_id);  // RemoveJob ends a job's leases
   // Copies of stragglers are possible once nothing is pending: a result may give idle
   // workers work.

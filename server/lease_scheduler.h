@@ -80,8 +80,10 @@ class LeaseScheduler {
   // shard not done (what a result would be checked against); null otherwise.
   const Lease* Current(uint64_t worker, uint64_t lease_id) const;
   // The worker's result for the lease, sampled with policy version `version` (a job's version
-  // is its iteration), that `fits` its lease or not. Ends the lease.
-  Outcome Complete(uint64_t worker, uint64_t lease_id, int64_t version, bool fits, absl::Time now);
+  // is its iteration), that `fits` its lease or not. Ends the lease, which goes to `*ended` when
+  // there was one (an accepted result's job, shard and iteration).
+  Outcome Complete(uint64_t worker, uint64_t lease_id, int64_t version, bool fits, absl::Time now,
+                   Lease* ended = nullptr);
   // The worker could not serve the lease (it could not build the environment, say): it ends,
   // and the worker backs off from that job. The job's id, or nullopt when there was no such
   // lease of the worker.
