@@ -10,6 +10,9 @@ enum ExitCode : int {
   kExitUsage = 2,    // the command line itself is wrong: unknown command or flag, bad value
   kExitUnavailable = 3,  // the coordinator could not be reached
   kExitJobFailed = 4,    // submit --wait or watch: the job ended failed or cancelled
+  // run, submit --wait, watch: the job ended but learnt nothing (no signal, or the result is
+  // the start policy); the output's warning says why and what to try.
+  kExitNothingLearnt = 5,
 };
 
 }  // namespace erpo::client

@@ -10,6 +10,7 @@
 #include "client/compare_command.h"
 #include "client/envs_command.h"
 #include "client/exit_codes.h"
+#include "client/maps_command.h"
 #include "client/render_command.h"
 #include "client/run_command.h"
 #include "client/service_commands.h"
@@ -27,6 +28,7 @@ constexpr char kHelp[] =
     "  run      adapt a policy to a shifted environment with ERPO, in this process\n"
     "  compare  ERPO against PPO, A2C, DQN (also warm-started), PPO-DR, A* and IDA* over seeds\n"
     "  render   draw a map with a policy's greedy action in each cell, and its exact return\n"
+    "  maps     write held-out random maps and their shifted levels as spec files (offline)\n"
     "\n"
     "Commands that talk to a coordinator (--coordinator, or $ERPO_COORDINATOR; default\n"
     "127.0.0.1:7431; a bearer token from --token-file or $ERPO_TOKEN_FILE; TLS with --tls-ca or\n"
@@ -105,9 +107,10 @@ int main(int argc, char** argv) {
   if (command == "envs") return erpo::client::RunEnvsCommand(args, std::cout, std::cerr);
   if (command == "run") return erpo::client::RunRunCommand(args, std::cout, std::cerr);
   if (command == "compare") return erpo::client::RunCompareCommand(args, std::cout, std::cerr, isatty(STDERR_FILENO) != 0);
+  if (command == "maps") return erpo::client::RunMapsCommand(args, std::cout, std::cerr);
   if (command == "render") {
     return erpo::client::RunRenderCommand(args, std::cout, std::cerr, isatty(STDOUT_FILENO) != 0);
   }
-  std::cerr << "erpo: unknown command '" << command << "'; commands: envs, run, compare, render, submit, status, list, watch, cancel, policy (see erpo --help)\n";
+  std::cerr << "erpo: unknown command '" << command << "'; commands: envs, run, compare, render, maps, submit, status, list, watch, cancel, policy (see erpo --help)\n";
   return erpo::client::kExitUsage;
 }

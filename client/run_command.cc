@@ -143,6 +143,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   options.params = setup->params;
   options.mdp = setup->mdp;
   options.pi_old = std::move(setup->pi_old);  // the job keeps the only copy
+  options.base_mdp = setup->base_mdp;
   if (!line->Has("no-eval")) options.optimal_return = setup->optimal_return;
   options.oracle = oracle;
   auto job = core::AdaptationJob::Create(std::move(options));
@@ -201,9 +202,9 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   source->reset();  // the sampling tables are not needed for the output
 
   const core::AdaptationJob& done = **job;
-  envs::PolicyTable chosen = which == "new"      ? done.pi_new()
+  envs::PolicyTable chosen = which == "new"      ? done.ResultPiNew()
                              : which == "greedy" ? done.GreedyPolicy()
-                                                 : done.TrainingPolicy();
+                                                 : done.ResultPolicy();
   for (const std::string& file : line->GetAll("policy-out")) {
     if (absl::Status st = WritePolicyFile(file, chosen); !st.ok()) {
       err << "erpo run: " << st.message() << "\n";
@@ -226,18 +227,16 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
                         {"greedy_return", OptionalJson(last ? last->greedy_return : std::nullopt)},
                         {"greedy_optimality", OptionalJson(last ? last->greedy_optimality : std::nullopt)},
                         {"seed", setup->params.seed},
+                        {"result", core::ResultSourceName(done.result_source())},
+                        {"nothing_learnt", done.nothing_learnt()},
+                        {"warning", done.warning().empty() ? nlohmann::json() : nlohmann::json(done.warning())},
                         {"policy_files", line->GetAll("policy-out")}};
     out << j.dump() << "\n";
   } else {
     out << absl::StrFormat("done: %s after %d iterations, %d env steps in %.3f s (%.0f steps/s)\n",
                            done.stop_reason(), done.iteration(), done.total_env_steps(), wall,
                            steps_per_second);
-    if (done.stop_reason() == "no_signal") {
-      out << "note: every episode of the last " << setup->params.patience
-          << " batches gave the same fitness (often: none reached a reward), so ERPO had nothing "
-             "to learn from; try a larger batch_size, a slower schedule (smaller nu) or another "
-             "seed\n";
-    }
+    if (!done.warning().empty()) out << "warning: " << done.warning() << "\n";
     if (last && last->train_optimality) {
       out << absl::StrFormat("pi_train: return %.2f of optimal %.2f, optimality %.4f; greedy: %.4f\n",
                              *last->train_return, *setup->optimal_return, *last->train_optimality,
@@ -245,7 +244,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     }
     for (const std::string& file : line->GetAll("policy-out")) out << "wrote " << which << " policy to " << file << "\n";
   }
-  return kExitOk;
+  return done.nothing_learnt() ? kExitNothingLearnt : kExitOk;
 }
 
 }  // namespace erpo::client

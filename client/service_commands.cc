@@ -107,6 +107,13 @@ std::string StateName(v1::JobState state) {
   }
 }
 
+// submit --wait and watch: 0 when the job is done and learnt something, 5 when it learnt
+// nothing (the warning says why), 4 when it failed or was cancelled.
+int ExitFor(const v1::Job& job) {
+  if (job.state() != v1::JOB_STATE_DONE) return kExitJobFailed;
+  return job.last().nothing_learnt() ? kExitNothingLearnt : kExitOk;
+}
+
 json OptionalJson(bool has, double value) { return has ? json(value) : json(nullptr); }
 
 json JobJson(const v1::Job& job) {
@@ -123,7 +130,9 @@ json JobJson(const v1::Job& job) {
               {"greedy_optimality", OptionalJson(last.has_greedy_optimality(), last.greedy_optimality())},
               {"batch_return", job.iterations() > 0 ? json(last.mean_return()) : json(nullptr)},
               {"wall_seconds", last.wall_seconds()},
-              {"params", job.params()}};
+              {"params", job.params()},
+              {"result", last.result().empty() ? json(nullptr) : json(last.result())},
+              {"warning", last.warning().empty() ? json(nullptr) : json(last.warning())}};
 }
 
 std::string OptimalityText(const v1::IterationEvent& e) {
@@ -314,6 +323,7 @@ void PrintJob(const v1::Job& job, bool as_json, std::ostream& out) {
                          StateName(job.state()), job.iterations(), job.total_env_steps(),
                          job.iterations() > 0 ? OptimalityText(job.last()) : "-",
                          job.message().empty() ? "" : absl::StrCat("  (", job.message(), ")"));
+  if (!job.last().warning().empty()) out << "warning: " << job.last().warning() << "\n";
 }
 
 }  // namespace
@@ -426,7 +436,7 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
       return Fail(err, command, st, c.address);
     }
     PrintJob(job, as_json, out);
-    return job.state() == v1::JOB_STATE_DONE ? kExitOk : kExitJobFailed;
+    return ExitFor(job);
   }
   if (command == "status") {
     v1::Job job;
@@ -465,7 +475,7 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
       return Fail(err, command, st, c.address);
     }
     PrintJob(job, as_json, out);
-    return job.state() == v1::JOB_STATE_DONE ? kExitOk : kExitJobFailed;
+    return ExitFor(job);
   }
   if (command == "cancel") {
     grpc::ClientContext context;

@@ -29,7 +29,100 @@ envs::PolicyTable SoftenOneHotRows(envs::PolicyTable policy, double eps_soft) {
 }
 
 AdaptationJob::AdaptationJob(Options options) : options_(std::move(options)) {
-  pi_new_ = envs::PolicyTable::Uniform(options_.mdp->num_states(), options_.mdp->num_actions());
+  pi_new_ = options_.params.pi_new_start == PiNewStart::kOld
+                ? options_.pi_old
+                : envs::PolicyTable::Uniform(options_.mdp->num_states(), options_.mdp->num_actions());
+  if (options_.params.ModelFitness()) {
+    model_ = std::make_unique<EmpiricalModel>(options_.mdp, options_.params.gamma, options_.base_mdp,
+                                              options_.params.model_prior);
+  }
+}
+
+const char* ResultSourceName(AdaptationJob::ResultSource source) {
+  switch (source) {
+    case AdaptationJob::ResultSource::kFinal: return "final";
+    case AdaptationJob::ResultSource::kBest: return "best";
+    case AdaptationJob::ResultSource::kStart: return "start";
+  }
+  return "final";
+}
+
+double AdaptationJob::CurrentWeight() const {
+  if (options_.params.guard && iteration_ == 0) return 1.0;
+  return options_.params.WeightAt(schedule_steps_);
+}
+
+bool AdaptationJob::SignificantlyBelow(const ReturnEstimate& a, const ReturnEstimate& b, double scale) {
+  const double drop = b.mean - a.mean;
+  if (!(drop > 0.0) || a.episodes < 1 || b.episodes < 1) return false;
+  const double se = std::sqrt(a.variance / static_cast<double>(a.episodes) + b.variance / static_cast<double>(b.episodes));
+  if (se == 0.0) return drop > 1e-9 * scale;
+  constexpr double kZ99 = 2.326;  // one-sided 99%
+  return drop / se > kZ99;
+}
+
+std::optional<AdaptationJob::ReturnEstimate> AdaptationJob::best_estimate() const {
+  if (!best_) return std::nullopt;
+  return best_->estimate;
+}
+
+bool AdaptationJob::nothing_learnt() const {
+  if (!done_) return false;
+  if (stop_reason_ == "no_signal" || result_source_ == ResultSource::kStart) return true;
+  // The best batch was the reference itself: pi_old alone.
+  return result_source_ == ResultSource::kBest && best_ && best_->w == 1.0;
+}
+
+const envs::PolicyTable& AdaptationJob::ResultPiNew() const {
+  if (done_ && result_source_ == ResultSource::kBest && best_) return best_->pi_new;
+  if (done_ && result_source_ == ResultSource::kStart) return options_.pi_old;
+  return pi_new_;
+}
+
+double AdaptationJob::ResultWeight() const {
+  if (done_ && result_source_ == ResultSource::kBest && best_) return best_->w;
+  if (done_ && result_source_ == ResultSource::kStart) return 1.0;
+  return CurrentWeight();
+}
+
+envs::PolicyTable AdaptationJob::ResultPolicy() const {
+  return MixPolicies(options_.pi_old, ResultPiNew(), ResultWeight());
+}
+
+void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
+  result_source_ = ResultSource::kFinal;
+  warning_.clear();
+  const double scale = options_.mdp->return_scale();
+  if (stop_reason_ == "no_signal") {
+    warning_ =
+        "no batch of the last iterations gave the update anything to learn from (typically no episode reached a "
+        "reward), so pi_new learnt nothing there; try fitness_mode=model, a larger batch_size or a smaller nu";
+  }
+  if (!options_.params.guard || !start_) return;
+  if (SignificantlyBelow(last, *start_, scale)) result_source_ = ResultSource::kBest;
+  if (start_exact_return_) {
+    auto exact = [&]() -> std::optional<double> {
+      auto r = envs::ExpectedReturn(*options_.mdp, ResultPolicy(), options_.oracle);
+      return r.ok() ? std::optional<double>(*r) : std::nullopt;
+    };
+    const double tolerance = 1e-9 * scale;
+    std::optional<double> result = exact();
+    if (result && *result < *start_exact_return_ - tolerance && result_source_ == ResultSource::kFinal) {
+      result_source_ = ResultSource::kBest;
+      result = exact();
+    }
+    if (result && *result < *start_exact_return_ - tolerance) result_source_ = ResultSource::kStart;
+  }
+  const std::string advice = "; try fitness_mode=model, a larger batch_size or a smaller nu";
+  if (result_source_ == ResultSource::kBest) {
+    warning_ = absl::StrCat("the final policy's return (", last.mean,
+                            " a batch) was below the start policy's; returning the best policy sampled, from iteration ",
+                            best_->iteration, " (", best_->estimate.mean, " a batch)",
+                            best_->w == 1.0 ? ": the start policy itself" : "", advice);
+  } else if (result_source_ == ResultSource::kStart) {
+    warning_ = absl::StrCat("no policy sampled was exactly as good as the start policy; returning the start policy",
+                            advice);
+  }
 }
 
 absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options options) {
@@ -40,8 +133,25 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
     return absl::InvalidArgumentError(absl::StrCat(
         "optimality needs a positive optimal return; got ", *options.optimal_return));
   }
+  if (options.params.model_prior > 0.0) {
+    if (options.base_mdp == nullptr) {
+      return absl::InvalidArgumentError(
+          "model_prior needs the base environment's table: give the base as an environment, not a policy");
+    }
+    if (options.base_mdp->num_states() != options.mdp->num_states() ||
+        options.base_mdp->num_actions() != options.mdp->num_actions()) {
+      return absl::InvalidArgumentError("model_prior: the base environment's states and actions differ from the target's");
+    }
+  }
   options.pi_old = SoftenOneHotRows(std::move(options.pi_old), options.params.eps_soft);
-  return std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
+  std::optional<double> start_exact;
+  if (options.optimal_return && options.params.guard) {
+    auto r = envs::ExpectedReturn(*options.mdp, options.pi_old, options.oracle);
+    if (r.ok()) start_exact = *r;
+  }
+  auto job = std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
+  job->start_exact_return_ = start_exact;
+  return job;
 }
 
 envs::PolicyTable AdaptationJob::MixPolicies(const envs::PolicyTable& pi_old, envs::PolicyTable pi_new,
@@ -61,9 +171,11 @@ envs::PolicyTable AdaptationJob::TrainingPolicy() const {
 namespace {
 
 // Snapshot layout: magic, version, then fixed-width little-endian fields (this project runs
-// on little-endian machines; the magic catches anything else), then pi_new row-major.
+// on little-endian machines; the magic catches anything else), then pi_new row-major, then
+// (version 2) the schedule, the guard's estimates and best policy, the result, and the model's
+// counts.
 constexpr uint32_t kSnapshotMagic = 0x4f505245;  // "ERPO"
-constexpr uint32_t kSnapshotVersion = 1;
+constexpr uint32_t kSnapshotVersion = 2;
 
 template <typename T>
 void Put(std::string& out, T value) {
@@ -75,6 +187,34 @@ bool Get(absl::string_view& in, T* value) {
   if (in.size() < sizeof(T)) return false;
   std::memcpy(value, in.data(), sizeof(T));
   in.remove_prefix(sizeof(T));
+  return true;
+}
+
+void PutEstimate(std::string& out, const std::optional<AdaptationJob::ReturnEstimate>& e) {
+  Put(out, static_cast<uint8_t>(e.has_value()));
+  const AdaptationJob::ReturnEstimate v = e.value_or(AdaptationJob::ReturnEstimate{});
+  Put(out, v.mean);
+  Put(out, v.variance);
+  Put(out, v.episodes);
+}
+
+bool GetEstimate(absl::string_view& in, std::optional<AdaptationJob::ReturnEstimate>* e) {
+  uint8_t has = 0;
+  AdaptationJob::ReturnEstimate v;
+  if (!Get(in, &has) || !Get(in, &v.mean) || !Get(in, &v.variance) || !Get(in, &v.episodes)) return false;
+  *e = has != 0 ? std::optional<AdaptationJob::ReturnEstimate>(v) : std::nullopt;
+  return v.episodes >= 0;
+}
+
+bool GetTable(absl::string_view& in, int states, int actions, envs::PolicyTable* table) {
+  const size_t values = static_cast<size_t>(states) * static_cast<size_t>(actions);
+  if (in.size() < values * sizeof(double)) return false;
+  envs::PolicyTable t(states, actions);
+  for (int s = 0; s < states; ++s) {
+    for (double& p : t.row(s)) Get(in, &p);
+  }
+  if (!t.Validate(states, actions).ok()) return false;
+  *table = std::move(t);
   return true;
 }
 
@@ -98,6 +238,19 @@ std::string AdaptationJob::Snapshot() const {
   Put(out, static_cast<uint32_t>(stop_reason_.size()));
   out += stop_reason_;
   for (const double p : probabilities) Put(out, p);
+  Put(out, schedule_steps_);
+  Put(out, static_cast<int32_t>(no_signal_streak_));
+  PutEstimate(out, start_);
+  PutEstimate(out, best_estimate());
+  if (best_) {
+    Put(out, best_->iteration);
+    Put(out, best_->w);
+    for (const double p : best_->pi_new.data()) Put(out, p);
+  }
+  Put(out, static_cast<uint8_t>(result_source_));
+  Put(out, static_cast<uint32_t>(warning_.size()));
+  out += warning_;
+  if (model_ != nullptr) model_->AppendTo(&out);
   return out;
 }
 
@@ -124,13 +277,45 @@ absl::Status AdaptationJob::Restore(absl::string_view snapshot) {
   if (iteration < 0 || steps < 0 || quiet < 0 || flat_quiet < 0) return bad("negative counter");
   const std::string reason(snapshot.substr(0, reason_size));
   snapshot.remove_prefix(reason_size);
-  const size_t values = static_cast<size_t>(states) * static_cast<size_t>(actions);
-  if (snapshot.size() != values * sizeof(double)) return bad("policy size");
-  envs::PolicyTable pi_new(states, actions);
-  for (int s = 0; s < states; ++s) {
-    for (double& p : pi_new.row(s)) Get(snapshot, &p);
+  envs::PolicyTable pi_new;
+  if (!GetTable(snapshot, states, actions, &pi_new)) return bad("pi_new");
+  int64_t schedule_steps = 0;
+  int32_t streak = 0;
+  std::optional<ReturnEstimate> start, best_estimate;
+  if (!Get(snapshot, &schedule_steps) || !Get(snapshot, &streak) || !GetEstimate(snapshot, &start) ||
+      !GetEstimate(snapshot, &best_estimate) || schedule_steps < 0 || streak < 0) {
+    return bad("schedule or estimates");
   }
-  ERPO_RETURN_IF_ERROR(pi_new.Validate(states, actions));
+  std::optional<Best> best;
+  if (best_estimate) {
+    best.emplace();
+    best->estimate = *best_estimate;
+    if (!Get(snapshot, &best->iteration) || !Get(snapshot, &best->w) || !(best->w >= 0.0 && best->w <= 1.0) ||
+        !GetTable(snapshot, states, actions, &best->pi_new)) {
+      return bad("best policy");
+    }
+  }
+  uint8_t source = 0;
+  uint32_t warning_size = 0;
+  if (!Get(snapshot, &source) || source > static_cast<uint8_t>(ResultSource::kStart) ||
+      !Get(snapshot, &warning_size) || snapshot.size() < warning_size) {
+    return bad("result");
+  }
+  std::string warning(snapshot.substr(0, warning_size));
+  snapshot.remove_prefix(warning_size);
+  std::unique_ptr<EmpiricalModel> model;
+  if (model_ != nullptr) {  // restored aside, so a bad snapshot leaves the job unchanged
+    model = std::make_unique<EmpiricalModel>(*model_);
+    ERPO_RETURN_IF_ERROR(model->Restore(&snapshot));
+  }
+  if (!snapshot.empty()) return bad("trailing bytes");
+  if (model != nullptr) model_ = std::move(model);
+  schedule_steps_ = schedule_steps;
+  no_signal_streak_ = streak;
+  start_ = start;
+  best_ = std::move(best);
+  result_source_ = static_cast<ResultSource>(source);
+  warning_ = std::move(warning);
   pi_new_ = std::move(pi_new);
   iteration_ = iteration;
   total_env_steps_ = steps;
@@ -145,8 +330,7 @@ absl::Status AdaptationJob::Restore(absl::string_view snapshot) {
 }
 
 envs::PolicyTable AdaptationJob::GreedyPolicy() const {
-  return envs::PolicyTable::Deterministic(options_.mdp->num_actions(),
-                                          TrainingPolicy().GreedyActions());
+  return envs::PolicyTable::Deterministic(options_.mdp->num_actions(), ResultPolicy().GreedyActions());
 }
 
 absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource& source) {
@@ -154,7 +338,7 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
   const ErpoParams& params = options_.params;
   IterationRecord record;
   record.iteration = iteration_;
-  record.w = params.WeightAt(iteration_);
+  record.w = CurrentWeight();
   rollout::SampleRequest request;
   request.iteration = iteration_;
   request.w = record.w;
@@ -202,7 +386,18 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
                                             " episodes; the batch has ", params.batch_size));
   }
 
+  if (model_ != nullptr) {  // first-visit steps and counts in; the model's returns-to-go out
+    model_->Add(stats.transitions);
+    stats = model_->Fitness(stats, options_.pi_old, pi_new_, record.w);
+  }
   const AffineFitness phi = FitnessFor(params, stats, options_.mdp->return_lower_bound());
+  record.signal = !phi.no_op && stats.max_value > stats.min_value;
+  const ReturnEstimate estimate{stats.return_sum.Mean(stats.episodes), rollout::ReturnVariance(stats),
+                                stats.episodes};
+  if (params.guard) {
+    if (iteration_ == 0) start_ = estimate;
+    if (!best_ || estimate.mean > best_->estimate.mean) best_ = Best{estimate, iteration_, record.w, pi_new_};
+  }
   ReplicatorResult update = ReplicatorUpdate(stats, phi, params.alpha, params.p_floor, &pi_new_);
   changed_states_ = std::move(update.updated_states);
   all_changed_ = false;
@@ -228,17 +423,32 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
     flat_quiet_iterations_ = 0;
   }
   previous_return_ = record.mean_return;
+  no_signal_streak_ = record.signal ? 0 : no_signal_streak_ + 1;
+  // The schedule: the reference iteration (guard) takes no step; the signal schedule steps
+  // only after a batch with signal.
+  const bool reference = params.guard && iteration_ == 0;
+  if (!reference && (params.schedule == WeightSchedule::kFixed || record.signal)) ++schedule_steps_;
   ++iteration_;
   if (quiet_iterations_ >= params.patience) {
     done_ = true;
     stop_reason_ = flat_quiet_iterations_ >= quiet_iterations_ ? "no_signal" : "converged";
+  } else if (params.schedule == WeightSchedule::kSignal && !at_floor && no_signal_streak_ >= params.patience) {
+    // w waits for signal that does not come: stop rather than sample pi_old until the cap.
+    done_ = true;
+    stop_reason_ = "no_signal";
   } else if (iteration_ >= params.max_iterations) {
     done_ = true;
     stop_reason_ = "max_iterations";
   }
+  if (done_) {
+    ChooseResult(estimate);
+    record.result = ResultSourceName(result_source_);
+    record.warning = warning_;
+    record.nothing_learnt = nothing_learnt();
+  }
 
   if (options_.optimal_return) {
-    const envs::PolicyTable train = TrainingPolicy();
+    const envs::PolicyTable train = ResultPolicy();
     auto train_return = envs::ExpectedReturn(*options_.mdp, train, options_.oracle);
     auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
     if (train_return.ok()) {

@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "core/erpo_params.h"
+#include "core/model_fitness.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
@@ -27,6 +28,14 @@ struct IterationRecord {
   int64_t env_steps = 0;          // this iteration's
   int64_t total_env_steps = 0;    // so far
   int64_t states_updated = 0;
+  // Whether the batch gave the update something to learn from (its fitness inputs not all
+  // equal); the signal schedule moves w only after such a batch.
+  bool signal = false;
+  // On the last iteration of a finished job: which policy it returns ("final", "best",
+  // "start"), the warning (empty when none) and whether it learnt nothing.
+  std::string result;
+  std::string warning;
+  bool nothing_learnt = false;
   // Exact return (oracle) of the training policy after the update and of its greedy policy,
   // and their optimality, when evaluation is on.
   std::optional<double> train_return;
@@ -47,7 +56,25 @@ class AdaptationJob {
     // Oracle evaluation per iteration; off when optimal_return is unset.
     std::optional<double> optimal_return;
     envs::OracleOptions oracle;
+    // The base environment's table, for the model fitness mode's prior (model_prior > 0).
+    std::shared_ptr<const envs::TabularMdp> base_mdp;
   };
+
+  // Which policy a finished job returns (params.guard).
+  enum class ResultSource {
+    kFinal,  // pi_train after the last iteration: Algorithm 1's output
+    kBest,   // the final one was significantly worse than the start: the best batch's policy
+    kStart,  // nothing sampled was as good as the start, exactly: pi_old
+  };
+  // A batch's estimate of its policy's expected return.
+  struct ReturnEstimate {
+    double mean = 0.0;
+    double variance = 0.0;  // of one episode's return
+    int64_t episodes = 0;
+  };
+  // Whether `a` is significantly below `b`: one-sided Welch z-test at 99% (z > 2.326); when
+  // both batches are constant, any drop beyond rounding (1e-9 of `scale`).
+  static bool SignificantlyBelow(const ReturnEstimate& a, const ReturnEstimate& b, double scale);
 
   static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
 
@@ -60,19 +87,35 @@ class AdaptationJob {
   // quiet batch had all fitness inputs equal, so nothing was learnt: typically no episode
   // reached a reward; a larger batch_size or slower schedule may help) or "max_iterations".
   const std::string& stop_reason() const { return stop_reason_; }
+  // Once done, which policy the job returns, and a warning when that is not simply the final
+  // pi_train or nothing was learnt (empty otherwise); nothing_learnt() when the result is the
+  // start policy or the job stopped with no signal (the CLI's exit status 5).
+  ResultSource result_source() const { return result_source_; }
+  const std::string& warning() const { return warning_; }
+  bool nothing_learnt() const;
+  // The reference batch (iteration 0, pi_old alone) and the best batch so far, with guard on.
+  const std::optional<ReturnEstimate>& start_estimate() const { return start_; }
+  std::optional<ReturnEstimate> best_estimate() const;
+  int64_t best_iteration() const { return best_ ? best_->iteration : -1; }
   int64_t iteration() const { return iteration_; }
   int64_t total_env_steps() const { return total_env_steps_; }
   const ErpoParams& params() const { return options_.params; }
 
   const envs::PolicyTable& pi_old() const { return options_.pi_old; }
   const envs::PolicyTable& pi_new() const { return pi_new_; }
-  // The weight the next iteration samples with; the training policy uses it.
-  double CurrentWeight() const { return options_.params.WeightAt(iteration_); }
+  // The weight the next iteration samples with; the training policy uses it. With guard on,
+  // iteration 0 samples pi_old alone (w = 1) and the schedule starts at iteration 1.
+  double CurrentWeight() const;
   // pi_train = w * pi_old + (1 - w) * pi_new with the current weight: Algorithm 1's output.
   envs::PolicyTable TrainingPolicy() const;
+  // What the job returns: TrainingPolicy() until it is done, then per result_source(). Also as
+  // its pi_new and weight (the result is ResultWeight() * pi_old + (1 - w) * ResultPiNew()).
+  envs::PolicyTable ResultPolicy() const;
+  const envs::PolicyTable& ResultPiNew() const;
+  double ResultWeight() const;
   // w * pi_old + (1 - w) * pi_new for tables of one shape.
   static envs::PolicyTable MixPolicies(const envs::PolicyTable& pi_old, envs::PolicyTable pi_new, double w);
-  // The greedy policy of pi_train, one-hot.
+  // The greedy policy of the result, one-hot.
   envs::PolicyTable GreedyPolicy() const;
   // The states whose pi_new rows the last iteration changed (what a sampler must refresh).
   absl::Span<const int32_t> last_changed_states() const { return changed_states_; }
@@ -86,6 +129,8 @@ class AdaptationJob {
 
  private:
   explicit AdaptationJob(Options options);
+  // Sets result_source_ and warning_ once the job is done.
+  void ChooseResult(const ReturnEstimate& last);
 
   Options options_;
   envs::PolicyTable pi_new_;
@@ -98,7 +143,24 @@ class AdaptationJob {
   std::string stop_reason_;
   std::vector<int32_t> changed_states_;
   bool all_changed_ = true;
+  int64_t schedule_steps_ = 0;   // steps w has taken (the iteration count under kFixed)
+  int no_signal_streak_ = 0;     // consecutive iterations without signal
+  std::optional<double> start_exact_return_;  // pi_old's, where the oracle runs
+  std::optional<ReturnEstimate> start_;
+  struct Best {
+    ReturnEstimate estimate;
+    int64_t iteration = 0;
+    double w = 1.0;
+    envs::PolicyTable pi_new;  // as that iteration sampled it
+  };
+  std::optional<Best> best_;
+  ResultSource result_source_ = ResultSource::kFinal;
+  std::string warning_;
+  std::unique_ptr<EmpiricalModel> model_;  // fitness_mode=model
 };
+
+// "final", "best" or "start".
+const char* ResultSourceName(AdaptationJob::ResultSource source);
 
 // (1 - eps) * onehot + eps / A for rows that are one-hot; other rows unchanged.
 // Takes the table by value so a caller that moves it in pays for no copy.

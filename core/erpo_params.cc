@@ -43,8 +43,8 @@ constexpr Preset kPaperPresets[] = {
 
 }  // namespace
 
-double ErpoParams::WeightAt(int64_t iteration) const {
-  return std::max(w0 - static_cast<double>(iteration) * nu, w_floor);
+double ErpoParams::WeightAt(int64_t steps) const {
+  return std::max(w0 - static_cast<double>(steps) * nu, w_floor);
 }
 
 absl::Status ValidateErpoParams(const ErpoParams& p, int num_actions) {
@@ -69,6 +69,15 @@ absl::Status ValidateErpoParams(const ErpoParams& p, int num_actions) {
   if (p.patience < 1 || p.patience > 10000) return RangeError("patience", p.patience, "[1, 10000]");
   if (p.max_iterations < 1 || p.max_iterations > kMaxIterations) {
     return RangeError("max_iterations", p.max_iterations, "[1, 1000000]");
+  }
+  if (!(p.model_prior >= 0.0 && p.model_prior <= 1e6)) return RangeError("model_prior", p.model_prior, "[0, 1e6]");
+  if (p.ModelFitness() && p.transform == FitnessTransformKind::kExponential) {
+    return absl::InvalidArgumentError(
+        "fitness_mode=model takes transform minmax or fixed; exp needs whole episodes, which the model mode does "
+        "not send");
+  }
+  if (p.model_prior > 0.0 && !p.ModelFitness()) {
+    return absl::InvalidArgumentError("model_prior needs fitness_mode=model");
   }
   return absl::OkStatus();
 }
@@ -98,12 +107,45 @@ absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::stri
       p.fitness_mode = rollout::FitnessMode::kEpisodeReturn;
     } else if (value == "to-go") {
       p.fitness_mode = rollout::FitnessMode::kReturnToGo;
+    } else if (value == "model") {
+      p.fitness_mode = rollout::FitnessMode::kModel;
     } else {
       return absl::InvalidArgumentError(
-          absl::StrCat("fitness_mode must be episode or to-go; got '", value, "'"));
+          absl::StrCat("fitness_mode must be episode, to-go or model; got '", value, "'"));
     }
     return absl::OkStatus();
   }
+  if (key == "schedule") {
+    if (value == "fixed") {
+      p.schedule = WeightSchedule::kFixed;
+    } else if (value == "signal") {
+      p.schedule = WeightSchedule::kSignal;
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat("schedule must be fixed or signal; got '", value, "'"));
+    }
+    return absl::OkStatus();
+  }
+  if (key == "pi_new_start") {
+    if (value == "uniform") {
+      p.pi_new_start = PiNewStart::kUniform;
+    } else if (value == "old") {
+      p.pi_new_start = PiNewStart::kOld;
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat("pi_new_start must be uniform or old; got '", value, "'"));
+    }
+    return absl::OkStatus();
+  }
+  if (key == "guard") {
+    if (value == "1" || value == "true") {
+      p.guard = true;
+    } else if (value == "0" || value == "false") {
+      p.guard = false;
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat("guard must be 0 or 1; got '", value, "'"));
+    }
+    return absl::OkStatus();
+  }
+  if (key == "model_prior") return parse(p.model_prior);
   if (key == "transform") {
     if (value == "minmax") {
       p.transform = FitnessTransformKind::kMinMax;
@@ -120,7 +162,8 @@ absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::stri
   return absl::InvalidArgumentError(absl::StrCat(
       "unknown parameter '", key,
       "'; parameters: batch_size, shard_size, w0, nu, w_floor, alpha, fitness_mode, gamma, "
-      "transform, kappa, beta, p_floor, eps_soft, delta, patience, max_iterations, seed"));
+      "transform, kappa, beta, p_floor, eps_soft, delta, patience, max_iterations, seed, schedule, "
+      "pi_new_start, guard, model_prior"));
 }
 
 }  // namespace
@@ -166,6 +209,9 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
       ErpoParams p;
       p.fitness_mode = rollout::FitnessMode::kEpisodeReturn;
       p.gamma = 1.0;
+      p.schedule = WeightSchedule::kFixed;
+      p.pi_new_start = PiNewStart::kUniform;
+      p.guard = false;
       p.transform = FitnessTransformKind::kMinMax;
       p.kappa = 1e-3;
       p.batch_size = preset.batch_size;
@@ -198,13 +244,18 @@ std::string FormatErpoParams(const ErpoParams& p) {
   return absl::StrFormat(
       "batch_size=%d shard_size=%d w0=%g nu=%g w_floor=%g alpha=%g fitness_mode=%s gamma=%g "
       "transform=%s kappa=%g beta=%g p_floor=%g eps_soft=%g delta=%g patience=%d "
-      "max_iterations=%d seed=%d",
+      "max_iterations=%d seed=%d schedule=%s pi_new_start=%s guard=%d model_prior=%g",
       p.batch_size, p.shard_size, p.w0, p.nu, p.w_floor, p.alpha,
-      p.fitness_mode == rollout::FitnessMode::kReturnToGo ? "to-go" : "episode", p.gamma,
+      p.fitness_mode == rollout::FitnessMode::kReturnToGo ? "to-go"
+      : p.ModelFitness()                                   ? "model"
+                                                           : "episode",
+      p.gamma,
       p.transform == FitnessTransformKind::kMinMax       ? "minmax"
       : p.transform == FitnessTransformKind::kFixedShift ? "fixed"
                                                          : "exp",
-      p.kappa, p.beta, p.p_floor, p.eps_soft, p.delta, p.patience, p.max_iterations, p.seed);
+      p.kappa, p.beta, p.p_floor, p.eps_soft, p.delta, p.patience, p.max_iterations, p.seed,
+      p.schedule == WeightSchedule::kSignal ? "signal" : "fixed",
+      p.pi_new_start == PiNewStart::kOld ? "old" : "uniform", p.guard ? 1 : 0, p.model_prior);
 }
 
 }  // namespace erpo::core

@@ -20,6 +20,16 @@ namespace erpo::core {
 //                 returns. Not affine: needs whole episodes, not sufficient statistics.
 enum class FitnessTransformKind { kMinMax, kFixedShift, kExponential };
 
+// How w moves (ALGORITHM.md, "The schedule"):
+//   kFixed:   w_i = max(w0 - i nu, w_floor), the paper's;
+//   kSignal:  w steps down by nu only after an iteration whose batch gave the update something
+//             to learn from (its fitness inputs not all equal), so pi_old keeps steering while
+//             pi_new has nothing to go on.
+enum class WeightSchedule { kFixed, kSignal };
+
+// What pi_new starts from: the uniform table (the paper's), or pi_old (softened).
+enum class PiNewStart { kUniform, kOld };
+
 // Every parameter of an ERPO job. Defaults are this project's (docs/RESULTS.md says how they
 // were chosen); the paper's settings are presets. Plain value type.
 struct ErpoParams {
@@ -41,11 +51,22 @@ struct ErpoParams {
   int patience = 20;                 // consecutive quiet iterations (w at its floor) to stop
   int max_iterations = 3000;
   uint64_t seed = 1;
+  WeightSchedule schedule = WeightSchedule::kSignal;
+  PiNewStart pi_new_start = PiNewStart::kUniform;
+  // Never worse than the start: iteration 0 samples pi_old alone (w = 1) as the reference, and
+  // a result whose estimated return is significantly below the reference's (one-sided Welch
+  // test at 99%), or whose exact return is below pi_old's where the oracle runs, is replaced
+  // by the best policy sampled (AdaptationJob). Off in the paper presets.
+  bool guard = true;
+  // Model fitness: pseudo-counts of the base environment's table per pair (0 = off).
+  double model_prior = 0.0;
 
-  // w of iteration i: max(w0 - i * nu, w_floor), from the integer i so no drift accumulates.
-  double WeightAt(int64_t iteration) const;
+  // w after `steps` steps of the schedule: max(w0 - steps * nu, w_floor), from the integer so
+  // no drift accumulates. Under kFixed the step count is the iteration.
+  double WeightAt(int64_t steps) const;
   // Whether workers may send sufficient statistics (phi affine in x).
   bool AllowsSufficientStatistics() const { return transform != FitnessTransformKind::kExponential; }
+  bool ModelFitness() const { return fitness_mode == rollout::FitnessMode::kModel; }
 };
 
 // OK or INVALID_ARGUMENT naming the field, its value and the allowed range. `num_actions` is
@@ -53,8 +74,8 @@ struct ErpoParams {
 absl::Status ValidateErpoParams(const ErpoParams& params, int num_actions);
 
 // Sets one field from "key=value" text (the CLI's --set and job files). Keys are the field
-// names above; fitness_mode is episode|to-go, transform minmax|fixed|exp. On error `params` is
-// unchanged.
+// names above; fitness_mode is episode|to-go|model, transform minmax|fixed|exp, schedule
+// fixed|signal, pi_new_start uniform|old, guard 0|1. On error `params` is unchanged.
 absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::string_view value);
 
 // What the environment-dependent presets look at.

@@ -83,6 +83,7 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(AdaptationRequest request) {
                           BaseOptimum(*request.base_env, request.base_name, *setup.mdp, request.oracle));
     setup.pi_old = envs::PolicyTable::Deterministic(setup.mdp->num_actions(), base_optimum.greedy_actions);
     setup.base_q_values = std::move(base_optimum.q_values);
+    setup.base_mdp = std::shared_ptr<const envs::TabularMdp>(request.base_env, &request.base_env->mdp);
     setup.base_label = absl::StrCat("optimum of ", request.base_name);
   } else {
     setup.pi_old = *std::move(request.base_policy);

@@ -50,6 +50,7 @@ struct AdaptationSetup {
   std::string base_label;                       // where pi_old came from
   envs::PolicyTable pi_old;
   std::vector<double> base_q_values;            // with a base environment: its Q*
+  std::shared_ptr<const envs::TabularMdp> base_mdp;  // with a base environment: its table
   ErpoParams params;
 };
 

@@ -26,6 +26,7 @@ add_library(erpo_envs
   gridworld_generator.cc
   oracle.cc
   policy_table.cc
+  random_maps.cc
   shift_metrics.cc
   tabular_mdp.cc
   taxi_map.cc

@@ -136,6 +136,22 @@ void ToProto(const rollout::BatchStatistics& stats, v1::BatchStatistics* out) {
   out->set_return_sum_low(stats.return_sum.low());
   out->set_min_value(stats.min_value);
   out->set_max_value(stats.max_value);
+  out->set_return_square_sum_high(stats.return_square_sum.high());
+  out->set_return_square_sum_low(stats.return_square_sum.low());
+  if (!stats.transitions.empty()) {
+    v1::TransitionCounts* t = out->mutable_transitions();
+    const int n = static_cast<int>(stats.transitions.size());
+    t->mutable_pairs()->Reserve(n);
+    t->mutable_next_states()->Reserve(n);
+    t->mutable_outcomes()->Reserve(n);
+    t->mutable_counts()->Reserve(n);
+    for (const rollout::TransitionCount& c : stats.transitions) {
+      t->add_pairs(c.pair);
+      t->add_next_states(c.next_state);
+      t->add_outcomes((static_cast<uint32_t>(c.reward_id) << 1) | static_cast<uint32_t>(c.terminal));
+      t->add_counts(c.count);
+    }
+  }
 }
 
 absl::StatusOr<rollout::BatchStatistics> FromProto(const v1::BatchStatistics& stats) {
@@ -147,6 +163,19 @@ absl::StatusOr<rollout::BatchStatistics> FromProto(const v1::BatchStatistics& st
   out.return_sum = rollout::FixedSum::FromHalves(stats.return_sum_high(), stats.return_sum_low());
   out.min_value = stats.min_value();
   out.max_value = stats.max_value();
+  out.return_square_sum = rollout::FixedSum::FromHalves(stats.return_square_sum_high(), stats.return_square_sum_low());
+  const v1::TransitionCounts& t = stats.transitions();
+  const int n = t.pairs_size();
+  if (t.next_states_size() != n || t.outcomes_size() != n || t.counts_size() != n) {
+    return absl::InvalidArgumentError("statistics.transitions: arrays of unequal length");
+  }
+  out.transitions.reserve(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const uint32_t outcome = t.outcomes(i);
+    if ((outcome >> 1) > 0xFFFFu) return absl::InvalidArgumentError("statistics.transitions: reward term out of range");
+    out.transitions.push_back(rollout::TransitionCount{t.pairs(i), t.next_states(i), static_cast<uint16_t>(outcome >> 1),
+                                                       (outcome & 1u) != 0, t.counts(i)});
+  }
   return out;
 }
 

@@ -29,12 +29,43 @@ std::vector<VisitStat> MergeSorted(const std::vector<VisitStat>& a, const std::v
 
 }  // namespace
 
+std::vector<TransitionCount> MergeTransitionCounts(const std::vector<TransitionCount>& a,
+                                                   const std::vector<TransitionCount>& b) {
+  std::vector<TransitionCount> out;
+  out.reserve(a.size() + b.size());
+  size_t i = 0;
+  size_t j = 0;
+  while (i < a.size() || j < b.size()) {
+    if (j == b.size() || (i < a.size() && TransitionCount::KeyLess(a[i], b[j]))) {
+      out.push_back(a[i++]);
+    } else if (i == a.size() || TransitionCount::KeyLess(b[j], a[i])) {
+      out.push_back(b[j++]);
+    } else {
+      TransitionCount t = a[i++];
+      t.count += b[j++].count;
+      out.push_back(t);
+    }
+  }
+  return out;
+}
+
+double ReturnVariance(const BatchStatistics& stats) {
+  if (stats.episodes < 2) return 0.0;
+  const double n = static_cast<double>(stats.episodes);
+  const double mean = stats.return_sum.Mean(stats.episodes);
+  const double mean_square = stats.return_square_sum.Mean(stats.episodes) / BatchStatistics::kSquareScale;
+  // The unbiased estimate; rounding can take a constant batch's a hair below 0.
+  return std::max(0.0, (mean_square - mean * mean) * n / (n - 1.0));
+}
+
 void BatchStatistics::Merge(const BatchStatistics& other) {
   pairs = MergeSorted(pairs, other.pairs);
   states = MergeSorted(states, other.states);
+  if (!other.transitions.empty()) transitions = MergeTransitionCounts(transitions, other.transitions);
   episodes += other.episodes;
   steps += other.steps;
   return_sum.Add(other.return_sum);
+  return_square_sum.Add(other.return_square_sum);
   min_value = std::min(min_value, other.min_value);
   max_value = std::max(max_value, other.max_value);
 }
@@ -110,6 +141,7 @@ void FirstVisitAccumulator::EndEpisode(int lane, absl::Span<const double> reward
   LaneMarks& marks = lanes_[lane];
   const size_t n = rewards.size();
   const bool to_go = mode_ == FitnessMode::kReturnToGo;
+  const bool model = mode_ == FitnessMode::kModel;
   if (to_go) {
     to_go_.resize(n);
     double g = 0.0;
@@ -125,7 +157,7 @@ void FirstVisitAccumulator::EndEpisode(int lane, absl::Span<const double> reward
   inputs_.resize(n);
   for (int i = 0; i < marks.num_pairs; ++i) {
     const int32_t j = marks.pair_steps[i];
-    const double x = FitnessInput(to_go ? to_go_[j] : episode_return);
+    const double x = model ? static_cast<double>(j) : FitnessInput(to_go ? to_go_[j] : episode_return);
     inputs_[j] = x;
     pairs_.Credit(marks.pair_slots[i], x);
     min_value = std::min(min_value, x);
@@ -145,6 +177,8 @@ void FirstVisitAccumulator::EndEpisode(int lane, absl::Span<const double> reward
   ++totals_.episodes;
   totals_.steps += static_cast<int64_t>(n);
   totals_.return_sum.Add(undiscounted_return);
+  const double square = undiscounted_return * undiscounted_return * BatchStatistics::kSquareScale;
+  totals_.return_square_sum.Add(std::min(square, BatchStatistics::kMaxSquare));
 }
 
 void FirstVisitAccumulator::AddBatch(const EpisodeBatch& batch, absl::Span<const envs::RewardTerm> reward_terms) {
@@ -166,7 +200,28 @@ void FirstVisitAccumulator::SetExponentialTransform(double mean, double std, dou
   exp_scale_ = std > 0.0 ? beta / std : 0.0;
 }
 
+void FirstVisitAccumulator::DrainTransitions() {
+  std::vector<TransitionCount>& out = totals_.transitions;
+  out.clear();
+  for (size_t slot = 0; slot < pairs_.slots.size(); ++slot) {
+    const size_t begin = out.size();
+    for (int32_t i = pairs_.slots[slot].first_outcome; i >= 0; i = outcomes_[i].next) {
+      const OutcomeNode& node = outcomes_[i];
+      out.push_back(TransitionCount{pairs_.key_of[slot], node.outcome.next_state, node.outcome.reward_id,
+                                    node.outcome.terminal, node.count});
+    }
+    // A pair's list is short (its branching), so sorting it in place is cheap.
+    std::sort(out.begin() + static_cast<std::ptrdiff_t>(begin), out.end(), TransitionCount::KeyLess);
+  }
+  // Pairs in key order: the slots' lists are contiguous per pair, so a stable sort by pair
+  // keeps each pair's order.
+  std::stable_sort(out.begin(), out.end(),
+                   [](const TransitionCount& a, const TransitionCount& b) { return a.pair < b.pair; });
+  outcomes_.clear();
+}
+
 BatchStatistics FirstVisitAccumulator::Take() {
+  if (counts_transitions()) DrainTransitions();
   BatchStatistics result = std::move(totals_);
   pairs_.Drain(&result.pairs);
   states_.Drain(&result.states);

@@ -92,6 +92,33 @@ struct VisitStat {
   friend bool operator==(const VisitStat&, const VisitStat&) = default;
 };
 
+// How often one observed transition happened: pair (state * num_actions + action) led to
+// next_state, earning reward term reward_id, and ended the episode or not. The model fitness
+// mode's sufficient statistic.
+struct TransitionCount {
+  int32_t pair = 0;
+  int32_t next_state = 0;
+  uint16_t reward_id = 0;
+  bool terminal = false;
+  int64_t count = 0;
+  // Order of the list: by pair, then by what the outcome was.
+  static bool KeyLess(const TransitionCount& a, const TransitionCount& b) {
+    if (a.pair != b.pair) return a.pair < b.pair;
+    if (a.next_state != b.next_state) return a.next_state < b.next_state;
+    if (a.reward_id != b.reward_id) return a.reward_id < b.reward_id;
+    return a.terminal < b.terminal;
+  }
+  static bool SameKey(const TransitionCount& a, const TransitionCount& b) {
+    return a.pair == b.pair && a.next_state == b.next_state && a.reward_id == b.reward_id &&
+           a.terminal == b.terminal;
+  }
+  friend bool operator==(const TransitionCount&, const TransitionCount&) = default;
+};
+
+// Merges two TransitionCount lists sorted by KeyLess, adding the counts of equal keys.
+std::vector<TransitionCount> MergeTransitionCounts(const std::vector<TransitionCount>& a,
+                                                   const std::vector<TransitionCount>& b);
+
 // Sufficient statistics of a batch or a shard of it: enough for the replicator update when the
 // fitness transform is affine in x (ALGORITHM.md). Lists are sorted by key, keys unique.
 struct BatchStatistics {
@@ -102,6 +129,15 @@ struct BatchStatistics {
   // Sum of the episodes' undiscounted returns: the batch mean eta_i estimates the training
   // policy's expected return whatever gamma the fitness uses.
   FixedSum return_sum;
+  // Sum of the squared undiscounted returns, each scaled by kSquareScale and capped at
+  // kMaxSquare (returns beyond 2^22 in magnitude are undercounted): with return_sum, the
+  // batch's variance, for the test that the result is no worse than the start.
+  static constexpr double kSquareScale = 1.0 / 65536.0;  // (g / 256)^2
+  static constexpr double kMaxSquare = FixedSum::kMaxMagnitude / 2;
+  FixedSum return_square_sum;
+  // Model fitness mode only (empty otherwise): every step's transition, counted; sorted by
+  // TransitionCount::KeyLess, keys unique.
+  std::vector<TransitionCount> transitions;
   double min_value = std::numeric_limits<double>::infinity();   // over all fitness inputs x
   double max_value = -std::numeric_limits<double>::infinity();
 
@@ -114,7 +150,15 @@ struct BatchStatistics {
 enum class FitnessMode {
   kEpisodeReturn,  // x = the episode's (discounted) return, for every pair it visits
   kReturnToGo,     // x = the (discounted) return from the pair's first visit on
+  // x = the step (from 0) of the pair's, or the state's, first visit, and every transition is
+  // counted: the coordinator builds an empirical model from the counts of all iterations and
+  // takes as fitness the model's return-to-go at the pair's mean first-visit step
+  // (core/model_fitness.h).
+  kModel,
 };
+
+// The batch's mean and variance of undiscounted returns from its sums.
+double ReturnVariance(const BatchStatistics& stats);
 
 // Accumulates first-visit statistics of whole episodes, the same way the rollout engine does
 // when it streams statistics, so both forms of a batch give identical BatchStatistics.
@@ -154,6 +198,23 @@ class FirstVisitAccumulator {
     marks.state_slots[marks.num_states] = state_slot;
     marks.num_states += states_.Visit(state_slot, lane, marks.episode) ? 1 : 0;
   }
+  // Model mode: counts the transition `pair` -> `outcome` (call after the step's MarkStep).
+  void CountTransition(int32_t pair, const envs::Transition& outcome) {
+    Slot& slot = pairs_.slots[pairs_.slot_of[pair]];
+    int32_t* link = &slot.first_outcome;
+    while (*link >= 0) {
+      OutcomeNode& node = outcomes_[*link];
+      if (node.outcome.next_state == outcome.next_state && node.outcome.reward_id == outcome.reward_id &&
+          node.outcome.terminal == outcome.terminal) {
+        ++node.count;
+        return;
+      }
+      link = &node.next;
+    }
+    *link = static_cast<int32_t>(outcomes_.size());
+    outcomes_.push_back(OutcomeNode{outcome, 1, -1});
+  }
+  bool counts_transitions() const { return mode_ == FitnessMode::kModel; }
   // `undiscounted_return` must be the rewards summed in step order from 0.0, as AddEpisode
   // sums them.
   void EndEpisode(int lane, absl::Span<const double> rewards, double episode_return,
@@ -175,8 +236,10 @@ class FirstVisitAccumulator {
     static_assert(kLanes == 2, "one -1 per lane below");
     int32_t last_episode[kLanes] = {-1, -1};
     int32_t count = 0;
+    int32_t first_outcome = -1;  // model mode, pairs: head of the pair's list in outcomes_
     FixedSum sum;
   };
+  static_assert(sizeof(Slot) == 32, "the slot fits in the FixedSum's alignment");
   // The keys of one kind (pairs, or states) that this shard touched.
   struct Keys {
     explicit Keys(size_t num_keys) : slot_of(num_keys, -1) {}
@@ -215,6 +278,13 @@ class FirstVisitAccumulator {
     int num_states = 0;
   };
   double FitnessInput(double x) const;
+  // Model mode: the transition lists of the pairs' slots, sorted, into totals_.
+  void DrainTransitions();
+  struct OutcomeNode {
+    envs::Transition outcome;
+    int64_t count = 0;
+    int32_t next = -1;
+  };
 
   int num_actions_;
   FitnessMode mode_;
@@ -225,6 +295,7 @@ class FirstVisitAccumulator {
   std::vector<double> to_go_;         // return-to-go per step of the current episode
   std::vector<double> inputs_;        // fitness input per step that first visits its pair
   std::vector<double> episode_rewards_;  // AddBatch: the rewards of the episode being added
+  std::vector<OutcomeNode> outcomes_;  // model mode: per pair slot, a list of its outcomes
   BatchStatistics totals_;
   bool exponential_ = false;
   double exp_mean_ = 0.0;

@@ -246,6 +246,8 @@ template <RolloutEngine::MixtureKind kKind, int kStride, bool kMarkVisits, int k
     // Branch-free and off the state chain, so it overlaps it. Statistics keep no states or
     // actions: the marks hold what the episode's end needs.
     accumulator_.MarkStep(kLane, t, state, pair);
+    // The model fitness mode's transition counts: a predictable branch off the state chain.
+    if (accumulator_.counts_transitions()) accumulator_.CountTransition(pair, e);
   } else {
     lane.states[t] = state;
     lane.actions[t] = a;

@@ -4,11 +4,41 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "base/status_macros.h"
 
 namespace erpo::server {
 
-absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
-                        const envs::TabularMdp& mdp) {
+namespace {
+
+// Model mode: every transition one the MDP can make from its pair, keys sorted and unique,
+// counts adding up to the batch's steps.
+absl::Status CheckTransitions(const rollout::BatchStatistics& stats, const envs::TabularMdp& mdp) {
+  int64_t total = 0;
+  for (size_t i = 0; i < stats.transitions.size(); ++i) {
+    const rollout::TransitionCount& t = stats.transitions[i];
+    if (t.pair < 0 || t.pair >= mdp.num_pairs() || t.count < 1 || t.count > stats.steps ||
+        (i > 0 && !rollout::TransitionCount::KeyLess(stats.transitions[i - 1], t))) {
+      return absl::InvalidArgumentError("batch transition counts: a pair or count out of range, or keys out of order");
+    }
+    bool known = false;
+    for (uint32_t o = mdp.outcome_begin(t.pair); o < mdp.outcome_end(t.pair) && !known; ++o) {
+      const envs::Transition& e = mdp.transitions()[o];
+      known = e.next_state == t.next_state && e.reward_id == t.reward_id && e.terminal == t.terminal;
+    }
+    if (!known) return absl::InvalidArgumentError("batch transition counts: a transition the environment cannot make");
+    total += t.count;
+  }
+  if (total != stats.steps) {
+    return absl::InvalidArgumentError(absl::StrCat("batch transition counts add up to ", total, "; the batch has ",
+                                                   stats.steps, " steps"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count, const envs::TabularMdp& mdp,
+                        rollout::FitnessMode mode) {
   const int64_t pairs = mdp.num_pairs();
   const int64_t max_steps = count * mdp.max_steps();
   // Every return and fitness input of an honest batch lies within the MDP's return bounds, and
@@ -40,8 +70,24 @@ absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
       return absl::InvalidArgumentError("batch statistics keys or counts out of range");
     }
     if (!(stats->min_value <= stats->max_value)) return absl::InvalidArgumentError("batch min/max out of order");
-    if (!in_bounds(stats->min_value) || !in_bounds(stats->max_value)) {
+    const bool model = mode == rollout::FitnessMode::kModel;
+    if (model) {  // the inputs are first-visit steps
+      if (!(stats->min_value >= 0.0 && stats->max_value < mdp.max_steps())) {
+        return absl::InvalidArgumentError("batch min/max outside the step cap");
+      }
+      ERPO_RETURN_IF_ERROR(CheckTransitions(*stats, mdp));
+    } else if (!stats->transitions.empty()) {
+      return absl::InvalidArgumentError("batch has transition counts outside the model fitness mode");
+    } else if (!in_bounds(stats->min_value) || !in_bounds(stats->max_value)) {
       return absl::InvalidArgumentError("batch min/max outside the environment's return bounds");
+    }
+    // Squared returns lie within the square of the larger bound (scaled, capped).
+    const double bound = std::max(std::abs(mdp.return_lower_bound()), std::abs(mdp.return_upper_bound())) + slack;
+    const double square_bound =
+        std::min(bound * bound * rollout::BatchStatistics::kSquareScale, rollout::BatchStatistics::kMaxSquare);
+    const double mean_square = stats->return_square_sum.Mean(stats->episodes);
+    if (!(mean_square >= -1e-9 && mean_square <= square_bound * (1.0 + 1e-9) + 1e-9)) {
+      return absl::InvalidArgumentError("batch squared returns outside the environment's return bounds");
     }
     // Each key's mean is a mean of inputs in [min, max]; a sum beyond count * max (a worker can
     // send 2^100 for one pair) would pass every check above and dominate the update. The

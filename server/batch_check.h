@@ -16,10 +16,12 @@ using ShardBatch = std::variant<rollout::BatchStatistics, rollout::EpisodeBatch>
 // Checks a worker's batch for episodes [first, first + count) against the job's MDP (episode
 // count, steps, keys sorted and in range, counts, arrays consistent, states, actions and
 // reward ids in range, returns within the environment's bounds, and every statistics mean
-// within the batch's own min and max), so nothing a worker sends can corrupt a job.
-// JobManager::SubmitResult's check; a free function so tests and fuzzers drive it alone.
-absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count,
-                        const envs::TabularMdp& mdp);
+// within the batch's own min and max; in the model fitness mode, first-visit steps within the
+// step cap and every counted transition one the MDP has, the counts adding up to the steps),
+// so nothing a worker sends can corrupt a job. JobManager::SubmitResult's check; a free
+// function so tests and fuzzers drive it alone.
+absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count, const envs::TabularMdp& mdp,
+                        rollout::FitnessMode mode);
 
 }  // namespace erpo::server
 

@@ -90,7 +90,10 @@ std::string EncodeReport(const IterationReport& report) {
               {"greedy_return", OptionalJson(r.greedy_return)},
               {"train_optimality", OptionalJson(r.train_optimality)},
               {"greedy_optimality", OptionalJson(r.greedy_optimality)},
-              {"wall_seconds", report.wall_seconds}}
+              {"wall_seconds", report.wall_seconds},
+              {"result", r.result},
+              {"warning", r.warning},
+              {"nothing_learnt", r.nothing_learnt}}
       .dump();
 }
 
@@ -113,6 +116,9 @@ absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
     r.train_optimality = OptionalFromJson(j, "train_optimality");
     r.greedy_optimality = OptionalFromJson(j, "greedy_optimality");
     report.wall_seconds = j.value("wall_seconds", 0.0);
+    r.result = j.value("result", std::string());
+    r.warning = j.value("warning", std::string());
+    r.nothing_learnt = j.value("nothing_learnt", false);
   } catch (const json::exception& e) {
     return absl::DataLossError(absl::StrCat("an iteration record is damaged: ", e.what()));
   }

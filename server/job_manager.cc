@@ -59,7 +59,8 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       absl::Status restored = snapshot ? j->adaptation->Restore(*snapshot) : absl::OkStatus();
       {
         base::WriterMutexLock lock(j->policy_mu);  // not shared yet: uncontended
-        j->committed_pi_new = j->adaptation->pi_new();
+        j->committed_pi_new = j->adaptation->ResultPiNew();
+        j->committed_w = j->adaptation->ResultWeight();
         j->committed_iterations = j->adaptation->iteration();
       }
       j->snapshot_current = restored.ok() && j->adaptation->iteration() == s.iterations;
@@ -142,12 +143,14 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   options.params = setup.params;
   options.mdp = setup.mdp;
   options.pi_old = setup.pi_old;
+  options.base_mdp = setup.base_mdp;
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
   options.oracle = options_.oracle;
   ERPO_ASSIGN_OR_RETURN(job->adaptation, core::AdaptationJob::Create(std::move(options)));
   {
     base::WriterMutexLock lock(job->policy_mu);  // not shared yet: uncontended
     job->committed_pi_new = job->adaptation->pi_new();
+    job->committed_w = job->adaptation->CurrentWeight();
   }
   setup.pi_old = envs::PolicyTable();  // the adaptation job holds pi_old
   setup.base_q_values.clear();
@@ -371,14 +374,16 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
   }
   envs::PolicyTable pi_new;
   int64_t iterations = 0;
+  double w = 1.0;
   {
     base::ReaderMutexLock lock(job->policy_mu);
     pi_new = job->committed_pi_new;
     iterations = job->committed_iterations;
+    w = job->committed_w;
   }
   if (which == PolicyWhich::kNew) return std::make_pair(std::move(pi_new), iterations);
   const core::AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
-  envs::PolicyTable train = core::AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), a.params().WeightAt(iterations));
+  envs::PolicyTable train = core::AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), w);
   if (which == PolicyWhich::kGreedy) {
     train = envs::PolicyTable::Deterministic(train.num_actions(), train.GreedyActions());
   }
@@ -404,7 +409,8 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::Reload(absl::string
   }
   {
     base::WriterMutexLock lock(job->policy_mu);  // not shared yet: uncontended
-    job->committed_pi_new = job->adaptation->pi_new();
+    job->committed_pi_new = job->adaptation->ResultPiNew();
+    job->committed_w = job->adaptation->ResultWeight();
     job->committed_iterations = stored.iterations;
   }
   job->message = stored.message;
@@ -488,6 +494,7 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
   int64_t first = 0;
   int64_t count = 0;
   bool want_episodes = false;
+  rollout::FitnessMode mode = rollout::FitnessMode::kReturnToGo;
   {
     base::MutexLock lock(mu_);
     if (const LeaseScheduler::Lease* lease = scheduler_.Current(worker_id, lease_id)) {
@@ -496,13 +503,14 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
       first = lease->first;
       count = lease->count;
       want_episodes = job.want_episodes;
+      mode = job.adaptation->params().fitness_mode;
     }
   }
   const bool episodes = std::holds_alternative<rollout::EpisodeBatch>(batch);
   const absl::Status valid = mdp == nullptr ? absl::OkStatus()  // stale: dropped below
                              : episodes != want_episodes
                                  ? absl::InvalidArgumentError("result is in the wrong form for the lease")
-                                 : CheckBatch(batch, first, count, *mdp);
+                                 : CheckBatch(batch, first, count, *mdp, mode);
 
   base::MutexLock lock(mu_);
   LeaseScheduler::Lease lease;

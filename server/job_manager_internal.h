@@ -22,7 +22,7 @@ inline int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
 // A job and the iteration it samples (the lease scheduler holds that iteration's shards).
 // `adaptation` belongs to the job thread (MakeOffer reads its policies while the job waits for
 // its shards);
-// `committed_pi_new` and `committed_iterations` are guarded by `policy_mu`; the rest by the
+// `committed_pi_new`, `committed_iterations` and `committed_w` are guarded by `policy_mu`; the rest by the
 // manager's mu_.
 struct JobManager::Job {
   std::string id;
@@ -32,6 +32,9 @@ struct JobManager::Job {
   base::SharedMutex policy_mu;
   envs::PolicyTable committed_pi_new ABSL_GUARDED_BY(policy_mu);  // pi_new as of the last committed iteration: GetPolicy's
   int64_t committed_iterations ABSL_GUARDED_BY(policy_mu) = 0;
+  // The weight GetPolicy mixes committed_pi_new with: the next iteration's while the job runs,
+  // the result's once it is done (AdaptationJob::ResultWeight).
+  double committed_w ABSL_GUARDED_BY(policy_mu) = 1.0;
 
   // What views show, fixed at creation so that it outlives a release.
   std::optional<std::pair<int, int>> base_policy_shape;
@@ -80,7 +83,8 @@ struct JobManager::Worker {
 struct JobManager::Commit {
   IterationReport report;
   std::optional<std::string> snapshot;
-  envs::PolicyTable pi_new;
+  envs::PolicyTable pi_new;  // and w: what GetPolicy mixes once this is committed
+  double w = 1.0;
 };
 
 }  // namespace erpo::server

@@ -146,6 +146,7 @@ class JobManager::Committer {
         {
           base::WriterMutexLock lock(job_->policy_mu);
           job_->committed_pi_new = std::move(commit.pi_new);
+          job_->committed_w = commit.w;
           job_->committed_iterations = iteration + 1;
         }
         base::MutexLock lock(manager_->mu_);
@@ -228,7 +229,8 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     }
     // Committed (while the next iteration samples) before it is announced.
     const absl::Status committed =
-        committer.Submit(Commit{report, std::move(snapshot), job->adaptation->pi_new()});
+        committer.Submit(Commit{report, std::move(snapshot), job->adaptation->ResultPiNew(),
+                                job->adaptation->ResultWeight()});
     if (!committed.ok()) {
       FinishJob(job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
       return;

@@ -204,9 +204,11 @@ absl::Status WorkerStream::SampleLease(const v1::Lease& lease, EnginesByJob& eng
   std::unique_ptr<rollout::RolloutEngine>& engine = engines[lease.job_id()];
   if (engine == nullptr || &engine->compiled() != tables->compiled.get()) {
     rollout::RolloutOptions options;
-    options.fitness_mode = lease.fitness_mode() == v1::FITNESS_MODE_RETURN_TO_GO
-                               ? rollout::FitnessMode::kReturnToGo
-                               : rollout::FitnessMode::kEpisodeReturn;
+    switch (lease.fitness_mode()) {
+      case v1::FITNESS_MODE_RETURN_TO_GO: options.fitness_mode = rollout::FitnessMode::kReturnToGo; break;
+      case v1::FITNESS_MODE_MODEL: options.fitness_mode = rollout::FitnessMode::kModel; break;
+      default: options.fitness_mode = rollout::FitnessMode::kEpisodeReturn; break;
+    }
     options.gamma = lease.gamma();
     auto created = rollout::RolloutEngine::Create(tables->compiled, options);
     if (!created.ok()) return created.status();

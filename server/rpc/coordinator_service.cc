@@ -63,6 +63,9 @@ void ReportToProto(const IterationReport& report, v1::IterationEvent* out) {
   if (r.train_optimality) out->set_train_optimality(*r.train_optimality);
   if (r.greedy_optimality) out->set_greedy_optimality(*r.greedy_optimality);
   out->set_wall_seconds(report.wall_seconds);
+  out->set_result(r.result);
+  out->set_warning(r.warning);
+  out->set_nothing_learnt(r.nothing_learnt);
 }
 
 }  // namespace

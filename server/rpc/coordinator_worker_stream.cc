@@ -55,9 +55,11 @@ bool WriteOffer(CoordinatorWorkerStream::Stream& stream, const LeaseOffer& offer
   lease->set_seed(offer.seed);
   lease->set_w(offer.w);
   lease->set_policy_version(offer.policy_version);
-  lease->set_fitness_mode(offer.fitness_mode == rollout::FitnessMode::kReturnToGo
-                              ? v1::FITNESS_MODE_RETURN_TO_GO
-                              : v1::FITNESS_MODE_EPISODE_RETURN);
+  switch (offer.fitness_mode) {
+    case rollout::FitnessMode::kEpisodeReturn: lease->set_fitness_mode(v1::FITNESS_MODE_EPISODE_RETURN); break;
+    case rollout::FitnessMode::kReturnToGo: lease->set_fitness_mode(v1::FITNESS_MODE_RETURN_TO_GO); break;
+    case rollout::FitnessMode::kModel: lease->set_fitness_mode(v1::FITNESS_MODE_MODEL); break;
+  }
   lease->set_gamma(offer.gamma);
   lease->set_whole_episodes(offer.whole_episodes);
   lease->set_deadline_ms(offer.deadline_ms);

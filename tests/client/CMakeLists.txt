@@ -3,3 +3,9 @@ add_executable(client_tests compare_command_test.cc envs_command_test.cc render_
 target_link_libraries(client_tests PRIVATE erpo::client nlohmann_json::nlohmann_json
                       GTest::gtest_main GTest::gmock)
 gtest_discover_tests(client_tests DISCOVERY_TIMEOUT 60)
+
+# erpo maps links the envs library only (client/CMakeLists.txt), so its tests build on their own.
+add_executable(client_maps_tests maps_command_test.cc)
+target_link_libraries(client_maps_tests PRIVATE erpo::client_maps erpo::envs GTest::gtest_main
+                      GTest::gmock)
+gtest_discover_tests(client_maps_tests DISCOVERY_TIMEOUT 60)

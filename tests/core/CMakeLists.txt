@@ -6,6 +6,7 @@ add_executable(core_tests
   erpo_convergence_test.cc
   erpo_params_test.cc
   job_setup_test.cc
+  model_fitness_test.cc
   replicator_test.cc
   replicator_theorem_test.cc)
 target_link_libraries(core_tests PRIVATE erpo::core erpo::rollout erpo::envs absl::strings absl::str_format

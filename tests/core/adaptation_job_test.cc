@@ -90,6 +90,7 @@ class ScriptedSource final : public rollout::BatchSource {
   int episode_calls = 0;
   std::function<bool(int call)> fail_call = [](int) { return false; };
   int64_t episodes_override = -1;  // return this many episodes instead of the batch size
+  bool flat = false;                // every episode returns the mean: no signal
 
  private:
   absl::StatusOr<rollout::BatchStatistics> Respond(const rollout::SampleRequest& request) {
@@ -107,7 +108,7 @@ class ScriptedSource final : public rollout::BatchSource {
       // Two kinds of episode with returns mean - 1 (action 0) and mean + 1 (action 1), so the
       // batch mean is `mean` for an even batch.
       const int32_t action = static_cast<int32_t>(e % 2);
-      const double g = episodes % 2 == 0 ? mean + (action == 0 ? -1.0 : 1.0) : mean;
+      const double g = episodes % 2 == 0 && !flat ? mean + (action == 0 ? -1.0 : 1.0) : mean;
       const int32_t state = 0;
       const double reward = g;
       accumulator.AddEpisode(absl::MakeConstSpan(&state, 1), absl::MakeConstSpan(&action, 1),
@@ -146,6 +147,9 @@ ErpoParams SmallParams() {
   p.patience = 2;
   p.max_iterations = 50;
   p.seed = 7;
+  // The paper's schedule and no guard: what most tests here pin down.
+  p.schedule = WeightSchedule::kFixed;
+  p.guard = false;
   return p;
 }
 
@@ -550,6 +554,96 @@ INSTANTIATE_TEST_SUITE_P(Transforms, AdaptationDeterminismTest,
                            }
                            return "Unknown";
                          });
+
+
+// The signal schedule: w moves only after a batch with signal, and a job whose batches never
+// have any stops with no_signal at w = 1, returning pi_old, instead of handing pi_train to an
+// uninformed pi_new.
+TEST(AdaptationJobTest, SignalScheduleHoldsWWhileBatchesCarryNoSignal) {
+  ErpoParams p = SmallParams();
+  p.schedule = WeightSchedule::kSignal;
+  p.w0 = 1.0;
+  p.w_floor = 0.0;
+  p.patience = 3;
+  auto job = MakeJob(TinyOptions(p));
+  ASSERT_NE(job, nullptr);
+  ScriptedSource source({5.0});
+  source.flat = true;
+  while (!job->done()) {
+    auto record = job->RunIteration(source);
+    ASSERT_TRUE(record.ok()) << record.status();
+    EXPECT_EQ(record->w, 1.0) << "w moved without signal at iteration " << record->iteration;
+    EXPECT_FALSE(record->signal);
+  }
+  EXPECT_EQ(job->iteration(), 3);
+  EXPECT_EQ(job->stop_reason(), "no_signal");
+  EXPECT_TRUE(job->nothing_learnt());
+  EXPECT_FALSE(job->warning().empty());
+  EXPECT_TRUE(BitIdentical(job->ResultPolicy(), job->pi_old()));
+
+  // With signal the same job steps w down by nu each iteration.
+  auto moving = MakeJob(TinyOptions(p));
+  ScriptedSource signalled({5.0});
+  for (int i = 0; i < 3; ++i) {
+    auto record = moving->RunIteration(signalled);
+    ASSERT_TRUE(record.ok());
+    EXPECT_TRUE(record->signal);
+    EXPECT_DOUBLE_EQ(record->w, p.WeightAt(i));
+  }
+}
+
+// The guard: iteration 0 samples pi_old alone; a final batch significantly below it (a drop
+// of 4 with a standard deviation of about 1 over 4 episodes) makes the result the best policy
+// sampled, here pi_old itself, with a warning; a final batch that is better keeps pi_train.
+TEST(AdaptationJobTest, GuardReturnsTheBestPolicyWhenTheFinalOneIsSignificantlyWorse) {
+  ErpoParams p = SmallParams();
+  p.guard = true;
+  p.max_iterations = 4;
+  {
+    auto job = MakeJob(TinyOptions(p));
+    ASSERT_NE(job, nullptr);
+    ScriptedSource source({9.0, 7.0, 6.0, 5.0});
+    std::vector<double> weights;
+    while (!job->done()) {
+      auto record = job->RunIteration(source);
+      ASSERT_TRUE(record.ok()) << record.status();
+      weights.push_back(record->w);
+    }
+    EXPECT_THAT(weights, ElementsAre(1.0, p.WeightAt(0), p.WeightAt(1), p.WeightAt(2)));
+    ASSERT_TRUE(job->start_estimate().has_value());
+    EXPECT_DOUBLE_EQ(job->start_estimate()->mean, 9.0);
+    EXPECT_EQ(job->result_source(), AdaptationJob::ResultSource::kBest);
+    EXPECT_EQ(job->best_iteration(), 0);
+    EXPECT_TRUE(job->nothing_learnt());
+    EXPECT_THAT(job->warning(), HasSubstr("below the start"));
+    EXPECT_TRUE(BitIdentical(job->ResultPolicy(), job->pi_old())) << "the reference batch sampled pi_old alone";
+    // A snapshot keeps the choice.
+    auto copy = MakeJob(TinyOptions(p));
+    ASSERT_TRUE(copy->Restore(job->Snapshot()).ok());
+    EXPECT_EQ(copy->result_source(), AdaptationJob::ResultSource::kBest);
+    EXPECT_TRUE(BitIdentical(copy->ResultPolicy(), job->ResultPolicy()));
+  }
+  {
+    auto job = MakeJob(TinyOptions(p));
+    ScriptedSource source({5.0, 6.0, 7.0, 8.0});
+    while (!job->done()) ASSERT_TRUE(job->RunIteration(source).ok());
+    EXPECT_EQ(job->result_source(), AdaptationJob::ResultSource::kFinal);
+    EXPECT_FALSE(job->nothing_learnt());
+    EXPECT_TRUE(job->warning().empty());
+    EXPECT_TRUE(BitIdentical(job->ResultPolicy(), job->TrainingPolicy()));
+  }
+}
+
+TEST(AdaptationJobTest, SignificanceTestIsOneSidedWelchAt99Percent) {
+  using E = AdaptationJob::ReturnEstimate;
+  // se = sqrt(1/100 + 1/100) = 0.1414: a drop of 0.3 is z 2.12 (not significant), 0.4 is 2.83.
+  EXPECT_FALSE(AdaptationJob::SignificantlyBelow(E{9.7, 1.0, 100}, E{10.0, 1.0, 100}, 10.0));
+  EXPECT_TRUE(AdaptationJob::SignificantlyBelow(E{9.6, 1.0, 100}, E{10.0, 1.0, 100}, 10.0));
+  EXPECT_FALSE(AdaptationJob::SignificantlyBelow(E{11.0, 1.0, 100}, E{10.0, 1.0, 100}, 10.0)) << "one-sided";
+  // Constant batches: any real drop counts, rounding does not.
+  EXPECT_TRUE(AdaptationJob::SignificantlyBelow(E{9.99, 0.0, 5}, E{10.0, 0.0, 5}, 10.0));
+  EXPECT_FALSE(AdaptationJob::SignificantlyBelow(E{10.0 - 1e-12, 0.0, 5}, E{10.0, 0.0, 5}, 10.0));
+}
 
 }  // namespace
 }  // namespace erpo::core

@@ -94,7 +94,7 @@ inline JobOutcome RunJob(std::shared_ptr<const envs::TabularMdp> mdp,
     outcome.records.push_back(*record);
   }
   outcome.pi_new = (*job)->pi_new();
-  outcome.pi_train = (*job)->TrainingPolicy();
+  outcome.pi_train = (*job)->ResultPolicy();
   outcome.iterations = (*job)->iteration();
   outcome.env_steps = (*job)->total_env_steps();
   outcome.stop_reason = (*job)->stop_reason();

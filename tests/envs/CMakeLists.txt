@@ -8,6 +8,7 @@ add_executable(envs_tests
   gridworld_generator_test.cc
   oracle_test.cc
   policy_table_test.cc
+  random_maps_test.cc
   random_test.cc
   reference_sampler.cc
   reference_sampler_test.cc

@@ -106,7 +106,7 @@ void FuzzWorkerMessage(const uint8_t* data, size_t size) {
   // The lease is for episodes [0, kEpisodes) of the fixed job; its form is the one the
   // message has (the manager rejects the other form before CheckBatch).
   const bool whole_episodes = std::holds_alternative<rollout::EpisodeBatch>(batch);
-  if (!CheckBatch(batch, 0, kEpisodes, FixedEnvironment().mdp).ok()) return;
+  if (!CheckBatch(batch, 0, kEpisodes, FixedEnvironment().mdp, rollout::FitnessMode::kReturnToGo).ok()) return;
   RunIterationOn(std::move(batch), whole_episodes);
 }
 

@@ -464,7 +464,8 @@ absl::StatusOr<Policy> RunInProcess(const JobParams& job, const std::string& dir
   }
   if (!job.evaluate) args.push_back("--no-eval");
   CommandResult run = RunCli(args, dir, absl::Seconds(120));
-  if (run.exit_code != 0) {
+  // 5: the run ended with nothing learnt (a short test job often does); its policy is written.
+  if (run.exit_code != 0 && run.exit_code != 5) {
     return absl::InternalError(absl::StrCat("erpo run exited ", run.exit_code, ": ", run.err));
   }
   auto table = client::ReadPolicyFile(policy_path);

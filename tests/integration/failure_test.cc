@@ -205,6 +205,7 @@ TEST(IntegrationFailure, CancelledJobKeepsItsCommittedPolicy) {
   JobParams job = ShortJob();
   job.params["max_iterations"] = "1000000";
   job.params["patience"] = "10000";  // the maximum: it does not stop by itself
+  job.params["guard"] = "0";  // the prefix run below returns pi_train, as a cancelled job does
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
   IT_ASSERT_OK(cluster.AddWorkers(1));

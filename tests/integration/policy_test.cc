@@ -47,7 +47,8 @@ TEST(IntegrationPolicyCli, FormatsAndWhich) {
   JobParams job;
   job.env = "frozenlake/level1";
   job.base = "frozenlake/base";
-  job.params = {{"max_iterations", "3"}};  // pi_old still weighs in pi_train
+  // pi_old still weighs in pi_train; no guard, so the result is pi_train and watch exits 0.
+  job.params = {{"max_iterations", "3"}, {"guard", "0"}};
   job.seed = 2;
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());

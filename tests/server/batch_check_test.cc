@@ -31,20 +31,20 @@ TEST(CheckBatchTest, ReturnsOutsideTheBoundsAndUnknownRewardIdsAreRejected) {
   good.episode_offsets = {0, 1, 3};
   good.returns = {0.0, 0.0};
   ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp).ok());
+  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok());
   for (const uint16_t bad : {static_cast<uint16_t>(terms.size()), uint16_t{0xFFFF}}) {
     ShardBatch batch = good;
     std::get<rollout::EpisodeBatch>(batch).reward_ids[1] = bad;
-    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "reward id " << bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok()) << "reward id " << bad;
   }
   ShardBatch missing = good;
   std::get<rollout::EpisodeBatch>(missing).reward_ids.pop_back();
-  EXPECT_FALSE(CheckBatch(missing, 0, 2, mdp).ok());
+  EXPECT_FALSE(CheckBatch(missing, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok());
   for (const double bad : {1e300, -1e300, -1.0, 3e5, std::numeric_limits<double>::infinity(),
                            std::numeric_limits<double>::quiet_NaN()}) {
     ShardBatch batch = good;
     std::get<rollout::EpisodeBatch>(batch).returns[1] = bad;
-    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok()) << "return " << bad;
+    EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok()) << "return " << bad;
   }
 }
 
@@ -61,12 +61,12 @@ TEST(CheckBatchTest, StatisticsMinMaxOutsideTheReturnBoundsAreRejected) {
   good.min_value = 0.0;
   good.max_value = 1.0;
   ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(checked, 0, 1, mdp).ok());
+  ASSERT_TRUE(CheckBatch(checked, 0, 1, mdp, rollout::FitnessMode::kReturnToGo).ok());
   for (const double infinite : {std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
     rollout::BatchStatistics stats = good;
     (infinite > 0 ? stats.max_value : stats.min_value) = infinite;
     ShardBatch batch = stats;
-    EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp).ok()) << infinite;
+    EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kReturnToGo).ok()) << infinite;
   }
 }
 
@@ -88,14 +88,14 @@ TEST(CheckBatchTest, StatisticsMeanOutsideTheBatchsMinAndMaxIsRejected) {
   good.min_value = 0.5;
   good.max_value = 1.0;
   ShardBatch checked = good;
-  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp).ok());
+  ASSERT_TRUE(CheckBatch(checked, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok());
   const rollout::FixedSum huge = rollout::FixedSum::FromHalves(int64_t{1} << 4, 0);  // 2^68 / 2^32 = 2^36
   for (int which = 0; which < 3; ++which) {
     rollout::BatchStatistics stats = good;
     rollout::VisitStat& v = which == 0 ? stats.pairs[0] : which == 1 ? stats.pairs[1] : stats.states[0];
     v.sum = huge;
     ShardBatch batch = stats;
-    const absl::Status st = CheckBatch(batch, 0, 2, mdp);
+    const absl::Status st = CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo);
     EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << which;
     EXPECT_THAT(st.message(), HasSubstr("mean outside the batch's min and max")) << which;
   }
@@ -103,7 +103,7 @@ TEST(CheckBatchTest, StatisticsMeanOutsideTheBatchsMinAndMaxIsRejected) {
   below.pairs[1].sum = rollout::FixedSum();
   below.pairs[1].sum.Add(0.25);  // one visit at 0.25, under the batch's min of 0.5
   ShardBatch batch = below;
-  EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp).ok());
+  EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok());
 }
 
 }  // namespace

@@ -161,7 +161,7 @@ envs::PolicyTable InProcessPolicy(const JobRequest& request) {
   auto job = *core::AdaptationJob::Create(std::move(options));
   auto source = *rollout::LocalBatchSource::Create(setup.mdp, {setup.params.fitness_mode, setup.params.gamma}, 2);
   while (!job->done()) EXPECT_TRUE(job->RunIteration(*source).ok());
-  return job->TrainingPolicy();
+  return job->ResultPolicy();
 }
 
 void ExpectBitIdentical(const envs::PolicyTable& a, const envs::PolicyTable& b) {
