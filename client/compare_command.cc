@@ -27,7 +27,7 @@ const std::vector<base::FlagSpec>& CompareFlags() {
   static const auto* flags = new std::vector<base::FlagSpec>{
       {"levels", "L1,L2,...", "catalogue levels (default: level1-3 of the five paper families)"},
       {"methods", "M1,M2,...",
-       "erpo, ppo, ppo-b, ppo-dr, a2c, a2c-b, dqn, dqn-b, astar, idastar (default: all)"},
+       "erpo, erpo-mc, ppo, ppo-b, ppo-dr, a2c, a2c-b, dqn, dqn-b, astar, idastar (default: all)"},
       {"seeds", "N", "seeds 1..N per (level, method) (default 5; planners run once)"},
       {"budget", "[FAMILY=]STEPS",
        "env-step budget of a run, for all levels or one family (default 2e6; repeatable)", true},
@@ -181,7 +181,7 @@ void PrintSummary(const std::vector<std::string>& levels, const std::vector<std:
     std::optional<double> best;
     std::string best_method = "none reached";
     for (const std::string& method : methods) {
-      if (method == "erpo" || experiments::IsPlanner(method)) continue;
+      if (experiments::IsErpo(method) || experiments::IsPlanner(method)) continue;
       const experiments::MethodSummary& s = summaries.at({level, method});
       if (s.median_steps_to_95 && (!best || *s.median_steps_to_95 < *best)) {
         best = s.median_steps_to_95;

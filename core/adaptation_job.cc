@@ -133,11 +133,9 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
     return absl::InvalidArgumentError(absl::StrCat(
         "optimality needs a positive optimal return; got ", *options.optimal_return));
   }
+  // A base given as a policy has no table: the model starts empty (docs/ALGORITHM.md).
+  if (options.base_mdp == nullptr) options.params.model_prior = 0.0;
   if (options.params.model_prior > 0.0) {
-    if (options.base_mdp == nullptr) {
-      return absl::InvalidArgumentError(
-          "model_prior needs the base environment's table: give the base as an environment, not a policy");
-    }
     if (options.base_mdp->num_states() != options.mdp->num_states() ||
         options.base_mdp->num_actions() != options.mdp->num_actions()) {
       return absl::InvalidArgumentError("model_prior: the base environment's states and actions differ from the target's");

@@ -179,6 +179,7 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContex
   if (name == "default") {
     return ErpoPreset(context.stochastic_dynamics ? "default-stochastic" : "default-deterministic");
   }
+  if (name == "mc") return ErpoPreset(context.stochastic_dynamics ? "mc-stochastic" : "mc-deterministic");
   if (name == "paper") {
     ERPO_ASSIGN_OR_RETURN(const std::string paper, PaperPresetFor(context.environment_name));
     return ErpoPreset(paper);
@@ -187,12 +188,12 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContex
 }
 
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
-  if (name == "default" || name == "paper") {
+  if (name == "default" || name == "paper" || name == "mc") {
     return absl::InvalidArgumentError(absl::StrCat(
         "preset '", name, "' depends on the environment; give it one (PresetContext)"));
   }
-  if (name == "default-stochastic") return ErpoParams{};
-  if (name == "default-deterministic") {
+  if (name == "mc-stochastic") return ErpoParams{};
+  if (name == "mc-deterministic") {
     // With deterministic dynamics an episode's return is an exact evaluation of its path, so
     // small batches and sharp selection are safe; a slow schedule keeps pi_old's guidance.
     ErpoParams p;
@@ -200,6 +201,24 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
     p.w0 = 0.3;
     p.nu = 0.01;
     p.kappa = 1e-3;
+    return p;
+  }
+  if (name == "default-stochastic" || name == "default-deterministic") {
+    // Model fitness with the base's table as 2 pseudo-counts a pair, pi_new starting from
+    // pi_old, sharp selection: what won the tuning (docs/RESULTS.md, "How the defaults were
+    // chosen"). With deterministic dynamics the model is exact after one visit of a pair, so the
+    // smallest batches learn fastest per env step.
+    ErpoParams p;
+    p.fitness_mode = rollout::FitnessMode::kModel;
+    p.model_prior = 2.0;
+    p.pi_new_start = PiNewStart::kOld;
+    p.kappa = 0.01;
+    if (name == "default-stochastic") {
+      p.batch_size = 50;
+      p.alpha = 3.0;
+    } else {
+      p.batch_size = 5;
+    }
     return p;
   }
   for (const Preset& preset : kPaperPresets) {
@@ -227,8 +246,8 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name) {
 }
 
 std::vector<std::string> ErpoPresetNames() {
-  std::vector<std::string> names = {"default", "default-stochastic", "default-deterministic",
-                                    "paper"};
+  std::vector<std::string> names = {"default", "default-stochastic", "default-deterministic", "mc",
+                                    "mc-stochastic", "mc-deterministic", "paper"};
   for (const Preset& preset : kPaperPresets) names.emplace_back(preset.name);
   return names;
 }

@@ -30,8 +30,9 @@ enum class WeightSchedule { kFixed, kSignal };
 // What pi_new starts from: the uniform table (the paper's), or pi_old (softened).
 enum class PiNewStart { kUniform, kOld };
 
-// Every parameter of an ERPO job. Defaults are this project's (docs/RESULTS.md says how they
-// were chosen); the paper's settings are presets. Plain value type.
+// Every parameter of an ERPO job. The field defaults are the mc-stochastic preset (Monte Carlo
+// fitness); the "default" presets take model fitness (ErpoPreset; docs/RESULTS.md says how
+// they were chosen); the paper's settings are presets too. Plain value type.
 struct ErpoParams {
   int64_t batch_size = 200;          // B: episodes per iteration
   int64_t shard_size = 100;          // episodes per shard (the unit of work handed out; a
@@ -85,13 +86,18 @@ struct PresetContext {
 };
 
 // Presets by name (docs/RESULTS.md has their figures):
-//   default-stochastic     the struct's defaults: large batches, gentle steps (kappa 3);
-//   default-deterministic  small batches, sharp selection (kappa 1e-3), slow schedule;
+//   default-stochastic     model fitness with the base table as a prior, pi_new from pi_old,
+//                          batches of 50, sharp selection (kappa 0.01, alpha 3);
+//   default-deterministic  the same with batches of 5 and alpha 2;
 //   default                one of the two by the environment's dynamics;
+//   mc-stochastic          the struct's defaults: Monte Carlo return-to-go fitness, large
+//                          batches, gentle steps (kappa 3);
+//   mc-deterministic       Monte Carlo, small batches, sharp selection, slow schedule;
+//   mc                     one of the two by the environment's dynamics;
 //   paper                  the paper's preset for the environment's family;
 //   paper-frozenlake, paper-cliffwalking, paper-taxi, paper-distshift, paper-wallslava.
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContext& context);
-// The presets that need no environment (all but default and paper).
+// The presets that need no environment (all but default, mc and paper).
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name);
 std::vector<std::string> ErpoPresetNames();
 // The paper preset for a catalogue environment name ("frozenlake/level3" -> paper-frozenlake),

@@ -197,12 +197,14 @@ rollout::BatchStatistics EmpiricalModel::Fitness(const rollout::BatchStatistics&
   std::vector<int32_t> state_of_output(batch.states.size(), -1);
   Eigen::VectorXd value = Eigen::VectorXd::Zero(num_model_states);
   Eigen::VectorXd q(num_model_pairs);
+  Eigen::VectorXd continuation(num_model_pairs);
   size_t next_request = 0;
   const int32_t lowest_step = requests.empty() ? max_steps : requests.back().step;
   for (int32_t t = max_steps - 1; t >= lowest_step; --t) {
-    q = reward_constant + static_cast<double>(t + 1) * reward_per_step;
-    q += gamma_ * (transition * value);
-    value = policy * q;
+    // Into buffers sized once: no allocation a step.
+    continuation.noalias() = transition * value;
+    q = reward_constant + static_cast<double>(t + 1) * reward_per_step + gamma_ * continuation;
+    value.noalias() = policy * q;
     for (; next_request < requests.size() && requests[next_request].step == t; ++next_request) {
       const Request& r = requests[next_request];
       state_x[r.output] = value[r.state];

@@ -177,16 +177,18 @@ absl::Status RunErpo(const ComparisonLevel& level, const RunKey& key, int64_t bu
                      const ComparisonSettings& settings, std::atomic<int64_t>* progress,
                      RunResult& result) {
   core::AdaptationJob::Options options;
-  options.params = level.erpo_params;
+  const core::ErpoParams& params = key.method == "erpo-mc" ? level.erpo_mc_params : level.erpo_params;
+  options.params = params;
   options.params.seed = static_cast<uint64_t>(key.seed);
   options.params.max_iterations = 1'000'000;  // the most allowed: the step budget ends the run
   options.mdp = level.mdp;
   options.pi_old = level.pi_old;
+  options.base_mdp = std::shared_ptr<const envs::TabularMdp>(level.base_env, &level.base_env->mdp);
   result.parameters = ErpoParamList(options.params);
   ERPO_ASSIGN_OR_RETURN(auto job, core::AdaptationJob::Create(std::move(options)));
   ERPO_ASSIGN_OR_RETURN(
       auto source, rollout::LocalBatchSource::Create(
-                       level.mdp, {level.erpo_params.fitness_mode, level.erpo_params.gamma}, 1));
+                       level.mdp, {params.fitness_mode, params.gamma}, 1));
   CurveRecorder recorder(level, result, /*returned_is_current=*/true);
   double seconds = 0.0;
   ERPO_ASSIGN_OR_RETURN(double returned, recorder.Record(0, 0.0, job->TrainingPolicy(),
@@ -319,6 +321,8 @@ absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
   request.preset = settings.preset;
   request.settings = ErpoSettings(settings);
   std::shared_ptr<const envs::Environment> base_env = request.base_env;
+  core::AdaptationRequest mc_request = request;  // erpo-mc: the same with Monte Carlo fitness
+  if (settings.preset == "default") mc_request.preset = "mc";
   ERPO_ASSIGN_OR_RETURN(core::AdaptationSetup setup, core::PrepareAdaptation(std::move(request)));
   if (!setup.optimal_return)
     return absl::FailedPreconditionError(absl::StrCat(level, ": ", setup.oracle_note));
@@ -337,6 +341,8 @@ absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
     out.base_values[s] = *std::max_element(row, row + actions);
   }
   out.erpo_params = setup.params;
+  ERPO_ASSIGN_OR_RETURN(core::AdaptationSetup mc_setup, core::PrepareAdaptation(std::move(mc_request)));
+  out.erpo_mc_params = mc_setup.params;
   return out;
 }
 
@@ -353,7 +359,7 @@ absl::Status ValidateComparison(const std::vector<std::string>& methods,
   if (settings.preset != "default" && settings.preset != "paper") {
     // ERPO accepts its other presets; the baselines only these two.
     for (const std::string& m : methods) {
-      if (m != "erpo" && !IsPlanner(m)) {
+      if (!IsErpo(m) && !IsPlanner(m)) {
         return absl::InvalidArgumentError(absl::StrCat(
             "--preset ", settings.preset, " is ERPO's; with baselines use default or paper"));
       }
@@ -390,7 +396,7 @@ RunResult RunMethod(const ComparisonLevel& level, const RunKey& key, int64_t bud
   const bool greedy = absl::StartsWith(key.method, "dqn") || IsPlanner(key.method);
   result.returned = greedy ? "greedy" : "current";
   absl::Status status;
-  if (key.method == "erpo") {
+  if (IsErpo(key.method)) {
     status = RunErpo(level, key, budget, settings, progress, result);
   } else if (IsPlanner(key.method)) {
     status = RunPlanner(level, key, result);

@@ -22,11 +22,13 @@
 // (compare_command.cc) parses flags, schedules runs on the cores and prints summaries.
 namespace erpo::experiments {
 
-// Learners, in the order tables and figures list them; "-b" methods warm-start from the base
-// level's exact solution, "ppo-dr" trains PPO on randomised variants of the base.
+// Learners, in the order tables and figures list them; "erpo-mc" is ERPO with Monte Carlo
+// fitness (the "mc" preset, under --preset default; otherwise the same preset as "erpo"), "-b"
+// methods warm-start from the base level's exact solution, "ppo-dr" trains PPO on randomised
+// variants of the base.
 inline const std::vector<std::string>& LearnerMethods() {
-  static const auto* m = new std::vector<std::string>{"erpo", "ppo",   "ppo-b", "ppo-dr",
-                                                      "a2c",  "a2c-b", "dqn",   "dqn-b"};
+  static const auto* m = new std::vector<std::string>{"erpo", "erpo-mc", "ppo",   "ppo-b", "ppo-dr",
+                                                      "a2c",  "a2c-b",   "dqn",   "dqn-b"};
   return *m;
 }
 // Planners: computed once per level (they are deterministic), no learning curve.
@@ -65,7 +67,10 @@ struct ComparisonLevel {
   std::vector<double> base_q_values;  // the base's Q*_0 [S x A]
   std::vector<double> base_values;    // the base's V*_0 [S]
   core::ErpoParams erpo_params;
+  core::ErpoParams erpo_mc_params;  // "erpo-mc"'s
 };
+// Whether `method` is ERPO in one of its fitness modes (erpo, erpo-mc).
+inline bool IsErpo(const std::string& method) { return method == "erpo" || method == "erpo-mc"; }
 
 // Builds the level and its base from the catalogue, their optima, and ERPO's parameters.
 absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,

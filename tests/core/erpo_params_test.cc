@@ -74,11 +74,18 @@ TEST(ErpoParamsTest, DefaultPresetFollowsTheDynamics) {
   auto deterministic = ErpoPreset("default", Context("cliffwalking/level1", false));
   ASSERT_TRUE(stochastic.ok()) << stochastic.status();
   ASSERT_TRUE(deterministic.ok()) << deterministic.status();
-  EXPECT_EQ(FormatErpoParams(*stochastic), FormatErpoParams(ErpoParams{}));
   EXPECT_EQ(FormatErpoParams(*stochastic), FormatErpoParams(*ErpoPreset("default-stochastic")));
   EXPECT_EQ(FormatErpoParams(*deterministic),
             FormatErpoParams(*ErpoPreset("default-deterministic")));
-  for (const char* name : {"default", "paper"}) {
+  EXPECT_TRUE(stochastic->ModelFitness() && deterministic->ModelFitness()) << "the defaults take model fitness";
+  EXPECT_TRUE(stochastic->guard && deterministic->guard);
+  // mc resolves the same way to the Monte Carlo presets; mc-stochastic is the struct's defaults.
+  auto mc = ErpoPreset("mc", Context("frozenlake/level1", true));
+  ASSERT_TRUE(mc.ok()) << mc.status();
+  EXPECT_EQ(FormatErpoParams(*mc), FormatErpoParams(ErpoParams{}));
+  EXPECT_EQ(FormatErpoParams(*ErpoPreset("mc", Context("cliffwalking/level1", false))),
+            FormatErpoParams(*ErpoPreset("mc-deterministic")));
+  for (const char* name : {"default", "paper", "mc"}) {
     auto p = ErpoPreset(name);
     EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument) << name;
     EXPECT_THAT(p.status().message(), HasSubstr(name));

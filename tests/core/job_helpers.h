@@ -62,18 +62,20 @@ struct JobOutcome {
 
 // Runs a job on `mdp` from `pi_old` for at most `max_iterations` iterations (or until it stops)
 // with a LocalBatchSource of `threads` threads. `optimal_return` turns on per-iteration exact
-// evaluation.
+// evaluation; `base_mdp` gives the model fitness mode its prior, as erpo run does.
 inline JobOutcome RunJob(std::shared_ptr<const envs::TabularMdp> mdp,
                          const envs::PolicyTable& pi_old, const ErpoParams& params, int threads,
                          int64_t max_iterations,
                          std::optional<double> optimal_return = std::nullopt,
-                         rollout::LocalBatchSource* shared_source = nullptr) {
+                         rollout::LocalBatchSource* shared_source = nullptr,
+                         std::shared_ptr<const envs::TabularMdp> base_mdp = nullptr) {
   JobOutcome outcome;
   AdaptationJob::Options options;
   options.params = params;
   options.mdp = mdp;
   options.pi_old = pi_old;
   options.optimal_return = optimal_return;
+  options.base_mdp = std::move(base_mdp);  // the model fitness mode's prior
   auto job = AdaptationJob::Create(std::move(options));
   EXPECT_TRUE(job.ok()) << job.status();
   if (!job.ok()) return outcome;

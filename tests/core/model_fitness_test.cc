@@ -10,12 +10,19 @@
 #include "envs/policy_table.h"
 #include "gtest/gtest.h"
 #include "rollout/rollout_engine.h"
+#include "core/adaptation_job.h"
+#include "core/erpo_params.h"
+#include "envs/environment.h"
+#include "envs/random_maps.h"
+#include "rollout/local_batch_source.h"
 #include "tests/core/job_helpers.h"
 
 namespace erpo::core {
 namespace {
 
+using testing_jobs::BitIdentical;
 using testing_jobs::CatalogueMdp;
+using testing_jobs::OptimalPolicyOf;
 
 // Samples `episodes` episodes of `policy` in model mode, in shards of 500, into `model`, and
 // returns the last shard's statistics.
@@ -108,6 +115,86 @@ TEST(EmpiricalModelTest, CountsRoundTripAndBadBytesAreRefused) {
   absl::string_view bad = truncated;
   EmpiricalModel untouched(mdp, 1.0, nullptr, 0.0);
   EXPECT_FALSE(untouched.Restore(&bad).ok());
+}
+
+
+// A model-fitness job gives the same policy bit for bit for any thread count and shard size:
+// the counts merge exactly, and the evaluation runs on the coordinator's side alone.
+TEST(ModelFitnessJobTest, SamePolicyForAnyThreadsAndShards) {
+  auto mdp = CatalogueMdp("frozenlake/level1");
+  auto base = CatalogueMdp("frozenlake/base");
+  ASSERT_NE(mdp, nullptr);
+  ErpoParams params;
+  params.fitness_mode = rollout::FitnessMode::kModel;
+  params.model_prior = 2.0;
+  params.batch_size = 40;
+  params.max_iterations = 25;
+  std::vector<envs::PolicyTable> results;
+  for (const auto& [threads, shard] : std::vector<std::pair<int, int>>{{1, 40}, {2, 7}, {2, 13}}) {
+    params.shard_size = shard;
+    AdaptationJob::Options options;
+    options.params = params;
+    options.mdp = mdp;
+    options.base_mdp = base;
+    options.pi_old = OptimalPolicyOf("frozenlake/base");
+    auto job = AdaptationJob::Create(std::move(options));
+    ASSERT_TRUE(job.ok()) << job.status();
+    auto source = rollout::LocalBatchSource::Create(mdp, {params.fitness_mode, params.gamma}, threads);
+    ASSERT_TRUE(source.ok());
+    while (!(*job)->done()) ASSERT_TRUE((*job)->RunIteration(**source).ok());
+    results.push_back((*job)->ResultPolicy());
+  }
+  EXPECT_TRUE(BitIdentical(results[0], results[1]));
+  EXPECT_TRUE(BitIdentical(results[0], results[2]));
+}
+
+// Never worse than the start, on maps nobody tuned for: random 16 x 16 lakes (Gymnasium's
+// rules) shifted by 3 new holes on the base optimum's route, where a uniform policy almost
+// never reaches the goal. With the defaults the exact return of the result is at least the
+// start policy's on every map; the paper's preset (no guard, fixed schedule) is shown to end
+// below it on at least one, so the guard is what holds.
+TEST(GuardTest, DefaultsNeverEndBelowTheStartOnRandomLakes) {
+  int paper_below = 0;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    SCOPED_TRACE(testing::Message() << "map seed " << seed);
+    auto base_spec = envs::RandomFrozenLakeSpec({16, envs::kGymnasiumFrozenProbability, seed});
+    ASSERT_TRUE(base_spec.ok()) << base_spec.status();
+    envs::ShiftOptions shift;
+    shift.new_obstacles = 3;
+    shift.seed = seed;
+    shift.base_name = "base.env";
+    auto shifted = envs::MakeShiftedSpec(*base_spec, shift);
+    ASSERT_TRUE(shifted.ok()) << shifted.status();
+    auto env = envs::BuildEnvironment(shifted->spec);
+    ASSERT_TRUE(env.ok()) << env.status();
+    auto mdp = std::make_shared<const envs::TabularMdp>(std::move(env->mdp));
+    auto optimum = envs::SolveOptimal(*mdp);
+    ASSERT_TRUE(optimum.ok());
+    const envs::PolicyTable pi_old = envs::PolicyTable::Deterministic(mdp->num_actions(), shifted->base_optimum.greedy_actions);
+    for (const bool defaults : {true, false}) {
+      ErpoParams params = defaults ? ErpoParams{} : *ErpoPreset("paper-frozenlake");
+      params.max_iterations = 150;
+      params.seed = seed;
+      AdaptationJob::Options options;
+      options.params = params;
+      options.mdp = mdp;
+      options.pi_old = pi_old;
+      options.optimal_return = optimum->optimal_return;
+      auto job = AdaptationJob::Create(std::move(options));
+      ASSERT_TRUE(job.ok()) << job.status();
+      auto source = rollout::LocalBatchSource::Create(mdp, {params.fitness_mode, params.gamma}, 1);
+      ASSERT_TRUE(source.ok());
+      while (!(*job)->done()) ASSERT_TRUE((*job)->RunIteration(**source).ok());
+      const double start = *envs::ExpectedReturn(*mdp, (*job)->pi_old());
+      const double result = *envs::ExpectedReturn(*mdp, (*job)->ResultPolicy());
+      if (defaults) {
+        EXPECT_GE(result, start - 1e-9 * mdp->return_scale()) << (*job)->stop_reason() << "; " << (*job)->warning();
+      } else {
+        paper_below += result < start;
+      }
+    }
+  }
+  EXPECT_GT(paper_below, 0) << "the paper's preset never ended below the start here: the test shows nothing";
 }
 
 }  // namespace

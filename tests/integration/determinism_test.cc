@@ -37,6 +37,27 @@ void RunToPolicy(Cluster& cluster, const JobParams& job, Policy* out, v1::Job* f
   if (final_job != nullptr) *final_job = done;
 }
 
+// Model fitness: the workers' transition counts merge in any order to the same model, so the
+// policy is erpo run's for any worker count and shard size.
+TEST(IntegrationDeterminism, ModelFitnessSamePolicyWithOneAndThreeWorkersAndInProcess) {
+  JobParams job = Level1Job();
+  job.params["fitness_mode"] = "model";
+  job.params["model_prior"] = "2";
+  job.params["batch_size"] = "60";
+  job.params["shard_size"] = "7";
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy in_process, RunInProcess(job, cluster.dir()));
+  for (const int workers : {1, 3}) {
+    SCOPED_TRACE(testing::Message() << workers << " workers");
+    cluster.KillWorkers();
+    IT_ASSERT_OK(cluster.AddWorkers(workers, /*threads=*/workers == 1 ? 2 : 1));
+    Policy policy;
+    ASSERT_NO_FATAL_FAILURE(RunToPolicy(cluster, job, &policy));
+    EXPECT_EQ(DifferingEntries(policy, in_process), 0) << "the cluster's policy is not bit-identical to erpo run's";
+  }
+}
+
 TEST(IntegrationDeterminism, SamePolicyWithOneTwoFourWorkersAndInProcess) {
   const JobParams job = Level1Job();
   Cluster cluster;

@@ -34,6 +34,19 @@ JobParams LongJob() {
   return job;
 }
 
+// LongJob with model fitness: workers send transition counts, the coordinator keeps the model
+// in the job's snapshot.
+JobParams ModelJob() {
+  JobParams job = LongJob();
+  job.params["fitness_mode"] = "model";
+  job.params["model_prior"] = "2";
+  job.params["batch_size"] = "50";
+  job.params["kappa"] = "0.01";
+  job.params["shard_size"] = "7";
+  job.params["patience"] = "10000";  // runs all kLongJobIterations
+  return job;
+}
+
 JobParams ShortJob() {
   JobParams job;
   job.env = "frozenlake/level1";
@@ -81,8 +94,7 @@ TEST(IntegrationFailure, JobWaitsForItsFirstWorker) {
 
 // Runs LongJob undisturbed and then again, sending `signal` to worker 0 once `kill_after`
 // iterations are committed; both must give the same policy.
-void DisturbedRunMatches(int signal) {
-  const JobParams job = LongJob();
+void DisturbedRunMatches(int signal, const JobParams& job = LongJob()) {
   constexpr int64_t kKillAfter = 30;
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator(/*lease_timeout_seconds=*/1.0));
@@ -117,6 +129,8 @@ void DisturbedRunMatches(int signal) {
 TEST(IntegrationFailure, WorkerKilledMidJobSamePolicy) { DisturbedRunMatches(SIGKILL); }
 
 TEST(IntegrationFailure, WorkerDrainedMidJobSamePolicy) { DisturbedRunMatches(SIGTERM); }
+
+TEST(IntegrationFailure, WorkerKilledMidModelFitnessJobSamePolicy) { DisturbedRunMatches(SIGKILL, ModelJob()); }
 
 // A slow worker (erpo-worker --slow: every result held 1 s) beside a fast one, with lease
 // deadlines far off (60 s): each iteration would wait a second or more for the slow worker's
@@ -245,8 +259,7 @@ TEST(IntegrationFailure, CancelledJobKeepsItsCommittedPolicy) {
   EXPECT_EQ(next_done.state(), v1::JOB_STATE_DONE);
 }
 
-void RestartResumes(int signal) {
-  const JobParams job = LongJob();
+void RestartResumes(int signal, const JobParams& job = LongJob()) {
   constexpr int64_t kKillAfter = 40;
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
@@ -313,6 +326,8 @@ void RestartResumes(int signal) {
 TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesJob) { RestartResumes(SIGKILL); }
 
 TEST(IntegrationRestart, CoordinatorTerminatedAndRestartedResumesJob) { RestartResumes(SIGTERM); }
+
+TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesModelFitnessJob) { RestartResumes(SIGKILL, ModelJob()); }
 
 // `erpo watch` goes on across a coordinator restart on the same address: it says it lost the
 // coordinator, reconnects, and prints every iteration exactly once, in order, to the end.

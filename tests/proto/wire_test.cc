@@ -109,6 +109,23 @@ rollout::BatchStatistics SomeStatistics(int32_t largest_key, int32_t largest_cou
   return stats;
 }
 
+// The model mode's transition counts and every batch's squared-return sum travel exactly;
+// transition arrays of unequal length are refused.
+TEST(StatisticsWireTest, TransitionCountsAndSquaredReturnsComeBackExactly) {
+  rollout::BatchStatistics stats = SomeStatistics(40, 3, 2.0);
+  stats.return_square_sum.Add(0.125);
+  stats.transitions = {{0, 4, 0, false, 3}, {0, 5, 2, true, 1}, {39, 7, 65535, false, int64_t{1} << 40}};
+  v1::BatchStatistics proto;
+  ToProto(stats, &proto);
+  v1::BatchStatistics parsed;
+  ASSERT_TRUE(parsed.ParseFromString(proto.SerializeAsString()));
+  auto back = FromProto(parsed);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(*back, stats);
+  parsed.mutable_transitions()->mutable_counts()->RemoveLast();
+  EXPECT_EQ(FromProto(parsed).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(StatisticsWireTest, KeysAndCountsTravelAtTheNarrowestWidthAndSumsComeBackExactly) {
   struct Case {
     int32_t key, count;

@@ -106,5 +106,43 @@ TEST(CheckBatchTest, StatisticsMeanOutsideTheBatchsMinAndMaxIsRejected) {
   EXPECT_FALSE(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok());
 }
 
+
+// Model mode: first-visit steps within the cap, and only transitions the environment can
+// make, counted once per step; counts are refused outside the model mode.
+TEST(CheckBatchTest, ModelModeTransitionsAreCheckedAgainstTheEnvironment) {
+  auto env = core::BuildEnvironmentFrom(core::EnvironmentSource{"frozenlake/level1", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  // Two steps of one episode: pair 1 (state 0, action 1) twice, its first outcome each time.
+  const int32_t pair = 1;
+  const envs::Transition& e = mdp.transitions()[mdp.outcome_begin(pair)];
+  rollout::BatchStatistics good;
+  good.pairs = {rollout::VisitStat{pair, 1, {}}};
+  good.states = {rollout::VisitStat{0, 1, {}}};
+  good.episodes = 1;
+  good.steps = 2;
+  good.min_value = 0.0;
+  good.max_value = 0.0;
+  good.transitions = {{pair, e.next_state, e.reward_id, e.terminal, 2}};
+  ShardBatch checked = good;
+  ASSERT_TRUE(CheckBatch(checked, 0, 1, mdp, rollout::FitnessMode::kModel).ok());
+  EXPECT_FALSE(CheckBatch(checked, 0, 1, mdp, rollout::FitnessMode::kReturnToGo).ok())
+      << "transition counts outside the model mode";
+
+  rollout::BatchStatistics impossible = good;
+  impossible.transitions[0].next_state = mdp.num_states() - 1;  // not a neighbour of state 0
+  ShardBatch batch = impossible;
+  EXPECT_THAT(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kModel).message(),
+              HasSubstr("cannot make"));
+  rollout::BatchStatistics miscounted = good;
+  miscounted.transitions[0].count = 1;
+  batch = miscounted;
+  EXPECT_THAT(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kModel).message(), HasSubstr("add up"));
+  rollout::BatchStatistics late = good;
+  late.max_value = mdp.max_steps();  // a first visit at the cap cannot happen
+  batch = late;
+  EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kModel).ok());
+}
+
 }  // namespace
 }  // namespace erpo::server
