@@ -76,9 +76,6 @@ absl::Status ValidateErpoParams(const ErpoParams& p, int num_actions) {
         "fitness_mode=model takes transform minmax or fixed; exp needs whole episodes, which the model mode does "
         "not send");
   }
-  if (p.model_prior > 0.0 && !p.ModelFitness()) {
-    return absl::InvalidArgumentError("model_prior needs fitness_mode=model");
-  }
   return absl::OkStatus();
 }
 
@@ -177,6 +174,7 @@ absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::strin
 
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContext& context) {
   if (name == "default") {
+    if (context.model_work > kModelWorkLimit) return ErpoPreset("mc", context);
     return ErpoPreset(context.stochastic_dynamics ? "default-stochastic" : "default-deterministic");
   }
   if (name == "mc") return ErpoPreset(context.stochastic_dynamics ? "mc-stochastic" : "mc-deterministic");

@@ -59,7 +59,8 @@ struct ErpoParams {
   // test at 99%), or whose exact return is below pi_old's where the oracle runs, is replaced
   // by the best policy sampled (AdaptationJob). Off in the paper presets.
   bool guard = true;
-  // Model fitness: pseudo-counts of the base environment's table per pair (0 = off).
+  // Model fitness: pseudo-counts of the base environment's table per pair (0 = off; ignored
+  // in the other fitness modes).
   double model_prior = 0.0;
 
   // w after `steps` steps of the schedule: max(w0 - steps * nu, w_floor), from the integer so
@@ -83,13 +84,18 @@ absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::strin
 struct PresetContext {
   std::string environment_name;      // catalogue name or file, for "paper"
   bool stochastic_dynamics = true;   // whether any (s, a) has more than one outcome
+  // Pairs x step cap: the model fitness mode's induction costs up to this many multiply-adds
+  // an iteration. Above kModelWorkLimit "default" resolves to the Monte Carlo presets.
+  double model_work = 0.0;
 };
+inline constexpr double kModelWorkLimit = 2e8;
 
 // Presets by name (docs/RESULTS.md has their figures):
 //   default-stochastic     model fitness with the base table as a prior, pi_new from pi_old,
 //                          batches of 50, sharp selection (kappa 0.01, alpha 3);
 //   default-deterministic  the same with batches of 5 and alpha 2;
-//   default                one of the two by the environment's dynamics;
+//   default                one of the two by the environment's dynamics, or the mc one when
+//                          the model would be too costly (model_work > kModelWorkLimit);
 //   mc-stochastic          the struct's defaults: Monte Carlo return-to-go fitness, large
 //                          batches, gentle steps (kappa 3);
 //   mc-deterministic       Monte Carlo, small batches, sharp selection, slow schedule;

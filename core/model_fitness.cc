@@ -39,6 +39,10 @@ void EmpiricalModel::Add(const std::vector<rollout::TransitionCount>& counts) {
   counts_ = rollout::MergeTransitionCounts(counts_, counts);
 }
 
+bool EmpiricalModel::FullPrior() const {
+  return static_cast<double>(mdp_->num_pairs()) * mdp_->max_steps() <= kFullPriorWork;
+}
+
 int64_t EmpiricalModel::observed_pairs() const {
   int64_t pairs = 0;
   for (size_t i = 0; i < counts_.size(); ++i) pairs += i == 0 || counts_[i].pair != counts_[i - 1].pair;
@@ -98,8 +102,22 @@ rollout::BatchStatistics EmpiricalModel::Fitness(const rollout::BatchStatistics&
     outcomes.insert(outcomes.end(), pair_outcomes.begin(), pair_outcomes.end());
     outcome_begin.push_back(static_cast<int32_t>(outcomes.size()));
   };
-  if (prior_mdp_ != nullptr) {
+  if (prior_mdp_ != nullptr && FullPrior()) {
     for (int32_t pair = 0; pair < mdp.num_pairs(); ++pair) add_pair(pair);
+  } else if (prior_mdp_ != nullptr) {
+    // Too large for the whole prior every iteration: its pairs of the states observed so far
+    // (acted in, or reached), in pair order.
+    std::vector<int32_t> observed;
+    observed.reserve(2 * counts_.size());
+    for (const rollout::TransitionCount& t : counts_) {
+      observed.push_back(t.pair / num_actions);
+      observed.push_back(t.next_state);
+    }
+    std::sort(observed.begin(), observed.end());
+    observed.erase(std::unique(observed.begin(), observed.end()), observed.end());
+    for (const int32_t state : observed) {
+      for (int a = 0; a < num_actions; ++a) add_pair(state * num_actions + a);
+    }
   } else {
     while (c < counts_.size()) add_pair(counts_[c].pair);
   }

@@ -25,7 +25,9 @@ namespace erpo::core {
 // renormalised over those. With a prior (`prior_weight` k > 0 and the base environment's
 // table), every pair of the base counts k pseudo-counts spread over its base outcomes, except
 // where the level's own counts saw an outcome the base does not have (the shift changed it):
-// there the counts alone decide.
+// there the counts alone decide. Where pairs x step cap exceeds kFullPriorWork (2e7, about
+// 20-40 ms of induction an iteration), the prior covers only the states observed so far (acted
+// in or reached), so the cost follows the explored region rather than the map.
 //
 // Deterministic: the same counts and policy give the same fitness bit for bit (sparse products
 // in a fixed order, no reduction across threads). Thread-compatible.
@@ -46,6 +48,10 @@ class EmpiricalModel {
   // min and max over the pairs' inputs. Returns and counts are copied.
   rollout::BatchStatistics Fitness(const rollout::BatchStatistics& batch, const envs::PolicyTable& pi_old,
                                    const envs::PolicyTable& pi_new, double w) const;
+
+  static constexpr double kFullPriorWork = 2e7;
+  // Whether the prior covers every pair of the base (pairs x step cap within kFullPriorWork).
+  bool FullPrior() const;
 
   // Pairs and distinct transitions observed so far (for progress and benchmarks).
   int64_t observed_pairs() const;

@@ -85,6 +85,10 @@ TEST(ErpoParamsTest, DefaultPresetFollowsTheDynamics) {
   EXPECT_EQ(FormatErpoParams(*mc), FormatErpoParams(ErpoParams{}));
   EXPECT_EQ(FormatErpoParams(*ErpoPreset("mc", Context("cliffwalking/level1", false))),
             FormatErpoParams(*ErpoPreset("mc-deterministic")));
+  // Too large for the model's induction: the Monte Carlo preset.
+  PresetContext large = Context("gridworld/1000x1000", false);
+  large.model_work = kModelWorkLimit * 2;
+  EXPECT_EQ(FormatErpoParams(*ErpoPreset("default", large)), FormatErpoParams(*ErpoPreset("mc-deterministic")));
   for (const char* name : {"default", "paper", "mc"}) {
     auto p = ErpoPreset(name);
     EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument) << name;

@@ -18,13 +18,15 @@ add_test(NAME plot_curves_test
 set_tests_properties(plot_curves_test PROPERTIES TIMEOUT 60 LABELS tools)
 
 # experiments/results' short form, end to end on the erpo of this build: a one-level sweep, its
-# figures, the maps and RESULTS.md, into the build tree; then checks what it wrote.
+# figures, the maps, one held-out random map and RESULTS.md, into the build tree; then checks
+# what it wrote (11 runs: the 9 learners, erpo-mc among them, and the 2 planners).
 add_test(NAME results_quick_test
          COMMAND bash -c "set -e; out=$1/results-quick; rm -rf \"$out\"; \"$2\"/experiments/results --quick --no-build --out \"$out\"; \
 grep -q '| cliffwalking/level1 | erpo |' \"$out\"/RESULTS.md; \
 grep -q 'results/curves/cliffwalking-level1.svg' \"$out\"/RESULTS.md; \
 test -s \"$out\"/results/curves/cliffwalking-level1.svg; test -s \"$out\"/results/maps/cliffwalking-base.svg; \
-test $(wc -l < \"$out\"/sweep.jsonl) -eq 10"
+grep -q '| default | 8 x 8 | 1 |' \"$out\"/RESULTS.md; grep -q '| mc | 8 x 8 | 1 |' \"$out\"/RESULTS.md; \
+test $(wc -l < \"$out\"/sweep.jsonl) -eq 11"
                  _ ${CMAKE_CURRENT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(results_quick_test PROPERTIES TIMEOUT 300 LABELS tools
                      ENVIRONMENT "ERPO_BUILD_DIR=${CMAKE_BINARY_DIR}")

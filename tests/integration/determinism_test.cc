@@ -84,6 +84,7 @@ TEST(IntegrationDeterminism, ExponentialTransformWholeEpisodesOneAndTwoWorkers) 
   // the EpisodeBatch path of the worker protocol.
   JobParams job = Level1Job();
   job.params["transform"] = "exp";
+  job.params["fitness_mode"] = "to-go";  // the model mode sends no episodes
   job.params["max_iterations"] = "20";
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
@@ -186,6 +187,7 @@ TEST(IntegrationDeterminism, TwoAndThreeSlotWorkersAndAMixMatchInProcessWithWhol
   // coordinator must take in shard order whatever order the slots finish them in.
   JobParams job = Level1Job();
   job.params["transform"] = "exp";
+  job.params["fitness_mode"] = "to-go";  // the model mode sends no episodes
   job.params["max_iterations"] = "20";
   ASSERT_NO_FATAL_FAILURE(ExpectMultiSlotLayoutsMatchInProcess(job, 20));
 }
@@ -215,6 +217,7 @@ TEST(IntegrationDeterminism, TaxiLargeBatchOnMultiSlotWorkersMatchesInProcessWit
   // thousands, taken over 2000 episodes that arrive in 40 shards in any order.
   JobParams job = TaxiLargeBatchJob();
   job.params["transform"] = "exp";
+  job.params["fitness_mode"] = "to-go";  // the model mode sends no episodes
   v1::Job done;
   ASSERT_NO_FATAL_FAILURE(ExpectMultiSlotLayoutsMatchInProcess(job, 12, &done));
   EXPECT_EQ(done.last().episodes(), 2000);

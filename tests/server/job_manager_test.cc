@@ -158,6 +158,7 @@ envs::PolicyTable InProcessPolicy(const JobRequest& request) {
   options.params = setup.params;
   options.mdp = setup.mdp;
   options.pi_old = setup.pi_old;
+  options.base_mdp = setup.base_mdp;  // the model fitness mode's prior, as erpo run passes it
   auto job = *core::AdaptationJob::Create(std::move(options));
   auto source = *rollout::LocalBatchSource::Create(setup.mdp, {setup.params.fitness_mode, setup.params.gamma}, 2);
   while (!job->done()) EXPECT_TRUE(job->RunIteration(*source).ok());
