@@ -66,9 +66,17 @@ std::optional<AdaptationJob::ReturnEstimate> AdaptationJob::best_estimate() cons
   return best_->estimate;
 }
 
+bool AdaptationJob::NoSignalAndNoGain() const {
+  // A no_signal stop learnt nothing unless its last batch did better than the first (a
+  // deterministic level can converge to batches whose episodes all return the same).
+  if (stop_reason_ != "no_signal") return false;
+  if (!start_ || !previous_return_) return true;
+  return !(*previous_return_ > start_->mean + 1e-9 * options_.mdp->return_scale());
+}
+
 bool AdaptationJob::nothing_learnt() const {
   if (!done_) return false;
-  if (stop_reason_ == "no_signal" || result_source_ == ResultSource::kStart) return true;
+  if (NoSignalAndNoGain() || result_source_ == ResultSource::kStart) return true;
   // The best batch was the reference itself: pi_old alone.
   return result_source_ == ResultSource::kBest && best_ && best_->w == 1.0;
 }
@@ -93,7 +101,7 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
   result_source_ = ResultSource::kFinal;
   warning_.clear();
   const double scale = options_.mdp->return_scale();
-  if (stop_reason_ == "no_signal") {
+  if (NoSignalAndNoGain()) {
     warning_ =
         "no batch of the last iterations gave the update anything to learn from (typically no episode reached a "
         "reward), so pi_new learnt nothing there; try fitness_mode=model, a larger batch_size or a smaller nu";
@@ -392,8 +400,8 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
   record.signal = !phi.no_op && stats.max_value > stats.min_value;
   const ReturnEstimate estimate{stats.return_sum.Mean(stats.episodes), rollout::ReturnVariance(stats),
                                 stats.episodes};
+  if (iteration_ == 0) start_ = estimate;  // the guard's reference; also what no_signal is judged by
   if (params.guard) {
-    if (iteration_ == 0) start_ = estimate;
     if (!best_ || estimate.mean > best_->estimate.mean) best_ = Best{estimate, iteration_, record.w, pi_new_};
   }
   ReplicatorResult update = ReplicatorUpdate(stats, phi, params.alpha, params.p_floor, &pi_new_);

@@ -93,7 +93,8 @@ class AdaptationJob {
   ResultSource result_source() const { return result_source_; }
   const std::string& warning() const { return warning_; }
   bool nothing_learnt() const;
-  // The reference batch (iteration 0, pi_old alone) and the best batch so far, with guard on.
+  // Iteration 0's batch (with guard on, the reference: pi_old alone) and the best batch so far
+  // (guard on only).
   const std::optional<ReturnEstimate>& start_estimate() const { return start_; }
   std::optional<ReturnEstimate> best_estimate() const;
   int64_t best_iteration() const { return best_ ? best_->iteration : -1; }
@@ -129,6 +130,8 @@ class AdaptationJob {
 
  private:
   explicit AdaptationJob(Options options);
+  // Whether the job stopped with no_signal and its last batch did no better than its first.
+  bool NoSignalAndNoGain() const;
   // Sets result_source_ and warning_ once the job is done.
   void ChooseResult(const ReturnEstimate& last);
 

@@ -202,7 +202,8 @@ absl::Status RunErpo(const ComparisonLevel& level, const RunKey& key, int64_t bu
     if (progress != nullptr) progress->store(steps);
     if (steps < next_check && !job->done() && steps < budget) continue;
     next_check = NextCheckpoint(steps, settings);
-    const envs::PolicyTable pi_train = job->TrainingPolicy();
+    // The job's result once it is done (the guard may return an earlier policy), as erpo run.
+    const envs::PolicyTable pi_train = job->ResultPolicy();
     ERPO_ASSIGN_OR_RETURN(returned,
                           recorder.Record(steps, seconds, pi_train, pi_train.GreedyActions()));
   }

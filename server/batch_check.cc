@@ -11,11 +11,26 @@ namespace erpo::server {
 namespace {
 
 // Model mode: every transition one the MDP can make from its pair, keys sorted and unique,
-// counts adding up to the batch's steps.
+// counts adding up to the batch's steps, and the counted pairs exactly the batch's visited
+// pairs, each counted at least as often as episodes first visited it (counts stay in the job's
+// model for good, so a skewed shard would bias every later iteration).
 absl::Status CheckTransitions(const rollout::BatchStatistics& stats, const envs::TabularMdp& mdp) {
   int64_t total = 0;
+  size_t visited = 0;  // position in stats.pairs
+  int64_t pair_total = 0;
+  auto pair_done = [&](int32_t pair) {
+    if (visited >= stats.pairs.size() || stats.pairs[visited].key != pair || pair_total < stats.pairs[visited].count) {
+      return false;
+    }
+    ++visited;
+    pair_total = 0;
+    return true;
+  };
   for (size_t i = 0; i < stats.transitions.size(); ++i) {
     const rollout::TransitionCount& t = stats.transitions[i];
+    if (i > 0 && stats.transitions[i - 1].pair != t.pair && !pair_done(stats.transitions[i - 1].pair)) {
+      return absl::InvalidArgumentError("batch transition counts do not match the batch's visited pairs");
+    }
     if (t.pair < 0 || t.pair >= mdp.num_pairs() || t.count < 1 || t.count > stats.steps ||
         (i > 0 && !rollout::TransitionCount::KeyLess(stats.transitions[i - 1], t))) {
       return absl::InvalidArgumentError("batch transition counts: a pair or count out of range, or keys out of order");
@@ -27,6 +42,12 @@ absl::Status CheckTransitions(const rollout::BatchStatistics& stats, const envs:
     }
     if (!known) return absl::InvalidArgumentError("batch transition counts: a transition the environment cannot make");
     total += t.count;
+    pair_total += t.count;
+    if (total > stats.steps) break;  // reported below; no overflow
+  }
+  if (total <= stats.steps && (stats.transitions.empty() || !pair_done(stats.transitions.back().pair) ||
+                               visited != stats.pairs.size())) {
+    return absl::InvalidArgumentError("batch transition counts do not match the batch's visited pairs");
   }
   if (total != stats.steps) {
     return absl::InvalidArgumentError(absl::StrCat("batch transition counts add up to ", total, "; the batch has ",
@@ -81,13 +102,24 @@ absl::Status CheckBatch(const ShardBatch& batch, int64_t first, int64_t count, c
     } else if (!in_bounds(stats->min_value) || !in_bounds(stats->max_value)) {
       return absl::InvalidArgumentError("batch min/max outside the environment's return bounds");
     }
-    // Squared returns lie within the square of the larger bound (scaled, capped).
+    // The mean return lies within the bounds; squared returns within the square of the larger
+    // bound (scaled, capped) and, unless capped, at least the squared mean (the variance is not
+    // negative), so a worker cannot forge the guard's estimates.
+    const double mean_return = stats->return_sum.Mean(stats->episodes);
+    if (!in_bounds(mean_return)) {
+      return absl::InvalidArgumentError("batch mean return outside the environment's return bounds");
+    }
     const double bound = std::max(std::abs(mdp.return_lower_bound()), std::abs(mdp.return_upper_bound())) + slack;
     const double square_bound =
         std::min(bound * bound * rollout::BatchStatistics::kSquareScale, rollout::BatchStatistics::kMaxSquare);
     const double mean_square = stats->return_square_sum.Mean(stats->episodes);
     if (!(mean_square >= -1e-9 && mean_square <= square_bound * (1.0 + 1e-9) + 1e-9)) {
       return absl::InvalidArgumentError("batch squared returns outside the environment's return bounds");
+    }
+    const double squared_mean = mean_return * mean_return * rollout::BatchStatistics::kSquareScale;
+    if (square_bound < rollout::BatchStatistics::kMaxSquare &&
+        mean_square < squared_mean * (1.0 - 1e-9) - 1e-6) {
+      return absl::InvalidArgumentError("batch squared returns below the squared mean return");
     }
     // Each key's mean is a mean of inputs in [min, max]; a sum beyond count * max (a worker can
     // send 2^100 for one pair) would pass every check above and dominate the update. The

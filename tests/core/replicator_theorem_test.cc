@@ -31,8 +31,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
+#include "core/model_fitness.h"
 #include "core/replicator.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
@@ -40,6 +42,7 @@
 #include "envs/tabular_mdp.h"
 #include "gtest/gtest.h"
 #include "rollout/batch.h"
+#include "rollout/rollout_engine.h"
 
 namespace erpo::core {
 namespace {
@@ -282,6 +285,63 @@ TEST(ReplicatorTheoremTest, ExactQUpdateRaisesOneStepValueWithABindingCap) {
           << "seed " << seed << " state " << s << " alpha " << alpha;
     }
   }
+}
+
+
+// Model fitness on deterministic acyclic MDPs: once every reachable pair has been tried the
+// empirical model is exact, so the fitness the update gets is the policy's own q (checked to
+// 1e-9 relative plus the 2^-32 fixed-point grid against this file's backward induction), and the monotone-improvement property
+// holds for model fitness as for exact q: no state's value drops. The transform is the
+// project's min-max one (any increasing positive map of q keeps the property).
+TEST(ReplicatorTheoremTest, ModelFitnessUpdateNeverLowersAStateValueOnDeterministicAcyclicMdps) {
+  int strict_improvements = 0;
+  int checked = 0;
+  for (int seed = 0; seed < 60; ++seed) {
+    RandomMdp m = MakeRandomMdp(Family::kAcyclic, static_cast<uint64_t>(seed));
+    for (auto& outcomes : m.pairs) {  // deterministic: each pair keeps its first outcome
+      outcomes.resize(1);
+      outcomes[0].probability = 1.0;
+    }
+    auto mdp = std::make_shared<const envs::TabularMdp>(m.Build(0));
+    const envs::PolicyTable pi = RandomPolicy(m.num_states, m.num_actions, static_cast<uint64_t>(seed));
+    SCOPED_TRACE(testing::Message() << "seed " << seed << " S=" << m.num_states << " A=" << m.num_actions);
+    auto compiled = rollout::CompiledMdp::Create(mdp);
+    ASSERT_TRUE(compiled.ok());
+    auto engine = rollout::RolloutEngine::Create(*compiled, {rollout::FitnessMode::kModel, 1.0});
+    ASSERT_TRUE(engine.ok());
+    rollout::PolicyCdf cdf(pi);
+    EmpiricalModel model(mdp, 1.0, nullptr, 0.0);
+    rollout::BatchStatistics batch;
+    for (int64_t first = 0; first < 20000; first += 1000) {
+      auto stats = (*engine)->SampleStatistics({&cdf, &cdf, 0.0}, {static_cast<uint64_t>(seed), 0, first, 1000});
+      ASSERT_TRUE(stats.ok());
+      model.Add(stats->transitions);
+      batch.Merge(*stats);
+    }
+    // Every pair of every visited state tried (20000 episodes make a miss vanishingly rare).
+    if (model.observed_pairs() != static_cast<int64_t>(batch.states.size()) * m.num_actions) continue;
+    ++checked;
+    const rollout::BatchStatistics fitness = model.Fitness(batch, pi, pi, 0.0);
+    const ActionValues values = Evaluate(*mdp, pi);
+    for (const rollout::VisitStat& pair : fitness.pairs) {
+      const double q = values.q[static_cast<size_t>(pair.key)];
+      // To rounding: the fitness travels on FixedSum's 2^-32 grid.
+      EXPECT_NEAR(pair.sum.Mean(pair.count), q, 1e-9 * q + 0x1.0p-32) << "pair " << pair.key;
+    }
+    ErpoParams params;
+    params.transform = FitnessTransformKind::kMinMax;
+    params.kappa = 0.01;
+    envs::PolicyTable updated = pi;
+    ReplicatorUpdate(fitness, FitnessFor(params, fitness, 0.0), 2.0, 0.0, &updated);
+    const std::vector<double> before = OracleValues(m, pi);
+    const std::vector<double> after = OracleValues(m, updated);
+    for (const rollout::VisitStat& state : batch.states) {
+      EXPECT_GE(after[state.key], before[state.key] - kRelativeTolerance * before[state.key]) << "state " << state.key;
+    }
+    strict_improvements += after[0] > before[0] + 1e-6;
+  }
+  EXPECT_GT(checked, 50) << "too few MDPs had every reachable pair tried";
+  EXPECT_GT(strict_improvements, checked / 2) << "the property would hold by changing nothing";
 }
 
 // The checker has teeth: the anti-replicator (alpha < 0, moving mass to worse actions) is

@@ -138,10 +138,46 @@ TEST(CheckBatchTest, ModelModeTransitionsAreCheckedAgainstTheEnvironment) {
   miscounted.transitions[0].count = 1;
   batch = miscounted;
   EXPECT_THAT(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kModel).message(), HasSubstr("add up"));
+  rollout::BatchStatistics unvisited = good;  // counts for a pair the batch never visited
+  const int32_t other = 2;
+  const envs::Transition& f = mdp.transitions()[mdp.outcome_begin(other)];
+  unvisited.transitions[0].count = 1;
+  unvisited.transitions.push_back({other, f.next_state, f.reward_id, f.terminal, 1});
+  batch = unvisited;
+  EXPECT_THAT(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kModel).message(), HasSubstr("visited pairs"));
   rollout::BatchStatistics late = good;
   late.max_value = mdp.max_steps();  // a first visit at the cap cannot happen
   batch = late;
   EXPECT_FALSE(CheckBatch(batch, 0, 1, mdp, rollout::FitnessMode::kModel).ok());
+}
+
+
+// The guard's estimates come from the returns' sums: a mean return outside the bounds, or
+// squared returns below the squared mean (a negative variance), is refused.
+TEST(CheckBatchTest, ForgedReturnSumsAreRejected) {
+  auto env = core::BuildEnvironmentFrom(core::EnvironmentSource{"frozenlake/base", ""});
+  ASSERT_TRUE(env.ok()) << env.status();
+  const envs::TabularMdp& mdp = (*env)->mdp;
+  rollout::BatchStatistics good;
+  good.pairs = {rollout::VisitStat{0, 2, {}}};
+  good.pairs[0].sum.Add(200.0);
+  good.states = {rollout::VisitStat{0, 2, good.pairs[0].sum}};
+  good.episodes = 2;
+  good.steps = 4;
+  good.min_value = 100.0;
+  good.max_value = 100.0;
+  good.return_sum.Add(200.0);  // two episodes of 100
+  good.return_square_sum.Add(2 * 100.0 * 100.0 * rollout::BatchStatistics::kSquareScale);
+  ShardBatch batch = good;
+  ASSERT_TRUE(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).ok());
+  rollout::BatchStatistics huge = good;
+  huge.return_sum.Add(1e8);
+  batch = huge;
+  EXPECT_THAT(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).message(), HasSubstr("mean return"));
+  rollout::BatchStatistics no_squares = good;  // what a worker that sends no squares looks like
+  no_squares.return_square_sum = rollout::FixedSum();
+  batch = no_squares;
+  EXPECT_THAT(CheckBatch(batch, 0, 2, mdp, rollout::FitnessMode::kReturnToGo).message(), HasSubstr("squared mean"));
 }
 
 }  // namespace
