@@ -138,6 +138,9 @@ TEST(IntegrationFailure, WorkerKilledMidModelFitnessJobSamePolicy) { DisturbedRu
 TEST(IntegrationFailure, SlowWorkerDoesNotStallTheJob) {
   JobParams job = LongJob();
   job.params["max_iterations"] = "40";
+  // Eight shards an iteration (the default batch of 50 makes two): enough for the fast worker
+  // to finish its own and copy the slow one's within the iteration, however loaded the machine.
+  job.params["batch_size"] = "200";
   Cluster cluster;
   IT_ASSERT_OK(cluster.StartCoordinator());
   IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
