@@ -27,10 +27,11 @@ const std::vector<base::FlagSpec>& RunFlags() {
       {"base", "LEVEL|FILE", "take pi_old as this environment's exact optimum (oracle)"},
       {"base-policy", "FILE", "take pi_old from a policy file (.json, .csv or .npy)"},
       {"preset", "NAME",
-       "parameter preset: default (default-stochastic or default-deterministic by the env's "
-       "dynamics), default-stochastic, default-deterministic, paper (the paper's for the env's "
-       "family), paper-frozenlake, paper-cliffwalking, paper-taxi, paper-distshift, "
-       "paper-wallslava"},
+       "parameter preset: default (model fitness: default-stochastic or default-deterministic by "
+       "the env's dynamics; mc when the model would be too costly), default-stochastic, "
+       "default-deterministic, mc (Monte Carlo fitness: mc-stochastic or mc-deterministic), "
+       "mc-stochastic, mc-deterministic, paper (the paper's for the env's family), "
+       "paper-frozenlake, paper-cliffwalking, paper-taxi, paper-distshift, paper-wallslava"},
       {"seed", "N", "job seed (default 1): same spec and seed, same policy bit for bit"},
       {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2 --set batch_size=50", true},
       {"threads", "N", "sampling threads (default: the machine's cores)"},
@@ -50,7 +51,9 @@ constexpr char kUsage[] =
 constexpr char kSummary[] =
     "Adapts an old policy to a shifted environment with ERPO, in this process. Prints one line\n"
     "per iteration (iteration, w, mean batch return, exact return of pi_train, its optimality,\n"
-    "env steps so far, wall time) and a summary. Parameters: docs/ALGORITHM.md.";
+    "env steps so far, wall time) and a summary, with a warning when the result is not the final\n"
+    "pi_train or nothing was learnt. Exit 0, or 5 when nothing was learnt (the policy is still\n"
+    "written). Parameters: docs/ALGORITHM.md.";
 
 nlohmann::json OptionalJson(const std::optional<double>& v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
