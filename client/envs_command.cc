@@ -8,6 +8,7 @@
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/environment_loader.h"
+#include "envs/oracle.h"
 #include "nlohmann/json.hpp"
 
 namespace erpo::client {
@@ -113,12 +114,12 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
   }
   envs::OracleOptions oracle;
   if (auto limit = line->Get("oracle-limit")) {
-    double value = 0;
-    if (!absl::SimpleAtod(*limit, &value) || !(value >= 0) || value > 9e18) {
-      err << "erpo envs: --oracle-limit must be a non-negative number; got '" << *limit << "'\n";
+    auto max_work = envs::ParseOracleLimit(*limit);
+    if (!max_work.ok()) {
+      err << "erpo envs: " << max_work.status().message() << "\n";
       return kExitUsage;
     }
-    oracle.max_work = static_cast<int64_t>(value);
+    oracle.max_work = *max_work;
   }
 
   if (auto name = line->Get("show")) {

@@ -1,13 +1,7 @@
 #include "client/maps_command.h"
 
-#include <unistd.h>
-
-#include <cerrno>
 #include <cstdint>
-#include <cstdio>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <optional>
 #include <system_error>
@@ -18,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/command_line.h"
+#include "base/file_write.h"
 #include "base/status_macros.h"
 #include "client/exit_codes.h"
 #include "envs/environment.h"
@@ -63,31 +58,6 @@ constexpr char kSummary[] =
     "optimum visits most, never cutting a start off from the goal, whose base: line names the\n"
     "base file. Prints one line per map: both files, the base optimum's exact return on each,\n"
     "the shifted map's optimum and their ratio. Offline; docs/CLI.md has the details.";
-
-// Writes `bytes` to a temporary file next to `path` and renames it over `path`, so a reader
-// never sees half a spec.
-absl::Status WriteFileWhole(const std::string& path, const std::string& bytes) {
-  const std::string temp = absl::StrCat(path, ".tmp.", getpid());
-  {
-    std::ofstream file(temp, std::ios::binary | std::ios::trunc);
-    if (!file) {
-      return absl::UnavailableError(
-          absl::StrCat("cannot write ", path, ": ", std::strerror(errno)));
-    }
-    file.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    file.close();
-    if (!file) {
-      std::remove(temp.c_str());
-      return absl::UnavailableError(absl::StrCat("cannot write ", path, " (disk full?)"));
-    }
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    const std::string reason = std::strerror(errno);
-    std::remove(temp.c_str());
-    return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", reason));
-  }
-  return absl::OkStatus();
-}
 
 // The parsed, checked flags.
 struct MapsSettings {
@@ -167,8 +137,8 @@ absl::StatusOr<MapReport> MakeMap(const MapsSettings& settings, uint64_t seed) {
   report.shifted_optimal = shifted_optimum.optimal_return;
 
   // Both files or neither: nothing is written until both specs are made and evaluated.
-  ERPO_RETURN_IF_ERROR(WriteFileWhole(report.base_path, base_text));
-  ERPO_RETURN_IF_ERROR(WriteFileWhole(report.shifted_path, shifted_text));
+  ERPO_RETURN_IF_ERROR(base::WriteFileWhole(report.base_path, base_text));
+  ERPO_RETURN_IF_ERROR(base::WriteFileWhole(report.shifted_path, shifted_text));
   return report;
 }
 
@@ -291,11 +261,9 @@ int RunMapsCommand(const std::vector<std::string>& args, std::ostream& out, std:
     }
   }
   if (auto limit = line->Get("oracle-limit")) {
-    double value = 0;
-    if (!absl::SimpleAtod(*limit, &value) || !(value >= 0) || value > 9e18) {
-      return usage_error("--oracle-limit must be a non-negative number; got '" + *limit + "'");
-    }
-    settings.oracle.max_work = static_cast<int64_t>(value);
+    auto max_work = envs::ParseOracleLimit(*limit);
+    if (!max_work.ok()) return usage_error(std::string(max_work.status().message()));
+    settings.oracle.max_work = *max_work;
   }
 
   std::error_code error;

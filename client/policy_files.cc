@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "base/file_write.h"
 #include "nlohmann/json.hpp"
 
 namespace erpo::client {
@@ -250,16 +251,7 @@ absl::Status WritePolicyFile(const std::string& path, const envs::PolicyTable& p
   if (!format.ok()) return format.status();
   auto bytes = EncodePolicy(policy, *format);
   if (!bytes.ok()) return bytes.status();
-  const std::string temp = path + ".tmp";
-  {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
-    out.write(bytes->data(), static_cast<std::streamsize>(bytes->size()));
-    if (!out) return absl::UnavailableError(absl::StrCat("cannot write ", temp));
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    return absl::UnavailableError(absl::StrCat("cannot rename ", temp, " to ", path, ": ", std::strerror(errno)));
-  }
-  return absl::OkStatus();
+  return base::WriteFileWhole(path, *bytes);
 }
 
 absl::StatusOr<envs::PolicyTable> ReadPolicyFile(const std::string& path) {

@@ -1,12 +1,6 @@
 #include "client/render_command.h"
 
-#include <unistd.h>
-
 #include <array>
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
-#include <fstream>
 #include <optional>
 #include <utility>
 #include <variant>
@@ -17,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/string_view.h"
 #include "base/command_line.h"
+#include "base/file_write.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "client/render_map.h"
@@ -114,31 +109,6 @@ std::optional<int> ParseFacing(const std::string& value) {
   return std::nullopt;
 }
 
-// Writes `bytes` to a temporary file next to `path` and renames it over `path`, so a reader
-// never sees half a picture and a failed run leaves no file behind.
-absl::Status WriteFileWhole(const std::string& path, const std::string& bytes) {
-  const std::string temp = absl::StrCat(path, ".tmp.", getpid());
-  {
-    std::ofstream file(temp, std::ios::binary | std::ios::trunc);
-    if (!file) {
-      return absl::UnavailableError(
-          absl::StrCat("cannot write ", path, ": ", std::strerror(errno)));
-    }
-    file.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    file.close();
-    if (!file) {
-      std::remove(temp.c_str());
-      return absl::UnavailableError(absl::StrCat("cannot write ", path, " (disk full?)"));
-    }
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    const std::string reason = std::strerror(errno);
-    std::remove(temp.c_str());
-    return absl::UnavailableError(absl::StrCat("cannot write ", path, ": ", reason));
-  }
-  return absl::OkStatus();
-}
-
 nlohmann::json OptionalJson(const std::optional<double>& v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
 }
@@ -195,11 +165,9 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
   }
   envs::OracleOptions oracle;
   if (auto limit = line->Get("oracle-limit")) {
-    double value = 0;
-    if (!absl::SimpleAtod(*limit, &value) || !(value >= 0) || value > 9e18) {
-      return usage_error("--oracle-limit must be a non-negative number; got '" + *limit + "'");
-    }
-    oracle.max_work = static_cast<int64_t>(value);
+    auto max_work = envs::ParseOracleLimit(*limit);
+    if (!max_work.ok()) return usage_error(std::string(max_work.status().message()));
+    oracle.max_work = *max_work;
   }
   RenderOptions options;
   options.color =
@@ -324,7 +292,7 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
     }
   }
   if (out_file) {
-    if (absl::Status st = WriteFileWhole(*out_file, text); !st.ok()) return failure(st.message());
+    if (absl::Status st = base::WriteFileWhole(*out_file, text); !st.ok()) return failure(st.message());
   } else {
     out << text;
   }

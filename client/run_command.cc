@@ -15,6 +15,7 @@
 #include "core/adaptation_job.h"
 #include "core/job_setup.h"
 #include "envs/environment_loader.h"
+#include "envs/oracle.h"
 #include "nlohmann/json.hpp"
 #include "rollout/local_batch_source.h"
 
@@ -125,11 +126,9 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   }
   envs::OracleOptions oracle;
   if (auto limit = line->Get("oracle-limit")) {
-    double value = 0;
-    if (!absl::SimpleAtod(*limit, &value) || !(value >= 0) || value > 9e18) {
-      return usage_error("--oracle-limit must be a non-negative number");
-    }
-    oracle.max_work = static_cast<int64_t>(value);
+    auto max_work = envs::ParseOracleLimit(*limit);
+    if (!max_work.ok()) return usage_error(std::string(max_work.status().message()));
+    oracle.max_work = *max_work;
   }
 
   auto request = RequestFromFlags(*line->Get("env"), line->Get("base"), line->Get("base-policy"),

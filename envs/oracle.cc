@@ -4,10 +4,20 @@
 #include <limits>
 
 #include "absl/status/status.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "base/status_macros.h"
 
 namespace erpo::envs {
+
+absl::StatusOr<int64_t> ParseOracleLimit(absl::string_view text) {
+  double value = 0;
+  // 9e18 keeps the conversion to int64_t defined.
+  if (!absl::SimpleAtod(text, &value) || !(value >= 0) || value > 9e18) {
+    return absl::InvalidArgumentError(absl::StrCat("--oracle-limit must be a non-negative number; got '", text, "'"));
+  }
+  return static_cast<int64_t>(value);
+}
 namespace {
 
 absl::Status CheckWork(const TabularMdp& mdp, const OracleOptions& options) {

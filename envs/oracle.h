@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
 
@@ -20,6 +21,10 @@ struct OracleOptions {
   // evaluation interactive; raise it for one-off exact answers on big maps.
   int64_t max_work = 2'000'000'000;
 };
+
+// The text of an --oracle-limit flag as OracleOptions::max_work: a number in [0, 9e18];
+// INVALID_ARGUMENT naming the flag and the text otherwise.
+absl::StatusOr<int64_t> ParseOracleLimit(absl::string_view text);
 
 // The work (outcome evaluations) one backward induction over `mdp` costs.
 int64_t OracleWork(const TabularMdp& mdp);

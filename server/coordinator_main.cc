@@ -22,6 +22,7 @@
 #include "base/batch_memory.h"
 #include "base/command_line.h"
 #include "base/mutex.h"
+#include "envs/oracle.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -109,11 +110,9 @@ int main(int argc, char** argv) {
     options.lease_timeout = absl::Seconds(seconds);
   }
   if (auto text = line->Get("oracle-limit")) {
-    double limit = 0;
-    if (!absl::SimpleAtod(*text, &limit) || !(limit >= 0)) {
-      return UsageError("--oracle-limit must be >= 0");
-    }
-    options.oracle.max_work = static_cast<int64_t>(limit);
+    auto max_work = erpo::envs::ParseOracleLimit(*text);
+    if (!max_work.ok()) return UsageError(std::string(max_work.status().message()));
+    options.oracle.max_work = *max_work;
   }
   const std::string client_token_file = line->Get("client-token-file").value_or("");
   const std::string worker_token_file = line->Get("worker-token-file").value_or("");
