@@ -29,6 +29,7 @@ find_package(spdlog REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
 find_package(SQLite3 REQUIRED)
+find_package(ZLIB REQUIRED)
 
 enable_testing()
 
@@ -43,6 +44,7 @@ add_subdirectory(proto)        # the wire protocol and its conversions
 add_subdirectory(server)       # erpo-coordinator
 add_subdirectory(worker)       # erpo-worker
 add_subdirectory(client)       # erpo
+add_subdirectory(python)       # the Python client's generated gRPC stubs (erpo_python)
 option(ERPO_BUILD_TESTS "Build the tests and benchmarks" ON)
 if(ERPO_BUILD_TESTS)
   add_subdirectory(tests)

@@ -25,7 +25,9 @@ namespace {
 
 const std::vector<base::FlagSpec>& CompareFlags() {
   static const auto* flags = new std::vector<base::FlagSpec>{
-      {"levels", "L1,L2,...", "catalogue levels (default: level1-3 of the five paper families)"},
+      {"levels", "L1,L2,...",
+       "catalogue levels or files (spec, .npz, Gymnasium-P JSON) (default: level1-3 of the five paper families)"},
+      {"base", "NAME|FILE", "for levels given as files: the base to adapt from (default: the spec's base: line)"},
       {"methods", "M1,M2,...",
        "erpo, erpo-mc, ppo, ppo-b, ppo-dr, a2c, a2c-b, dqn, dqn-b, astar, idastar (default: all)"},
       {"seeds", "N", "seeds 1..N per (level, method) (default 5; planners run once)"},
@@ -253,6 +255,7 @@ int RunCompareCommand(const std::vector<std::string>& args, std::ostream& out, s
   }
   experiments::ComparisonSettings settings;
   settings.preset = line->Get("preset").value_or("default");
+  settings.base = line->Get("base").value_or("");
   settings.settings = line->GetAll("set");
   if (auto g = line->Get("eval-growth");
       g && (!absl::SimpleAtod(*g, &settings.eval_growth) || settings.eval_growth < 1.0 ||

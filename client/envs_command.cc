@@ -4,6 +4,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/command_line.h"
+#include "base/file_write.h"
+#include "envs/table_environment.h"
 #include "client/exit_codes.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
@@ -17,8 +19,10 @@ namespace {
 const std::vector<base::FlagSpec>& EnvsFlags() {
   static const auto* flags = new std::vector<base::FlagSpec>{
       {"output", "text|json", "output format (default text)"},
-      {"show", "NAME", "print one catalogue environment's spec and map text"},
-      {"file", "FILE", "summarise your own environment spec file instead of the catalogue"},
+      {"show", "NAME|FILE", "print one environment's spec and map text (a table: its sizes)"},
+      {"file", "FILE", "summarise your own environment (spec, .npz or Gymnasium-P JSON file) instead of the catalogue"},
+      {"export", "npz|gym-json", "with --show: write the environment as a table file (docs/ENVIRONMENTS.md) to --out"},
+      {"out", "FILE", "with --export: the file to write"},
       {"base", "NAME|FILE", "with --file: the base (catalogue name or spec file) to compare with"},
       {"oracle-limit", "N",
        "skip the exact oracle when states x actions x steps x branching exceeds N (default 2e9)"},
@@ -27,7 +31,9 @@ const std::vector<base::FlagSpec>& EnvsFlags() {
   return *flags;
 }
 
-constexpr char kUsage[] = "erpo envs [--output text|json] [--show NAME] [--file FILE [--base NAME|FILE]]";
+constexpr char kUsage[] =
+    "erpo envs [--output text|json] [--show NAME|FILE [--export npz|gym-json --out FILE]]\n"
+    "          [--file FILE [--base NAME|FILE]]";
 constexpr char kSummary[] =
     "Lists the built-in environment catalogue: for each level its states, actions, step cap,\n"
     "total variation distance to its base (mean and max over (s,a)), the exact optimal expected\n"
@@ -122,6 +128,18 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
     oracle.max_work = *max_work;
   }
 
+  if ((line->Has("export") || line->Has("out")) && !line->Has("show")) {
+    err << "erpo envs: --export and --out go with --show NAME|FILE\n";
+    return kExitUsage;
+  }
+  if (line->Has("export") != line->Has("out")) {
+    err << "erpo envs: --export needs --out FILE, and --out needs --export npz|gym-json\n";
+    return kExitUsage;
+  }
+  if (auto format = line->Get("export"); format && *format != "npz" && *format != "gym-json") {
+    err << "erpo envs: --export must be npz or gym-json; got '" << *format << "'\n";
+    return kExitUsage;
+  }
   if (auto name = line->Get("show")) {
     auto entry = envs::LoadEnvironmentEntry(*name);
     if (!entry.ok()) {
@@ -133,14 +151,35 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
       err << "erpo envs: " << entry->name << ": " << env.status().message() << "\n";
       return kExitFailure;
     }
+    if (auto format = line->Get("export")) {
+      envs::TableEnvironment table = envs::TableOf(env->mdp);
+      if (const auto* names = std::get_if<envs::TableLayout>(&env->layout)) {
+        table.state_names = names->state_names;
+        table.action_names = names->action_names;
+      }
+      const std::string bytes = *format == "npz" ? envs::WriteTableNpz(table) : envs::WriteTableGymJson(table);
+      if (absl::Status written = base::WriteFileWhole(*line->Get("out"), bytes); !written.ok()) {
+        err << "erpo envs: " << written.message() << "\n";
+        return kExitFailure;
+      }
+      err << "erpo envs: wrote " << entry->name << " (" << env->mdp.num_states() << " states, "
+          << env->mdp.num_actions() << " actions, " << table.next_state.size() << " outcomes) as " << *format
+          << " to " << *line->Get("out") << "\n";
+      return kExitOk;
+    }
+    const std::string table_note =
+        env->HasMap() ? std::string()
+                      : absl::StrCat("# ", env->mdp.num_states(), " states, ", env->mdp.num_actions(), " actions, ",
+                                     env->mdp.transitions().size(), " outcomes, max_steps ", env->mdp.max_steps(),
+                                     "\n");
     if (output == "json") {
       nlohmann::json j;
       j["name"] = entry->name;
-      j["spec"] = envs::FormatEnvironmentSpec(entry->spec);
+      j["spec"] = envs::FormatEnvironmentSpec(entry->spec) + table_note;
       j["map"] = env->MapText();
       out << j.dump(2) << "\n";
     } else {
-      out << envs::FormatEnvironmentSpec(entry->spec);
+      out << envs::FormatEnvironmentSpec(entry->spec) << table_note;
       if (entry->spec.generator) out << "# generated map:\n" << env->MapText();
     }
     return kExitOk;
@@ -163,7 +202,13 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
       entries.push_back(*std::move(base_entry));
     } else if (!level->spec.base.empty()) {
       auto base_entry = envs::FindCatalogueEntry(level->spec.base);
-      if (base_entry.ok()) entries.push_back(**base_entry);
+      if (!base_entry.ok()) {
+        // Ignoring it would compare the level with itself.
+        err << "erpo envs: " << *file << ": its base: line names '" << level->spec.base
+            << "', which is not a catalogue level (see erpo envs); give a file with --base FILE\n";
+        return kExitFailure;
+      }
+      entries.push_back(**base_entry);
     }
     entries.push_back(*std::move(level));
   } else if (line->Has("base")) {

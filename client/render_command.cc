@@ -201,6 +201,10 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
   const std::string env_name = *line->Get("env");
   auto env = envs::LoadEnvironment(env_name);
   if (!env.ok()) return failure(env.status().message());
+  if (!(*env)->HasMap()) {
+    return failure(absl::StrCat(env_name, " is a table environment: it has no map to draw (erpo render draws the "
+                                "grid families and Taxi)"));
+  }
   const envs::TabularMdp& mdp = (*env)->mdp;
   const envs::Family family = (*env)->spec.family;
   if (family != envs::Family::kTaxi && (passenger || destination)) {

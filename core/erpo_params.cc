@@ -179,7 +179,7 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContex
   }
   if (name == "mc") return ErpoPreset(context.stochastic_dynamics ? "mc-stochastic" : "mc-deterministic");
   if (name == "paper") {
-    ERPO_ASSIGN_OR_RETURN(const std::string paper, PaperPresetFor(context.environment_name));
+    ERPO_ASSIGN_OR_RETURN(const std::string paper, PaperPresetFor(context.environment_name, context.family));
     return ErpoPreset(paper);
   }
   return ErpoPreset(name);
@@ -250,11 +250,19 @@ std::vector<std::string> ErpoPresetNames() {
   return names;
 }
 
-absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name) {
+absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name, absl::string_view family) {
   for (const Preset& preset : kPaperPresets) {
     if (absl::StartsWith(environment_name, preset.catalogue_family)) return std::string(preset.name);
   }
-  return absl::NotFoundError(absl::StrCat("the paper has no preset for '", environment_name, "'"));
+  // A file: by the family its spec says (a copy of a catalogue level gets the level's preset).
+  if (family == "frozenlake" || family == "cliffwalking" || family == "taxi") return absl::StrCat("paper-", family);
+  if (family == "minigrid") {
+    return absl::NotFoundError(absl::StrCat("the paper tuned two Minigrid presets; for '", environment_name,
+                                            "' choose paper-distshift or paper-wallslava"));
+  }
+  return absl::NotFoundError(absl::StrCat("the paper has no preset for '", environment_name, "'",
+                                          family.empty() ? "" : absl::StrCat(" (family ", family, ")"),
+                                          "; use default, mc or a paper-<family> preset"));
 }
 
 std::string FormatErpoParams(const ErpoParams& p) {

@@ -83,6 +83,7 @@ absl::Status SetErpoParam(ErpoParams& params, absl::string_view key, absl::strin
 // What the environment-dependent presets look at.
 struct PresetContext {
   std::string environment_name;      // catalogue name or file, for "paper"
+  std::string family;                // its family's name (FamilyName), for "paper" on a file
   bool stochastic_dynamics = true;   // whether any (s, a) has more than one outcome
   // Pairs x step cap: the model fitness mode's induction costs up to this many multiply-adds
   // an iteration. Above kModelWorkLimit "default" resolves to the Monte Carlo presets.
@@ -107,8 +108,10 @@ absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name, const PresetContex
 absl::StatusOr<ErpoParams> ErpoPreset(absl::string_view name);
 std::vector<std::string> ErpoPresetNames();
 // The paper preset for a catalogue environment name ("frozenlake/level3" -> paper-frozenlake),
-// or NotFound for environments the paper has no preset for.
-absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name);
+// else for the family of a file ("frozenlake" -> paper-frozenlake; minigrid is ambiguous, the
+// paper tuned distshift and wallslava apart), or NotFound for environments the paper has no
+// preset for.
+absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name, absl::string_view family = "");
 
 // "key=value" lines of every field, for logs and job records.
 std::string FormatErpoParams(const ErpoParams& params);

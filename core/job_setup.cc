@@ -90,7 +90,8 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(AdaptationRequest request) {
     ERPO_RETURN_IF_ERROR(setup.pi_old.Validate(setup.mdp->num_states(), setup.mdp->num_actions()));
     setup.base_label = request.base_policy_label;
   }
-  const PresetContext preset_context{request.env_name, setup.mdp->max_branching() > 1,
+  const PresetContext preset_context{request.env_name, std::string(envs::FamilyName(request.env->spec.family)),
+                                     setup.mdp->max_branching() > 1,
                                      static_cast<double>(setup.mdp->num_pairs()) * setup.mdp->max_steps()};
   ERPO_ASSIGN_OR_RETURN(setup.params, ErpoPreset(request.preset, preset_context));
   if (request.seed) ERPO_RETURN_IF_ERROR(SetErpoParam(setup.params, "seed", *request.seed));

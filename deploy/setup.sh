@@ -11,14 +11,17 @@ set -euo pipefail
 # openssl for the TLS tests, which make their certificates at test time; python3-matplotlib for
 # experiments/plot_curves.py (learning-curve figures from erpo compare's results) and its test;
 # clang-14 for tests/thread_safety, which checks the lock annotations GCC ignores (and for the
-# libFuzzer build of tests/fuzz/run).
+# libFuzzer build of tests/fuzz/run); zlib for reading numpy's compressed .npz tables; the
+# python3 packages for the Python client (python/erpo: gRPC, protobuf, numpy, tqdm) and its
+# pytest suite.
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libabsl-dev libeigen3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libsqlite3-dev openssl
-  python3-matplotlib clang-14
+  python3-matplotlib clang-14 zlib1g-dev
+  python3-grpcio python3-protobuf python3-numpy python3-pytest python3-tqdm
 )
 
 missing=()

@@ -1,5 +1,5 @@
 # envs: environments, compiled MDP tables, map text, shift metrics and the exact oracle.
-# Abseil and Eigen only: no gRPC, no protobuf, no logging.
+# Abseil, Eigen and nlohmann-json (table files) only: no gRPC, no protobuf, no logging.
 
 file(GLOB_RECURSE catalogue_files CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/catalogue
      ${CMAKE_CURRENT_SOURCE_DIR}/catalogue/*)
@@ -28,10 +28,12 @@ add_library(erpo_envs
   policy_table.cc
   random_maps.cc
   shift_metrics.cc
+  table_environment.cc
   tabular_mdp.cc
   taxi_map.cc
   ${catalogue_cc})
 add_library(erpo::envs ALIAS erpo_envs)
 target_include_directories(erpo_envs PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(erpo_envs PUBLIC erpo::base
-  absl::status absl::statusor absl::strings absl::str_format absl::span)
+  absl::status absl::statusor absl::strings absl::str_format absl::span absl::flat_hash_map
+  PRIVATE nlohmann_json::nlohmann_json)

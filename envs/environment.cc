@@ -226,6 +226,7 @@ MapRules MapRulesFor(Family family) {
       rules.max_starts = 1'000'000;
       break;
     case Family::kTaxi:  // Taxi maps have their own format (ParseTaxiMap).
+    case Family::kTable:  // no map
       break;
   }
   return rules;
@@ -233,6 +234,7 @@ MapRules MapRulesFor(Family family) {
 
 std::string Environment::MapText() const {
   if (const auto* taxi = std::get_if<TaxiMap>(&layout)) return PrintTaxiMap(*taxi);
+  if (!HasMap()) return "";
   return PrintGridMap(std::get<GridMap>(layout), MapRulesFor(spec.family));
 }
 
@@ -240,6 +242,13 @@ absl::StatusOr<Environment> BuildEnvironment(const EnvironmentSpec& spec) {
   Environment env;
   env.spec = spec;
   const bool paper = spec.reward == RewardScheme::kPaper;
+  if (spec.family == Family::kTable) {
+    if (spec.table == nullptr) return absl::InvalidArgumentError("a table environment needs its table file");
+    ERPO_ASSIGN_OR_RETURN(env.mdp, CompileTable(*spec.table));
+    env.layout = TableLayout{spec.table->state_names, spec.table->action_names};
+    env.spec.max_steps = static_cast<int>(spec.table->max_steps);
+    return env;
+  }
   if (spec.family == Family::kTaxi) {
     ERPO_ASSIGN_OR_RETURN(TaxiMap map, ParseTaxiMap(spec.map_text, spec.map_first_line));
     const int cap = spec.max_steps.value_or(paper ? kPaperLongCap : kGymTaxiCap);
@@ -295,6 +304,7 @@ absl::StatusOr<Environment> BuildEnvironment(const EnvironmentSpec& spec) {
       break;
     }
     case Family::kTaxi:
+    case Family::kTable:
       break;
   }
   env.spec.max_steps = cap;

@@ -3,6 +3,7 @@
 
 #include <string>
 #include <variant>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "envs/environment_spec.h"
@@ -34,15 +35,23 @@ constexpr int MinigridState(int x, int y, int direction, int width) {
 // The map rules of a family (what its map text may contain).
 MapRules MapRulesFor(Family family);
 
+// What a table environment has in place of a map: the names it gave its states and actions
+// (each empty or one per state / action).
+struct TableLayout {
+  std::vector<std::string> state_names;
+  std::vector<std::string> action_names;
+};
+
 // A built environment: its spec with defaults resolved, its layout (for printing and drawing)
 // and its compiled MDP. Immutable after BuildEnvironment; safe for concurrent access.
 struct Environment {
   EnvironmentSpec spec;
-  std::variant<GridMap, TaxiMap> layout;
+  std::variant<GridMap, TaxiMap, TableLayout> layout;
   TabularMdp mdp;
 
-  // The map text of the layout in the family's dialect.
+  // The map text of the layout in the family's dialect; empty for a table.
   std::string MapText() const;
+  bool HasMap() const { return !std::holds_alternative<TableLayout>(layout); }
 };
 
 // Parses the map (or runs the GridWorld generator) and compiles the MDP. Errors say what is

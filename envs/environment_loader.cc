@@ -1,11 +1,28 @@
 #include "envs/environment_loader.h"
 
 #include <fstream>
+#include <memory>
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
+#include "envs/table_environment.h"
 
 namespace erpo::envs {
+namespace {
+
+// NUL bytes or many control characters in the first KiB: not a spec text.
+bool LooksBinary(absl::string_view bytes) {
+  int control = 0;
+  const absl::string_view head = bytes.substr(0, 1024);
+  for (const char c : head) {
+    const auto u = static_cast<unsigned char>(c);
+    if (u == 0) return true;
+    control += u < 0x20 && c != '\n' && c != '\r' && c != '\t';
+  }
+  return control * 10 > static_cast<int>(head.size());
+}
+
+}  // namespace
 
 absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& name_or_file) {
   if (auto entry = envs::FindCatalogueEntry(name_or_file); entry.ok()) return **entry;
@@ -16,7 +33,25 @@ absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& nam
   }
   std::stringstream buffer;
   buffer << in.rdbuf();
-  auto spec = envs::ParseEnvironmentSpec(buffer.str());
+  const std::string bytes = buffer.str();
+  if (DetectTableFormat(bytes)) {
+    auto table = ReadTable(bytes);
+    if (!table.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(name_or_file, ": ", table.status().message()));
+    }
+    EnvironmentSpec spec;
+    spec.family = Family::kTable;
+    spec.description = absl::StrCat("table from ", name_or_file);
+    spec.table = std::make_shared<const TableEnvironment>(*std::move(table));
+    return envs::CatalogueEntry{name_or_file, std::move(spec)};
+  }
+  if (LooksBinary(bytes)) {
+    // Never quote the bytes: say what the file is not and what is accepted.
+    return absl::InvalidArgumentError(absl::StrCat(
+        name_or_file, ": a binary file that is not an .npz archive; an environment is a catalogue name, a spec "
+                      "text file (.env), an .npz table or Gymnasium's P as JSON (docs/ENVIRONMENTS.md)"));
+  }
+  auto spec = envs::ParseEnvironmentSpec(bytes);
   if (!spec.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(name_or_file, ": ", spec.status().message()));
   }

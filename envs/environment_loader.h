@@ -11,7 +11,8 @@
 namespace erpo::envs {
 
 // A catalogue name ("frozenlake/level3") or, failing that, the path of an environment spec
-// file. The entry's name is the catalogue name or the path.
+// file or of a table file (.npz or Gymnasium's P as JSON, told apart by content: family
+// table). The entry's name is the catalogue name or the path.
 absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& name_or_file);
 
 // LoadEnvironmentEntry then BuildEnvironment; errors are prefixed with the name.

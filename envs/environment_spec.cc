@@ -20,7 +20,7 @@ constexpr struct {
 } kFamilies[] = {
     {Family::kFrozenLake, "frozenlake"}, {Family::kCliffWalking, "cliffwalking"},
     {Family::kTaxi, "taxi"},             {Family::kMinigrid, "minigrid"},
-    {Family::kGridWorld, "gridworld"},
+    {Family::kGridWorld, "gridworld"},   {Family::kTable, "table"},
 };
 
 // Limits on numeric fields, with the reason for each.
@@ -79,7 +79,7 @@ absl::StatusOr<Family> ParseFamily(absl::string_view name) {
     if (f.name == name) return f.family;
   }
   return absl::InvalidArgumentError(absl::StrCat(
-      "unknown family '", name, "'; families: frozenlake, cliffwalking, taxi, minigrid, gridworld"));
+      "unknown family '", name, "'; families: frozenlake, cliffwalking, taxi, minigrid, gridworld, table"));
 }
 
 absl::StatusOr<EnvironmentSpec> ParseEnvironmentSpec(absl::string_view text) {
@@ -110,6 +110,10 @@ absl::StatusOr<EnvironmentSpec> ParseEnvironmentSpec(absl::string_view text) {
     if (key == "family") {
       auto family = ParseFamily(value);
       if (!family.ok()) return LineError(line, family.status().message());
+      if (*family == Family::kTable) {
+        return LineError(line, "family table is for table files (.npz, or Gymnasium's P as JSON; "
+                               "docs/ENVIRONMENTS.md), not for a spec text");
+      }
       spec.family = *family;
       have_family = true;
     } else if (key == "description") {
@@ -176,7 +180,7 @@ absl::StatusOr<EnvironmentSpec> ParseEnvironmentSpec(absl::string_view text) {
   if (!have_family) {
     return absl::InvalidArgumentError(
         "environment spec has no 'family:' line; families: frozenlake, cliffwalking, taxi, "
-        "minigrid, gridworld");
+        "minigrid, gridworld (and table files: .npz or Gymnasium's P as JSON)");
   }
   if (have_map) {
     spec.map_first_line = static_cast<int>(i) + 1;
@@ -217,6 +221,7 @@ absl::StatusOr<EnvironmentSpec> ParseEnvironmentSpec(absl::string_view text) {
 std::string FormatEnvironmentSpec(const EnvironmentSpec& spec) {
   std::string out = absl::StrCat("family: ", FamilyName(spec.family), "\n");
   if (!spec.description.empty()) absl::StrAppend(&out, "description: ", spec.description, "\n");
+  if (spec.family == Family::kTable) return out;
   if (!spec.base.empty()) absl::StrAppend(&out, "base: ", spec.base, "\n");
   if (spec.reward == RewardScheme::kGymnasium) absl::StrAppend(&out, "reward: gymnasium\n");
   if (spec.max_steps) absl::StrAppend(&out, "max_steps: ", *spec.max_steps, "\n");

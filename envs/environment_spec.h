@@ -2,15 +2,19 @@
 #define ERPO_ENVS_ENVIRONMENT_SPEC_H_
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include "absl/strings/string_view.h"
 
 #include "absl/status/statusor.h"
+#include "envs/table_environment.h"
 
 namespace erpo::envs {
 
-enum class Family { kFrozenLake, kCliffWalking, kTaxi, kMinigrid, kGridWorld };
+// kTable: the user's own MDP as a table file (.npz or Gymnasium's P as JSON; see
+// table_environment.h), with no map.
+enum class Family { kFrozenLake, kCliffWalking, kTaxi, kMinigrid, kGridWorld, kTable };
 
 // Which rewards and step caps to use (see docs/ENVIRONMENTS.md):
 //   kPaper:     the paper's (FrozenLake 500 - t at the goal, cap 500; CliffWalking -1 a step
@@ -56,13 +60,17 @@ struct EnvironmentSpec {
   std::string map_text;              // empty only for a generated GridWorld
   int map_first_line = 1;            // line of the map's first row in its file
   std::optional<GridWorldGenerator> generator;
+  // Family kTable only: the table as read from its file (never from spec text).
+  std::shared_ptr<const TableEnvironment> table;
 };
 
-// Parses the text form. Errors name the line and say what is wrong and what is allowed.
+// Parses the text form (any family but table, whose tables come from files: LoadTableEntry in
+// environment_loader.h). Errors name the line and say what is wrong and what is allowed.
 // Only syntax and ranges are checked here; BuildEnvironment parses the map.
 absl::StatusOr<EnvironmentSpec> ParseEnvironmentSpec(absl::string_view text);
 
-// The text form; ParseEnvironmentSpec of it gives back an equal spec.
+// The text form; ParseEnvironmentSpec of it gives back an equal spec. For a table, only the
+// family and description lines (a table has no text form).
 std::string FormatEnvironmentSpec(const EnvironmentSpec& spec);
 
 }  // namespace erpo::envs

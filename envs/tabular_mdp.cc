@@ -63,11 +63,12 @@ MdpBuilder::MdpBuilder(int num_states, int num_actions, int max_steps) {
 
 uint16_t MdpBuilder::RewardId(RewardTerm reward) {
   auto& terms = mdp_.reward_terms_;
-  for (size_t i = 0; i < terms.size(); ++i) {
-    if (terms[i] == reward) return static_cast<uint16_t>(i);
-  }
-  terms.push_back(reward);
-  return static_cast<uint16_t>(terms.size() - 1);
+  // + 0.0 makes -0.0 the same key as 0.0, as == has it.
+  const auto [it, added] = reward_ids_.try_emplace(std::pair(reward.constant + 0.0, reward.per_step + 0.0),
+                                                   static_cast<uint16_t>(terms.size()));
+  // Past 65535 terms ids would wrap; Build refuses such an MDP.
+  if (added) terms.push_back(reward);
+  return it->second;
 }
 
 void MdpBuilder::AdvanceTo(int pair) {

@@ -4,8 +4,10 @@
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
+#include <utility>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 
@@ -193,6 +195,8 @@ class MdpBuilder {
   void AdvanceTo(int pair);
 
   TabularMdp mdp_;
+  // Reward term -> id: a user's table may have tens of thousands of distinct rewards.
+  absl::flat_hash_map<std::pair<double, double>, uint16_t> reward_ids_;
   int current_pair_ = -1;
   bool order_error_ = false;
 };

@@ -13,6 +13,7 @@
 #include "core/adaptation_job.h"
 #include "core/job_setup.h"
 #include "envs/catalogue.h"
+#include "envs/environment_loader.h"
 #include "envs/oracle.h"
 #include "experiments/baselines/a2c.h"
 #include "experiments/baselines/dqn.h"
@@ -309,16 +310,23 @@ bool IsPlanner(const std::string& method) {
 
 absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
                                                        const ComparisonSettings& settings) {
-  ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry* entry, envs::FindCatalogueEntry(level));
-  if (entry->spec.base.empty()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(level, " is a base map; compare needs a shifted level"));
-  }
   core::AdaptationRequest request;
   request.env_name = level;
-  ERPO_ASSIGN_OR_RETURN(request.env, core::BuildEnvironmentFrom({level, ""}));
-  request.base_name = entry->spec.base;
-  ERPO_ASSIGN_OR_RETURN(request.base_env, core::BuildEnvironmentFrom({entry->spec.base, ""}));
+  if (auto entry = envs::FindCatalogueEntry(level); entry.ok()) {
+    if ((*entry)->spec.base.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(level, " is a base map; compare needs a shifted level"));
+    }
+    request.base_name = (*entry)->spec.base;
+  } else {
+    ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry file, envs::LoadEnvironmentEntry(level));
+    request.base_name = !settings.base.empty() ? settings.base : file.spec.base;
+    if (request.base_name.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          level, ": a level given as a file needs a base to adapt from: --base NAME|FILE (or a base: line in its spec)"));
+    }
+  }
+  ERPO_ASSIGN_OR_RETURN(request.env, envs::LoadEnvironment(level));
+  ERPO_ASSIGN_OR_RETURN(request.base_env, envs::LoadEnvironment(request.base_name));
   request.preset = settings.preset;
   request.settings = ErpoSettings(settings);
   std::shared_ptr<const envs::Environment> base_env = request.base_env;
@@ -355,6 +363,12 @@ absl::Status ValidateComparison(const std::vector<std::string>& methods,
       return absl::InvalidArgumentError(
           absl::StrCat("unknown method '", m, "'; methods: ", absl::StrJoin(LearnerMethods(), ", "),
                        ", ", absl::StrJoin(PlannerMethods(), ", ")));
+    }
+  }
+  for (const std::string& m : methods) {
+    if (IsPlanner(m) && !level.env->HasMap()) {
+      return absl::InvalidArgumentError(absl::StrCat("method ", m, " plans on a map and ", level.name,
+                                                     " is a table environment; leave the planners out of --methods"));
     }
   }
   if (settings.preset != "default" && settings.preset != "paper") {

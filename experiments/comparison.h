@@ -54,6 +54,9 @@ struct ComparisonSettings {
   int64_t eval_min_gap = 1000;
   // A run ends once its returned policy reaches this optimality (unset: at its budget).
   std::optional<double> stop_at = 0.99;
+  // For levels given as files (spec or table): their base, a catalogue name or file (empty:
+  // the spec's base: line).
+  std::string base;
 };
 
 // A level, resolved once and shared read-only by its runs.
@@ -72,7 +75,8 @@ struct ComparisonLevel {
 // Whether `method` is ERPO in one of its fitness modes (erpo, erpo-mc).
 inline bool IsErpo(const std::string& method) { return method == "erpo" || method == "erpo-mc"; }
 
-// Builds the level and its base from the catalogue, their optima, and ERPO's parameters.
+// Builds the level and its base (from the catalogue, or a file and settings.base), their optima,
+// and ERPO's parameters.
 absl::StatusOr<ComparisonLevel> PrepareComparisonLevel(const std::string& level,
                                                        const ComparisonSettings& settings);
 

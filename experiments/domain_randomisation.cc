@@ -41,6 +41,7 @@ std::string DrawLayout(const envs::Environment& base, double density, envs::Coun
         map.cells[i] = rng.NextDouble() < 0.5 ? envs::Cell::kHole : envs::Cell::kWall;
         break;
       case envs::Family::kTaxi:
+      case envs::Family::kTable:
         break;
     }
   }
@@ -67,6 +68,9 @@ absl::Status ValidateRandomisationOptions(const RandomisationOptions& options) {
 absl::StatusOr<std::vector<std::shared_ptr<const envs::TabularMdp>>> RandomisedVariants(
     const envs::Environment& base, const RandomisationOptions& options) {
   ERPO_RETURN_IF_ERROR(ValidateRandomisationOptions(options));
+  if (!base.HasMap()) {
+    return absl::InvalidArgumentError("domain randomisation draws maps; a table environment has none");
+  }
   envs::EnvironmentSpec spec = base.spec;
   spec.generator.reset();  // a generated GridWorld's variants are given as map text
   spec.map_first_line = 1;

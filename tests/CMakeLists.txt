@@ -10,6 +10,7 @@ add_subdirectory(worker)
 add_subdirectory(client)
 add_subdirectory(benchmarks)
 add_subdirectory(integration)
+add_subdirectory(python)
 add_subdirectory(soak)
 add_subdirectory(fuzz)
 

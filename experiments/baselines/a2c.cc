@@ -86,6 +86,7 @@ A2cParams PaperA2cParams(envs::Family family) {
       break;
     case envs::Family::kTaxi:
     case envs::Family::kGridWorld:
+    case envs::Family::kTable:
       break;
   }
   return p;

@@ -72,6 +72,7 @@ DqnParams PaperDqnParams(envs::Family family, absl::string_view level_name) {
       p.exploration_fraction = absl::StartsWith(level_name, "wallslava/") ? 0.7 : 0.8;
       break;
     case envs::Family::kGridWorld:
+    case envs::Family::kTable:
       break;  // not in the paper's table: the generic 0.1
   }
   return p;

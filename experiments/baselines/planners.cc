@@ -357,6 +357,9 @@ auto WithDomain(const envs::Environment& env, Body&& body)
   using envs::Family;
   const auto* grid = std::get_if<GridMap>(&env.layout);
   const auto* taxi = std::get_if<TaxiMap>(&env.layout);
+  if (env.spec.family == Family::kTable) {
+    return absl::InvalidArgumentError("the planners search a map; a table environment has none");
+  }
   const bool shape_ok = env.spec.family == Family::kTaxi ? taxi != nullptr : grid != nullptr;
   if (!shape_ok)
     return absl::InvalidArgumentError("the environment's layout does not match its family");
@@ -378,6 +381,8 @@ auto WithDomain(const envs::Environment& env, Body&& body)
       TaxiDomain domain(*taxi);
       return body(domain);
     }
+    case Family::kTable:
+      break;
   }
   return absl::InvalidArgumentError("unknown family");
 }

@@ -106,6 +106,7 @@ PpoParams PaperPpoParams(envs::Family family) {
       p.learning_rate = 2.5e-4;
       break;
     case envs::Family::kGridWorld:
+    case envs::Family::kTable:
       break;
   }
   return p;

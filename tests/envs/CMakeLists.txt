@@ -13,7 +13,9 @@ add_executable(envs_tests
   reference_sampler.cc
   reference_sampler_test.cc
   shift_metrics_test.cc
+  table_environment_test.cc
   tabular_mdp_test.cc
   taxi_map_test.cc)
 target_link_libraries(envs_tests PRIVATE erpo::envs GTest::gtest_main GTest::gmock)
+target_compile_definitions(envs_tests PRIVATE ERPO_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/testdata")
 gtest_discover_tests(envs_tests DISCOVERY_TIMEOUT 60)
