@@ -12,7 +12,10 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include <map>
 #include "base/command_line.h"
+#include "base/sha256.h"
+#include "envs/table_environment.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "envs/environment_loader.h"
@@ -63,6 +66,14 @@ struct Connection {
     }
   }
 };
+
+// What a job's environment is called in listings: its catalogue name, its upload's digest, or
+// "spec" for a spec text.
+std::string EnvLabel(const v1::EnvironmentRef& ref) {
+  if (ref.has_catalogue_name()) return ref.catalogue_name();
+  if (ref.has_upload_digest()) return ref.upload_digest();
+  return "spec";
+}
 
 // One clear line for the usual failures instead of gRPC's text.
 std::string Describe(const grpc::Status& status, const std::string& address) {
@@ -119,7 +130,7 @@ json OptionalJson(bool has, double value) { return has ? json(value) : json(null
 json JobJson(const v1::Job& job) {
   const v1::IterationEvent& last = job.last();
   return json{{"job_id", job.job_id()},
-              {"env", job.spec().env().has_catalogue_name() ? job.spec().env().catalogue_name() : "spec"},
+              {"env", EnvLabel(job.spec().env())},
               {"state", StateName(job.state())},
               {"message", job.message()},
               {"iteration", job.iterations()},
@@ -139,7 +150,12 @@ std::string OptimalityText(const v1::IterationEvent& e) {
   return e.has_train_optimality() ? absl::StrFormat("%.4f", e.train_optimality()) : std::string("-");
 }
 
-absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref) {
+// Table files to upload before submitting: digest -> their bytes.
+using TableUploads = std::map<std::string, std::string>;
+
+// A catalogue name, a spec file's text, or a table file's digest (its bytes into `uploads`).
+// The file is checked here, so a bad one fails before anything is sent.
+absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref, TableUploads* uploads) {
   auto entry = envs::LoadEnvironmentEntry(name_or_file);
   if (!entry.ok()) return entry.status();
   if (entry->name == name_or_file && envs::FindCatalogueEntry(name_or_file).ok()) {
@@ -147,12 +163,60 @@ absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref
     return absl::OkStatus();
   }
   std::ifstream in(name_or_file, std::ios::binary);
-  ref->set_spec_text(std::string(std::istreambuf_iterator<char>(in), {}));
+  std::string bytes(std::istreambuf_iterator<char>(in), {});
+  if (entry->spec.family == envs::Family::kTable) {
+    if (auto mdp = envs::CompileTable(*entry->spec.table); !mdp.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(name_or_file, ": ", mdp.status().message()));
+    }
+    const std::string digest = base::Sha256Digest(bytes);
+    ref->set_upload_digest(digest);
+    (*uploads)[digest] = std::move(bytes);
+    return absl::OkStatus();
+  }
+  ref->set_spec_text(std::move(bytes));
   return absl::OkStatus();
 }
 
+// Uploads one table file (resuming a partial upload, skipping a stored one), with progress on
+// `err` for large files.
+grpc::Status Upload(const Connection& c, const std::string& digest, const std::string& bytes, std::ostream& err) {
+  constexpr size_t kChunk = size_t{1} << 20;
+  int64_t offset = 0;
+  {
+    grpc::ClientContext context;
+    c.Prepare(context);
+    v1::GetUploadRequest request;
+    request.set_digest(digest);
+    v1::GetUploadResponse response;
+    const grpc::Status status = c.stub->GetUpload(&context, request, &response);
+    if (status.ok() && response.complete()) return grpc::Status::OK;
+    if (status.ok()) offset = response.received_bytes();
+    else if (status.error_code() != grpc::StatusCode::NOT_FOUND) return status;
+  }
+  grpc::ClientContext context;
+  // A minute, and a minute for each 100 MB: a deadline, but not one a large table can hit.
+  c.Prepare(context, 60 + static_cast<int>(bytes.size() / 100'000'000) * 60);
+  v1::UploadEnvironmentResponse response;
+  auto writer = c.stub->UploadEnvironment(&context, &response);
+  v1::UploadEnvironmentChunk chunk;
+  chunk.set_digest(digest);
+  chunk.set_total_bytes(static_cast<int64_t>(bytes.size()));
+  const bool report = bytes.size() > (size_t{64} << 20);
+  for (size_t at = static_cast<size_t>(offset); at < bytes.size(); at += kChunk) {
+    chunk.set_offset(static_cast<int64_t>(at));
+    chunk.set_data(bytes.substr(at, kChunk));
+    if (!writer->Write(chunk)) break;  // Finish says why
+    if (report && (at / kChunk) % 64 == 0) {
+      err << absl::StrFormat("erpo submit: uploading %s: %.0f of %.0f MB\n", digest.substr(0, 19),
+                             static_cast<double>(at) / 1e6, static_cast<double>(bytes.size()) / 1e6);
+    }
+  }
+  writer->WritesDone();
+  return writer->Finish();
+}
+
 // The spec from flags, or from a job file whose keys mirror them.
-absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line) {
+absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line, TableUploads* uploads) {
   std::optional<std::string> env = line.Get("env"), base = line.Get("base"),
                              base_policy = line.Get("base-policy"), preset = line.Get("preset"),
                              seed = line.Get("seed");
@@ -184,9 +248,9 @@ absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line) {
     return absl::InvalidArgumentError("give exactly one of --base LEVEL and --base-policy FILE");
   }
   v1::JobSpec spec;
-  if (absl::Status st = EnvRefFrom(*env, spec.mutable_env()); !st.ok()) return st;
+  if (absl::Status st = EnvRefFrom(*env, spec.mutable_env(), uploads); !st.ok()) return st;
   if (base) {
-    if (absl::Status st = EnvRefFrom(*base, spec.mutable_base_env()); !st.ok()) return st;
+    if (absl::Status st = EnvRefFrom(*base, spec.mutable_base_env(), uploads); !st.ok()) return st;
   } else {
     auto policy = ReadPolicyFile(*base_policy);
     if (!policy.ok()) return policy.status();
@@ -319,7 +383,7 @@ void PrintJob(const v1::Job& job, bool as_json, std::ostream& out) {
     return;
   }
   out << absl::StrFormat("%s  %s  %s  iteration %d  env steps %d  optimality %s%s\n", job.job_id(),
-                         job.spec().env().has_catalogue_name() ? job.spec().env().catalogue_name() : "spec",
+                         EnvLabel(job.spec().env()),
                          StateName(job.state()), job.iterations(), job.total_env_steps(),
                          job.iterations() > 0 ? OptimalityText(job.last()) : "-",
                          job.message().empty() ? "" : absl::StrCat("  (", job.message(), ")"));
@@ -409,10 +473,14 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
   if (!needs_id && !positional.empty()) return Usage(err, command, absl::StrCat("unexpected argument '", positional[0], "'"));
 
   if (command == "submit") {
-    auto spec = SpecFrom(*line);
+    TableUploads uploads;
+    auto spec = SpecFrom(*line, &uploads);
     if (!spec.ok()) {
       err << "erpo submit: " << spec.status().message() << "\n";
       return spec.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+    }
+    for (const auto& [digest, bytes] : uploads) {
+      if (grpc::Status st = Upload(c, digest, bytes, err); !st.ok()) return Fail(err, command, st, c.address);
     }
     grpc::ClientContext context;
     c.Prepare(context, 60);

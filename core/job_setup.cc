@@ -14,11 +14,19 @@ namespace erpo::core {
 
 absl::StatusOr<std::shared_ptr<const envs::Environment>> BuildEnvironmentFrom(
     const EnvironmentSource& source) {
-  if (source.catalogue_name.empty() == source.spec_text.empty()) {
-    return absl::InvalidArgumentError("an environment is a catalogue name or a spec text: give exactly one");
+  if (!source.catalogue_name.empty() + !source.spec_text.empty() + !source.upload_digest.empty() != 1) {
+    return absl::InvalidArgumentError(
+        "an environment is a catalogue name, a spec text or an upload's digest: give exactly one");
   }
   envs::EnvironmentSpec spec;
-  if (!source.catalogue_name.empty()) {
+  if (!source.upload_digest.empty()) {
+    if (source.table == nullptr) {
+      return absl::FailedPreconditionError(absl::StrCat("upload ", source.upload_digest, " was not looked up"));
+    }
+    spec.family = envs::Family::kTable;
+    spec.description = absl::StrCat("uploaded table ", source.upload_digest);
+    spec.table = source.table;
+  } else if (!source.catalogue_name.empty()) {
     ERPO_ASSIGN_OR_RETURN(const envs::CatalogueEntry* entry,
                           envs::FindCatalogueEntry(source.catalogue_name));
     spec = entry->spec;
@@ -32,8 +40,9 @@ absl::StatusOr<std::shared_ptr<const envs::Environment>> BuildEnvironmentFrom(
   auto env = envs::BuildEnvironment(spec);
   if (!env.ok()) {
     return absl::Status(env.status().code(),
-                        absl::StrCat(source.catalogue_name.empty() ? "environment spec"
-                                                                   : source.catalogue_name,
+                        absl::StrCat(!source.catalogue_name.empty() ? source.catalogue_name
+                                     : !source.upload_digest.empty() ? source.upload_digest
+                                                                     : "environment spec",
                                      ": ", env.status().message()));
   }
   return std::shared_ptr<const envs::Environment>(

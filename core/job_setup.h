@@ -10,15 +10,20 @@
 #include "absl/strings/string_view.h"
 #include "core/erpo_params.h"
 #include "envs/environment.h"
+#include "envs/table_environment.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 
 namespace erpo::core {
 
-// An environment a job names: a catalogue name, or the text of a spec (exactly one).
+// An environment a job names: a catalogue name, the text of a spec, or the digest of an
+// uploaded table file (exactly one). An upload's table is looked up by whoever holds the
+// uploads (the coordinator's store) and given in `table` before BuildEnvironmentFrom.
 struct EnvironmentSource {
   std::string catalogue_name;
   std::string spec_text;
+  std::string upload_digest = {};
+  std::shared_ptr<const envs::TableEnvironment> table = nullptr;  // with upload_digest
 };
 
 // Builds it; errors say which source and what is wrong (line and column for spec text).

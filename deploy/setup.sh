@@ -11,7 +11,7 @@ set -euo pipefail
 # openssl for the TLS tests, which make their certificates at test time; python3-matplotlib for
 # experiments/plot_curves.py (learning-curve figures from erpo compare's results) and its test;
 # clang-14 for tests/thread_safety, which checks the lock annotations GCC ignores (and for the
-# libFuzzer build of tests/fuzz/run); zlib for reading numpy's compressed .npz tables; the
+# libFuzzer build of tests/fuzz/run); zlib for reading numpy's compressed .npz tables; OpenSSL's libcrypto for the SHA-256 that names uploads; the
 # python3 packages for the Python client (python/erpo: gRPC, protobuf, numpy, tqdm) and its
 # pytest suite.
 PACKAGES=(
@@ -20,7 +20,7 @@ PACKAGES=(
   libabsl-dev libeigen3-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libsqlite3-dev openssl
-  python3-matplotlib clang-14 zlib1g-dev
+  python3-matplotlib clang-14 zlib1g-dev libssl-dev
   python3-grpcio python3-protobuf python3-numpy python3-pytest python3-tqdm
 )
 

@@ -12,7 +12,8 @@ target_link_libraries(erpo_store PUBLIC erpo::envs absl::status absl::statusor a
 # The coordinator's domain core: jobs (job_manager), their threads (job_runner), the lease
 # scheduler, what each worker was sent of the policies (policy_sync), the checks of what
 # workers send (batch_check), the store's records (job_codec). No gRPC.
-add_library(erpo_jobs batch_check.cc job_codec.cc job_manager.cc job_runner.cc lease_scheduler.cc policy_sync.cc)
+add_library(erpo_jobs batch_check.cc job_codec.cc job_manager.cc job_runner.cc lease_scheduler.cc policy_sync.cc
+            table_uploads.cc)
 add_library(erpo::jobs ALIAS erpo_jobs)
 target_link_libraries(erpo_jobs PUBLIC erpo::core erpo::store erpo::rollout absl::synchronization
                       absl::time PRIVATE nlohmann_json::nlohmann_json)

@@ -10,12 +10,14 @@ namespace {
 using nlohmann::json;
 
 json SourceJson(const core::EnvironmentSource& source) {
+  if (!source.upload_digest.empty()) return json{{"upload_digest", source.upload_digest}};
   return source.catalogue_name.empty() ? json{{"spec_text", source.spec_text}}
                                        : json{{"catalogue_name", source.catalogue_name}};
 }
 
 core::EnvironmentSource SourceFromJson(const json& j) {
-  return core::EnvironmentSource{j.value("catalogue_name", std::string()), j.value("spec_text", std::string())};
+  return core::EnvironmentSource{j.value("catalogue_name", std::string()), j.value("spec_text", std::string()),
+                                 j.value("upload_digest", std::string()), nullptr};
 }
 
 json OptionalJson(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }

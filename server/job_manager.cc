@@ -22,7 +22,10 @@ bool IsFinal(JobState state) {
 }
 
 JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
-    : store_(std::move(store)), options_(options), scheduler_(options.lease_timeout) {}
+    : store_(std::move(store)),
+      uploads_(std::make_unique<TableUploads>(store_.get(), options.uploads)),
+      options_(options),
+      scheduler_(options.lease_timeout) {}
 
 JobManager::~JobManager() {
   Shutdown();
@@ -96,8 +99,9 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
 
 absl::StatusOr<core::AdaptationSetup> PrepareJob(const JobRequest& request, const envs::OracleOptions& oracle) {
   core::AdaptationRequest adaptation;
-  const bool named = !request.env.catalogue_name.empty();
-  adaptation.env_name = named ? request.env.catalogue_name : "environment spec";
+  adaptation.env_name = !request.env.catalogue_name.empty() ? request.env.catalogue_name
+                        : !request.env.upload_digest.empty() ? request.env.upload_digest
+                                                             : "environment spec";
   auto field_error = [](const char* field, const absl::Status& st) {
     // A name the catalogue lacks or a spec that does not parse is a bad request.
     return absl::InvalidArgumentError(absl::StrCat(field, ": ", st.message()));
@@ -109,7 +113,9 @@ absl::StatusOr<core::AdaptationSetup> PrepareJob(const JobRequest& request, cons
     return absl::InvalidArgumentError("spec.base: give exactly one of base_env and base_policy");
   }
   if (request.base_env) {
-    adaptation.base_name = request.base_env->catalogue_name.empty() ? "base spec" : request.base_env->catalogue_name;
+    adaptation.base_name = !request.base_env->catalogue_name.empty() ? request.base_env->catalogue_name
+                           : !request.base_env->upload_digest.empty() ? request.base_env->upload_digest
+                                                                      : "base spec";
     auto base = core::BuildEnvironmentFrom(*request.base_env);
     if (!base.ok()) return field_error("spec.base_env", base.status());
     adaptation.base_env = *std::move(base);
@@ -126,6 +132,14 @@ absl::StatusOr<core::AdaptationSetup> PrepareJob(const JobRequest& request, cons
 
 absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::string job_id,
                                                                        JobRequest request) {
+  // Uploaded tables by digest: parsed once, shared by the jobs that name them.
+  for (auto [source, field] : {std::pair(&request.env, "spec.env"),
+                               std::pair(request.base_env ? &*request.base_env : nullptr, "spec.base_env")}) {
+    if (source == nullptr || source->upload_digest.empty()) continue;
+    auto table = uploads_->Table(source->upload_digest);
+    if (!table.ok()) return absl::InvalidArgumentError(absl::StrCat(field, ".upload_digest: ", table.status().message()));
+    source->table = *std::move(table);
+  }
   ERPO_ASSIGN_OR_RETURN(core::AdaptationSetup setup, PrepareJob(request, options_.oracle));
 
   auto job = std::make_shared<Job>();

@@ -28,6 +28,7 @@
 #include "server/job_store.h"
 #include "server/lease_scheduler.h"
 #include "server/policy_sync.h"
+#include "server/table_uploads.h"
 
 namespace erpo::server {
 
@@ -70,6 +71,7 @@ struct ManagerOptions {
   // pi_old from the spec, so costs what a submission does), so memory does not grow with the
   // jobs run.
   int ended_jobs_in_memory = 16;
+  UploadLimits uploads;
 };
 
 // Counters for logs and tests.
@@ -99,6 +101,8 @@ class JobManager {
 
   // Client side.
   absl::StatusOr<std::string> Submit(JobRequest request);
+  // Uploaded table environments, which jobs name by digest.
+  TableUploads& uploads() { return *uploads_; }
   absl::StatusOr<JobView> GetJob(absl::string_view job_id);
   // Jobs in submission order (ended ones from the store): `page_size` of them (0: all) after
   // the job `page_token` names (empty: from the first); `next_page_token` is empty on the last
@@ -175,6 +179,7 @@ class JobManager {
   void WorkChanged() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   std::unique_ptr<JobStore> store_;
+  std::unique_ptr<TableUploads> uploads_;  // on store_
   ManagerOptions options_;
 
   // Lock order: mu_ (jobs, workers, leases, the scheduler), then a job's merge_mu (its running

@@ -19,7 +19,7 @@ namespace {
 // The schema this binary writes, in PRAGMA user_version. A database at an older version is
 // migrated on Open by running kMigrations[v] for each v from its version up; one at a newer
 // version (written by a newer coordinator) is refused rather than misread.
-constexpr int kSchemaVersion = 2;
+constexpr int kSchemaVersion = 3;
 
 // kMigrations[v] takes the schema from version v to v + 1.
 //
@@ -29,6 +29,10 @@ constexpr int kSchemaVersion = 2;
 //
 // Version 2. jobs.summary: what a listing shows of a job that the coordinator no longer holds
 // in memory (written with the job; empty for jobs of version 1).
+//
+// Version 3. Uploaded table environments (UploadEnvironment): one row each, and their bytes in
+// pieces as received (an upload resumes after a restart from received_bytes; pieces also keep
+// every blob under SQLite's 1e9-byte limit).
 constexpr std::array<const char*, kSchemaVersion> kMigrations = {
     R"sql(
 CREATE TABLE jobs (
@@ -54,6 +58,23 @@ CREATE TABLE snapshots (
 )sql",
     R"sql(
 ALTER TABLE jobs ADD COLUMN summary TEXT NOT NULL DEFAULT '';
+)sql",
+    R"sql(
+CREATE TABLE uploads (
+  digest TEXT PRIMARY KEY NOT NULL,
+  total_bytes INTEGER NOT NULL CHECK (total_bytes >= 0),
+  received_bytes INTEGER NOT NULL CHECK (received_bytes >= 0 AND received_bytes <= total_bytes),
+  complete INTEGER NOT NULL CHECK (complete IN (0, 1)),
+  states INTEGER NOT NULL,
+  actions INTEGER NOT NULL,
+  created_unix_ms INTEGER NOT NULL
+) STRICT;
+CREATE TABLE upload_pieces (
+  digest TEXT NOT NULL REFERENCES uploads (digest),
+  offset INTEGER NOT NULL CHECK (offset >= 0),
+  data BLOB NOT NULL,
+  PRIMARY KEY (digest, offset)
+) STRICT;
 )sql",
 };
 
@@ -638,6 +659,128 @@ absl::StatusOr<std::optional<std::string>> JobStore::LatestSnapshot(absl::string
   if (!found) return NotFound(job_id);
   if (stmt.ColumnIsNull(0)) return std::optional<std::string>();
   return std::optional<std::string>(stmt.ColumnBlob(0));
+}
+
+absl::Status JobStore::AppendUpload(absl::string_view digest, int64_t total_bytes, int64_t offset,
+                                    absl::string_view data) {
+  base::MutexLock lock(mu_);
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "AppendUpload: begin"));
+  ERPO_ASSIGN_OR_RETURN(Statement read, Statement::Prepare(db_, "SELECT total_bytes, received_bytes, complete "
+                                                                "FROM uploads WHERE digest = ?1",
+                                                           "AppendUpload: read"));
+  read.BindText(1, digest);
+  ERPO_ASSIGN_OR_RETURN(const bool found, read.Step());
+  int64_t received = 0;
+  if (found) {
+    if (read.ColumnInt64(0) != total_bytes) {
+      return absl::InvalidArgumentError(absl::StrCat("upload ", digest, " has total_bytes ", read.ColumnInt64(0),
+                                                     "; this piece says ", total_bytes));
+    }
+    if (read.ColumnInt64(2) != 0) return absl::AlreadyExistsError(absl::StrCat("upload ", digest, " is complete"));
+    received = read.ColumnInt64(1);
+  }
+  if (offset != received) {
+    return absl::FailedPreconditionError(absl::StrCat("upload ", digest, " has ", received,
+                                                      " bytes; a piece must start there, not at ", offset));
+  }
+  if (static_cast<int64_t>(data.size()) > total_bytes - received) {
+    return absl::InvalidArgumentError(absl::StrCat("upload ", digest, ": the piece ends past total_bytes ", total_bytes));
+  }
+  if (!found) {
+    ERPO_ASSIGN_OR_RETURN(Statement create,
+                          Statement::Prepare(db_, "INSERT INTO uploads VALUES (?1, ?2, 0, 0, 0, 0, ?3)",
+                                             "AppendUpload: create"));
+    create.BindText(1, digest);
+    create.BindInt64(2, total_bytes);
+    create.BindInt64(3, now_unix_ms_());
+    ERPO_RETURN_IF_ERROR(create.Run());
+  }
+  if (!data.empty()) {
+    ERPO_ASSIGN_OR_RETURN(Statement piece, Statement::Prepare(db_, "INSERT INTO upload_pieces VALUES (?1, ?2, ?3)",
+                                                              "AppendUpload: write piece"));
+    piece.BindText(1, digest);
+    piece.BindInt64(2, offset);
+    piece.BindBlob(3, data);
+    ERPO_RETURN_IF_ERROR(piece.Run());
+  }
+  ERPO_ASSIGN_OR_RETURN(Statement grow,
+                        Statement::Prepare(db_, "UPDATE uploads SET received_bytes = ?2 WHERE digest = ?1",
+                                           "AppendUpload: count"));
+  grow.BindText(1, digest);
+  grow.BindInt64(2, received + static_cast<int64_t>(data.size()));
+  ERPO_RETURN_IF_ERROR(grow.Run());
+  return txn.Commit("AppendUpload: commit");
+}
+
+absl::Status JobStore::CompleteUpload(absl::string_view digest, int64_t states, int64_t actions) {
+  base::MutexLock lock(mu_);
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db_, "UPDATE uploads SET complete = 1, states = ?2, actions = ?3 "
+                                                "WHERE digest = ?1 AND received_bytes = total_bytes",
+                                           "CompleteUpload"));
+  stmt.BindText(1, digest);
+  stmt.BindInt64(2, states);
+  stmt.BindInt64(3, actions);
+  ERPO_RETURN_IF_ERROR(stmt.Run());
+  if (sqlite3_changes(db_) == 0) {
+    return absl::FailedPreconditionError(absl::StrCat("upload ", digest, " is unknown or not fully received"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status JobStore::DeleteUpload(absl::string_view digest) {
+  base::MutexLock lock(mu_);
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "DeleteUpload: begin"));
+  for (const char* sql : {"DELETE FROM upload_pieces WHERE digest = ?1", "DELETE FROM uploads WHERE digest = ?1"}) {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt, Statement::Prepare(db_, sql, "DeleteUpload"));
+    stmt.BindText(1, digest);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  return txn.Commit("DeleteUpload: commit");
+}
+
+absl::StatusOr<StoredUpload> JobStore::GetUpload(absl::string_view digest) {
+  base::MutexLock lock(mu_);
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db_, "SELECT total_bytes, received_bytes, complete, states, actions "
+                                                "FROM uploads WHERE digest = ?1",
+                                           "GetUpload"));
+  stmt.BindText(1, digest);
+  ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+  if (!found) return absl::NotFoundError(absl::StrCat("no upload ", digest));
+  return StoredUpload{std::string(digest), stmt.ColumnInt64(0), stmt.ColumnInt64(1), stmt.ColumnInt64(2) != 0,
+                      stmt.ColumnInt64(3), stmt.ColumnInt64(4)};
+}
+
+absl::StatusOr<std::string> JobStore::ReadUpload(absl::string_view digest) {
+  base::MutexLock lock(mu_);
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/false, "ReadUpload: begin"));
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db_, "SELECT offset, data FROM upload_pieces WHERE digest = ?1 "
+                                                "ORDER BY offset",
+                                           "ReadUpload"));
+  stmt.BindText(1, digest);
+  std::string bytes;
+  while (true) {
+    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    if (!row) break;
+    if (stmt.ColumnInt64(0) != static_cast<int64_t>(bytes.size())) {
+      return absl::DataLossError(absl::StrCat("upload ", digest, " has a gap at byte ", bytes.size()));
+    }
+    bytes += stmt.ColumnBlob(1);
+  }
+  return bytes;
+}
+
+absl::StatusOr<int64_t> JobStore::UploadedBytes() {
+  base::MutexLock lock(mu_);
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db_, "SELECT COALESCE(SUM(total_bytes), 0) FROM uploads", "UploadedBytes"));
+  ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+  return row ? stmt.ColumnInt64(0) : 0;
 }
 
 }  // namespace erpo::server

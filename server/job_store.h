@@ -46,6 +46,16 @@ struct StoredIteration {
   std::string record;
 };
 
+// An uploaded table environment (UploadEnvironment) as stored.
+struct StoredUpload {
+  std::string digest;
+  int64_t total_bytes = 0;
+  int64_t received_bytes = 0;
+  bool complete = false;  // every byte in, digest and table checked
+  int64_t states = 0;     // set once complete
+  int64_t actions = 0;
+};
+
 // Added to the brief's interface so tests are fast and deterministic (STYLE.md habit 5).
 struct JobStoreOptions {
   // The time, in Unix milliseconds, stamped into created/updated times. Empty: the system clock.
@@ -124,6 +134,22 @@ class JobStore {
   // The snapshot of the last committed iteration, or nullopt if none yet. NOT_FOUND for an
   // unknown job.
   absl::StatusOr<std::optional<std::string>> LatestSnapshot(absl::string_view job_id);
+
+  // Uploads. AppendUpload stores the piece [offset, offset + data.size()) of the upload
+  // `digest` of `total_bytes` (creating it with the first piece, at offset 0): offset must be
+  // the bytes received so far (FAILED_PRECONDITION otherwise), total_bytes the same each time
+  // and the piece within it (INVALID_ARGUMENT), the upload not complete (ALREADY_EXISTS).
+  absl::Status AppendUpload(absl::string_view digest, int64_t total_bytes, int64_t offset, absl::string_view data);
+  // Marks a fully received upload complete (the caller checked its digest and table).
+  absl::Status CompleteUpload(absl::string_view digest, int64_t states, int64_t actions);
+  // Forgets an upload and its bytes (one that failed its checks).
+  absl::Status DeleteUpload(absl::string_view digest);
+  // NOT_FOUND for an unknown digest.
+  absl::StatusOr<StoredUpload> GetUpload(absl::string_view digest);
+  // The bytes received, in order.
+  absl::StatusOr<std::string> ReadUpload(absl::string_view digest);
+  // total_bytes summed over every upload, complete or not (the quota).
+  absl::StatusOr<int64_t> UploadedBytes();
 
  private:
   JobStore(sqlite3* db, std::function<int64_t()> now_unix_ms);

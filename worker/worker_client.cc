@@ -13,6 +13,7 @@
 #include "absl/time/time.h"
 #include "erpo/v1/worker.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
+#include "envs/table_environment.h"
 #include "proto/channel.h"
 #include "spdlog/spdlog.h"
 #include "worker/worker_stream.h"
@@ -64,7 +65,31 @@ bool WorkerClient::Serve(uint64_t incarnation) {
   grpc::ClientContext context;
   opened->Prepare(context);
   auto stream = stub->Connect(&context);
-  WorkerStream worker_stream(options_, incarnation, stopping_, *stream);
+  // Uploaded tables come over the same channel, one GetEnvironment call each.
+  auto fetch_table = [&](const std::string& digest) -> absl::StatusOr<std::string> {
+    grpc::ClientContext call;
+    opened->Prepare(call);
+    v1::GetEnvironmentRequest request;
+    request.set_digest(digest);
+    auto reader = stub->GetEnvironment(&call, request);
+    std::string bytes;
+    v1::EnvironmentPiece piece;
+    while (reader->Read(&piece)) {
+      if (piece.offset() != static_cast<int64_t>(bytes.size()) || piece.total_bytes() > envs::kMaxTableFileBytes) {
+        return absl::DataLossError(absl::StrCat("upload ", digest, ": pieces out of order"));
+      }
+      if (bytes.empty()) bytes.reserve(static_cast<size_t>(piece.total_bytes()));
+      bytes += piece.data();
+    }
+    const grpc::Status status = reader->Finish();
+    if (!status.ok()) {
+      return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                          absl::StrCat("fetching upload ", digest, ": ", status.error_message()));
+    }
+    spdlog::info("fetched uploaded table {} ({} bytes)", digest, bytes.size());
+    return bytes;
+  };
+  WorkerStream worker_stream(options_, incarnation, stopping_, *stream, fetch_table);
   const std::optional<grpc::Status> status = worker_stream.Run();
   if (!status.has_value()) return false;  // the hello could not be written
   if (stopping_) {

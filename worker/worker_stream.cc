@@ -12,6 +12,8 @@
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/environment_spec.h"
+#include "envs/table_environment.h"
+#include "base/sha256.h"
 #include "proto/wire.h"
 #include "spdlog/spdlog.h"
 
@@ -19,9 +21,20 @@ namespace erpo::worker {
 namespace {
 
 absl::StatusOr<std::shared_ptr<const envs::Environment>> BuildFromRef(
-    const v1::EnvironmentRef& ref) {
+    const v1::EnvironmentRef& ref, const WorkerStream::TableFetcher& fetch_table) {
   envs::EnvironmentSpec spec;
-  if (ref.has_catalogue_name()) {
+  if (ref.has_upload_digest()) {
+    if (!fetch_table) return absl::UnavailableError("this worker cannot fetch uploaded tables");
+    auto bytes = fetch_table(ref.upload_digest());
+    if (!bytes.ok()) return bytes.status();
+    if (base::Sha256Digest(*bytes) != ref.upload_digest()) {
+      return absl::DataLossError(absl::StrCat("the table fetched for ", ref.upload_digest(), " has another digest"));
+    }
+    auto table = envs::ReadTable(*bytes);
+    if (!table.ok()) return table.status();
+    spec.family = envs::Family::kTable;
+    spec.table = std::make_shared<const envs::TableEnvironment>(*std::move(table));
+  } else if (ref.has_catalogue_name()) {
     auto entry = envs::FindCatalogueEntry(ref.catalogue_name());
     if (!entry.ok()) return entry.status();
     spec = (*entry)->spec;
@@ -42,9 +55,9 @@ struct JobEnvironment {
   std::shared_ptr<const rollout::CompiledMdp> compiled;
 };
 
-JobEnvironment BuildJobEnvironment(const v1::Lease& lease) {
+JobEnvironment BuildJobEnvironment(const v1::Lease& lease, const WorkerStream::TableFetcher& fetch_table) {
   JobEnvironment built;
-  auto env = BuildFromRef(lease.env());
+  auto env = BuildFromRef(lease.env(), fetch_table);
   if (!env.ok()) {
     spdlog::warn("job {}: {}", lease.job_id(), std::string(env.status().message()));
     return built;
@@ -73,8 +86,12 @@ PolicyRowsChunk ChunkOf(const v1::PolicyRows& rows) {
 }  // namespace
 
 WorkerStream::WorkerStream(const WorkerOptions& options, uint64_t incarnation,
-                           const std::atomic<bool>& stopping, Stream& stream)
-    : options_(options), incarnation_(incarnation), stopping_(stopping), stream_(stream) {}
+                           const std::atomic<bool>& stopping, Stream& stream, TableFetcher fetch_table)
+    : options_(options),
+      incarnation_(incarnation),
+      stopping_(stopping),
+      fetch_table_(std::move(fetch_table)),
+      stream_(stream) {}
 
 std::optional<grpc::Status> WorkerStream::Run() {
   // 1. Hello.
@@ -116,7 +133,7 @@ void WorkerStream::QueueLease(const v1::Lease& lease) {
   base::MutexLock lock(mu_);
   if (!cache_.MarkUsed(lease.job_id())) {
     lock.Unlock();  // building a large environment takes a while
-    JobEnvironment built = BuildJobEnvironment(lease);
+    JobEnvironment built = BuildJobEnvironment(lease, fetch_table_);
     lock.Lock();
     cache_.SetEnvironment(lease.job_id(), std::move(built.env), std::move(built.compiled));
   }

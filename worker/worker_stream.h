@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -43,11 +44,13 @@ namespace erpo::worker {
 class WorkerStream {
  public:
   using Stream = grpc::ClientReaderWriterInterface<v1::WorkerMessage, v1::CoordinatorMessage>;
+  // Fetches an uploaded table file by digest (GetEnvironment), for leases that name one.
+  using TableFetcher = std::function<absl::StatusOr<std::string>(const std::string& digest)>;
 
   // `options`, `stopping` and `stream` must outlive the WorkerStream; the caller owns the
   // stream's ClientContext.
   WorkerStream(const WorkerOptions& options, uint64_t incarnation,
-               const std::atomic<bool>& stopping, Stream& stream);
+               const std::atomic<bool>& stopping, Stream& stream, TableFetcher fetch_table);
   WorkerStream(const WorkerStream&) = delete;
   WorkerStream& operator=(const WorkerStream&) = delete;
 
@@ -88,6 +91,7 @@ class WorkerStream {
   const WorkerOptions& options_;
   const uint64_t incarnation_;
   const std::atomic<bool>& stopping_;  // WorkerClient::Stop: draining
+  const TableFetcher fetch_table_;
   Stream& stream_;                     // read by Run's thread alone; written through Write
 
   // Held for each write (the slots and the watcher write); never held together with mu_.

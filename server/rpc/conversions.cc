@@ -12,7 +12,9 @@ constexpr size_t kChunkBytes = 2u << 20;
 }  // namespace
 
 void SourceToProto(const core::EnvironmentSource& source, v1::EnvironmentRef* out) {
-  if (!source.catalogue_name.empty()) {
+  if (!source.upload_digest.empty()) {
+    out->set_upload_digest(source.upload_digest);
+  } else if (!source.catalogue_name.empty()) {
     out->set_catalogue_name(source.catalogue_name);
   } else {
     out->set_spec_text(source.spec_text);

@@ -34,8 +34,10 @@ absl::StatusOr<core::EnvironmentSource> SourceFromProto(const v1::EnvironmentRef
         return absl::InvalidArgumentError(absl::StrCat(field, ".spec_text: at most 4 MiB"));
       }
       return core::EnvironmentSource{"", ref.spec_text()};
+    case v1::EnvironmentRef::kUploadDigest:
+      return core::EnvironmentSource{"", "", ref.upload_digest()};
     default:
-      return absl::InvalidArgumentError(absl::StrCat(field, ": set catalogue_name or spec_text"));
+      return absl::InvalidArgumentError(absl::StrCat(field, ": set catalogue_name, spec_text or upload_digest"));
   }
 }
 
@@ -249,6 +251,72 @@ grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, con
     }
   });
   *response = catalogue_;
+  return grpc::Status::OK;
+}
+
+grpc::Status ErpoServiceImpl::UploadEnvironment(grpc::ServerContext* context,
+                                                grpc::ServerReader<v1::UploadEnvironmentChunk>* reader,
+                                                v1::UploadEnvironmentResponse* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
+  v1::UploadEnvironmentChunk chunk;
+  std::optional<StoredUpload> upload;
+  bool first = true;
+  bool already_stored = false;
+  while (reader->Read(&chunk)) {
+    if (!first && (chunk.digest() != upload->digest || chunk.total_bytes() != upload->total_bytes)) {
+      return Invalid("every chunk of an upload carries the same digest and total_bytes");
+    }
+    if (first) {
+      absl::StatusOr<StoredUpload> before = manager_->uploads().Get(chunk.digest());
+      already_stored = before.ok() && before->complete;
+    }
+    absl::StatusOr<StoredUpload> stored =
+        manager_->uploads().Append(chunk.digest(), chunk.total_bytes(), chunk.offset(), chunk.data());
+    if (!stored.ok()) return ToGrpc(stored.status());
+    first = false;
+    upload = *std::move(stored);
+    if (upload->complete) break;  // deduplicated, or the last piece: the rest is not needed
+  }
+  if (!upload) return Invalid("an upload needs at least one chunk");
+  if (!upload->complete) {
+    return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                        absl::StrCat("upload ", upload->digest, " has ", upload->received_bytes, " of ",
+                                     upload->total_bytes, " bytes; send the rest from offset ",
+                                     upload->received_bytes));
+  }
+  response->set_digest(upload->digest);
+  response->set_bytes(upload->total_bytes);
+  response->set_states(static_cast<int32_t>(upload->states));
+  response->set_actions(static_cast<int32_t>(upload->actions));
+  response->set_already_stored(already_stored);
+  return grpc::Status::OK;
+}
+
+grpc::Status ErpoServiceImpl::GetUpload(grpc::ServerContext* context, const v1::GetUploadRequest* request,
+                                        v1::GetUploadResponse* response) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
+  absl::StatusOr<StoredUpload> upload = manager_->uploads().Get(request->digest());
+  if (!upload.ok()) return ToGrpc(upload.status());
+  response->set_digest(upload->digest);
+  response->set_total_bytes(upload->total_bytes);
+  response->set_received_bytes(upload->received_bytes);
+  response->set_complete(upload->complete);
+  return grpc::Status::OK;
+}
+
+grpc::Status WorkerServiceImpl::GetEnvironment(grpc::ServerContext* context, const v1::GetEnvironmentRequest* request,
+                                               grpc::ServerWriter<v1::EnvironmentPiece>* writer) {
+  if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kWorker); !st.ok()) return st;
+  absl::StatusOr<std::string> bytes = manager_->uploads().Bytes(request->digest());
+  if (!bytes.ok()) return ToGrpc(bytes.status());
+  constexpr size_t kPiece = size_t{1} << 20;
+  v1::EnvironmentPiece piece;
+  for (size_t at = 0; at < bytes->size(); at += kPiece) {
+    piece.set_total_bytes(static_cast<int64_t>(bytes->size()));
+    piece.set_offset(static_cast<int64_t>(at));
+    piece.set_data(bytes->substr(at, kPiece));
+    if (!writer->Write(piece)) break;
+  }
   return grpc::Status::OK;
 }
 

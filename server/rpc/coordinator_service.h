@@ -34,6 +34,10 @@ class ErpoServiceImpl final : public v1::ErpoService::Service {
   grpc::Status ListEnvironments(grpc::ServerContext* context,
                                 const v1::ListEnvironmentsRequest* request,
                                 v1::ListEnvironmentsResponse* response) override;
+  grpc::Status UploadEnvironment(grpc::ServerContext* context, grpc::ServerReader<v1::UploadEnvironmentChunk>* reader,
+                                 v1::UploadEnvironmentResponse* response) override;
+  grpc::Status GetUpload(grpc::ServerContext* context, const v1::GetUploadRequest* request,
+                         v1::GetUploadResponse* response) override;
 
  private:
   JobManager* manager_;
@@ -50,6 +54,9 @@ class WorkerServiceImpl final : public v1::WorkerService::Service {
   // ends the stream. A CoordinatorWorkerStream runs it.
   grpc::Status Connect(grpc::ServerContext* context,
                        grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream) override;
+  // An uploaded table a lease names, for the worker to build.
+  grpc::Status GetEnvironment(grpc::ServerContext* context, const v1::GetEnvironmentRequest* request,
+                              grpc::ServerWriter<v1::EnvironmentPiece>* writer) override;
 
  private:
   JobManager* manager_;
