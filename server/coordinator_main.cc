@@ -51,6 +51,7 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"lease-timeout", "SECONDS",
        "a shard not returned within this is offered again (default 60)"},
       {"oracle-limit", "N", "skip exact evaluation above N outcome evaluations (default 2e9)"},
+      {"upload-quota", "BYTES", "uploaded table files kept in all, complete or not (default 4 GiB)"},
       {"client-token-file", "F", "bearer token clients must send (first line of F)"},
       {"worker-token-file", "F",
        "bearer token workers must send (first line of F); give both token\n"
@@ -113,6 +114,13 @@ int main(int argc, char** argv) {
     auto max_work = erpo::envs::ParseOracleLimit(*text);
     if (!max_work.ok()) return UsageError(std::string(max_work.status().message()));
     options.oracle.max_work = *max_work;
+  }
+  if (auto text = line->Get("upload-quota")) {
+    int64_t bytes = 0;
+    if (!absl::SimpleAtoi(*text, &bytes) || bytes < 1 || bytes > (int64_t{1} << 50)) {
+      return UsageError("--upload-quota must be a number of bytes in [1, 2^50]");
+    }
+    options.uploads.max_total_bytes = bytes;
   }
   const std::string client_token_file = line->Get("client-token-file").value_or("");
   const std::string worker_token_file = line->Get("worker-token-file").value_or("");

@@ -8,7 +8,8 @@ add_executable(core_tests
   job_setup_test.cc
   model_fitness_test.cc
   replicator_test.cc
-  replicator_theorem_test.cc)
+  replicator_theorem_test.cc
+  table_copy_test.cc)
 target_link_libraries(core_tests PRIVATE erpo::core erpo::rollout erpo::envs absl::strings absl::str_format
                       GTest::gtest_main GTest::gmock)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)

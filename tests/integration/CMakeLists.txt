@@ -18,7 +18,8 @@ add_executable(integration_tests
   failure_test.cc
   policy_test.cc
   random_kill_test.cc
-  security_test.cc)
+  security_test.cc
+  upload_test.cc)
 target_link_libraries(integration_tests PRIVATE erpo_integration_cluster nlohmann_json::nlohmann_json
                       GTest::gtest_main)
 # Each test starts its own cluster; the slowest takes tens of seconds on two cores.

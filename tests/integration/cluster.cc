@@ -154,6 +154,7 @@ std::optional<int> ChildProcess::WaitForExit(absl::Duration timeout) {
 
 absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Options& options) {
   std::vector<std::string> argv = {CoordinatorBinary(), "--listen", options.listen, "--state-dir", options.state_dir};
+  argv.insert(argv.end(), options.extra_flags.begin(), options.extra_flags.end());
   if (options.lease_timeout_seconds > 0) {
     argv.push_back("--lease-timeout");
     argv.push_back(absl::StrCat(options.lease_timeout_seconds));
@@ -251,8 +252,10 @@ Cluster::~Cluster() {
   }
 }
 
-absl::Status Cluster::StartCoordinator(double lease_timeout_seconds, const std::string& listen) {
+absl::Status Cluster::StartCoordinator(double lease_timeout_seconds, const std::string& listen,
+                                       const std::vector<std::string>& extra_flags) {
   Coordinator::Options options;
+  options.extra_flags = extra_flags;
   options.listen = listen;
   options.state_dir = state_dir();
   options.log_path = absl::StrCat(dir_, "/coordinator-", coordinator_runs_++, ".log");

@@ -75,6 +75,7 @@ class Coordinator {
     double lease_timeout_seconds = 0;  // 0: the coordinator's default
     absl::Duration startup_timeout = absl::Seconds(20);
     std::string listen = "127.0.0.1:0";  // an ephemeral port unless a restart must keep its own
+    std::vector<std::string> extra_flags;
   };
   static absl::StatusOr<std::unique_ptr<Coordinator>> Start(const Options& options);
   ~Coordinator();
@@ -106,7 +107,8 @@ class Cluster {
   const std::string& dir() const { return dir_; }
   std::string state_dir() const { return dir_ + "/state"; }
 
-  absl::Status StartCoordinator(double lease_timeout_seconds = 0, const std::string& listen = "127.0.0.1:0");
+  absl::Status StartCoordinator(double lease_timeout_seconds = 0, const std::string& listen = "127.0.0.1:0",
+                                const std::vector<std::string>& extra_flags = {});
   // SIGKILL (or `signal`) the coordinator and wait for it to exit.
   void StopCoordinator(int signal = 9);
   Coordinator& coordinator() { return *coordinator_; }
