@@ -12,101 +12,39 @@
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
 #include "base/file_write.h"
+#include "base/npy.h"
+#include "base/status_macros.h"
 #include "nlohmann/json.hpp"
 
 namespace erpo::client {
 namespace {
 
-constexpr char kNpyMagic[] = "\x93NUMPY";
-// Policies bigger than this are refused on read: 2^28 entries is 1 GiB of float32.
+// Policies bigger than this are refused on read: 2^28 entries is 2 GiB of float64.
 constexpr int64_t kMaxEntries = int64_t{1} << 28;
 
+// float64, so each row sums to 1 in float64 as the coordinator's does (float32 rows summed to 1
+// only within float32's precision, and numpy's rng.choice(p=row) refused many of them).
 std::string EncodeNpy(const envs::PolicyTable& policy) {
-  std::string header = absl::StrFormat("{'descr': '<f4', 'fortran_order': False, 'shape': (%d, %d), }",
-                                       policy.num_states(), policy.num_actions());
-  // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64 (NPY 1.0).
-  const size_t unpadded = 10 + header.size() + 1;
-  header.append((64 - unpadded % 64) % 64, ' ');
-  header.push_back('\n');
-  std::string out(kNpyMagic, 6);
-  out.push_back('\x01');
-  out.push_back('\x00');
-  out.push_back(static_cast<char>(header.size() & 0xFF));
-  out.push_back(static_cast<char>((header.size() >> 8) & 0xFF));
-  out += header;
-  const size_t offset = out.size();
-  out.resize(offset + policy.data().size() * 4);
-  for (size_t i = 0; i < policy.data().size(); ++i) {
-    const float f = static_cast<float>(policy.data()[i]);
-    uint32_t bits;
-    std::memcpy(&bits, &f, 4);
-    for (int b = 0; b < 4; ++b) out[offset + i * 4 + b] = static_cast<char>((bits >> (8 * b)) & 0xFF);
-  }
-  return out;
+  return base::FormatNpy(base::NpyOfDoubles(std::vector<double>(policy.data().begin(), policy.data().end()),
+                                            {policy.num_states(), policy.num_actions()}));
 }
 
+// float64 or float32 (older exports), [states, actions].
 absl::StatusOr<envs::PolicyTable> DecodeNpy(const std::string& bytes) {
-  if (bytes.size() < 10 || bytes.compare(0, 6, kNpyMagic, 6) != 0) {
-    return absl::InvalidArgumentError("not a NumPy .npy file (bad magic)");
+  ERPO_ASSIGN_OR_RETURN(const base::NpyArray array, base::ParseNpy(bytes));
+  if (array.type != base::NpyType::kFloat64 && array.type != base::NpyType::kFloat32) {
+    return absl::InvalidArgumentError(absl::StrCat(".npy policy must be float64 or float32; it is '",
+                                                   base::NpyDescr(array), "'"));
   }
-  const int major = static_cast<unsigned char>(bytes[6]);
-  size_t header_length = 0;
-  size_t header_start = 0;
-  if (major == 1) {
-    header_length = static_cast<unsigned char>(bytes[8]) | (static_cast<size_t>(static_cast<unsigned char>(bytes[9])) << 8);
-    header_start = 10;
-  } else if (major == 2 || major == 3) {
-    if (bytes.size() < 12) return absl::InvalidArgumentError("truncated .npy header");
-    for (int b = 0; b < 4; ++b) header_length |= static_cast<size_t>(static_cast<unsigned char>(bytes[8 + b])) << (8 * b);
-    header_start = 12;
-  } else {
-    return absl::InvalidArgumentError(absl::StrCat(".npy version ", major, " is not supported"));
-  }
-  if (header_start + header_length > bytes.size()) return absl::InvalidArgumentError("truncated .npy header");
-  const std::string header = bytes.substr(header_start, header_length);
-  const bool f4 = absl::StrContains(header, "'descr': '<f4'");
-  const bool f8 = absl::StrContains(header, "'descr': '<f8'");
-  if (!f4 && !f8) {
-    return absl::InvalidArgumentError(".npy policy must be little-endian float32 or float64 ('<f4' or '<f8')");
-  }
-  if (absl::StrContains(header, "'fortran_order': True")) {
-    return absl::InvalidArgumentError(".npy policy must be in C order (fortran_order False)");
-  }
-  const size_t shape_at = header.find("'shape': (");
-  if (shape_at == std::string::npos) return absl::InvalidArgumentError(".npy header has no shape");
-  const size_t close = header.find(')', shape_at);
-  std::vector<std::string> dims =
-      absl::StrSplit(header.substr(shape_at + 10, close - shape_at - 10), ',', absl::SkipWhitespace());
-  int64_t states = 0;
-  int64_t actions = 0;
-  if (dims.size() != 2 || !absl::SimpleAtoi(absl::StripAsciiWhitespace(dims[0]), &states) ||
-      !absl::SimpleAtoi(absl::StripAsciiWhitespace(dims[1]), &actions) || states < 1 || actions < 1 ||
-      states * actions > kMaxEntries) {
+  if (array.shape.size() != 2 || array.shape[0] < 1 || array.shape[1] < 1 || array.size() > kMaxEntries) {
     return absl::InvalidArgumentError(".npy policy must have a 2-D shape [states, actions]");
   }
-  const size_t width = f4 ? 4 : 8;
-  const size_t data_start = header_start + header_length;
-  if (bytes.size() - data_start != static_cast<size_t>(states * actions) * width) {
-    return absl::InvalidArgumentError(absl::StrCat(".npy data has ", bytes.size() - data_start,
-                                                   " bytes; shape [", states, ", ", actions, "] needs ",
-                                                   states * actions * static_cast<int64_t>(width)));
-  }
-  envs::PolicyTable policy(static_cast<int>(states), static_cast<int>(actions));
-  for (int64_t i = 0; i < states * actions; ++i) {
-    uint64_t bits = 0;
-    for (size_t b = 0; b < width; ++b) {
-      bits |= static_cast<uint64_t>(static_cast<unsigned char>(bytes[data_start + i * width + b])) << (8 * b);
-    }
-    double value;
-    if (f4) {
-      const uint32_t bits32 = static_cast<uint32_t>(bits);
-      float f;
-      std::memcpy(&f, &bits32, 4);
-      value = f;
-    } else {
-      std::memcpy(&value, &bits, 8);
-    }
-    policy(static_cast<int>(i / actions), static_cast<int>(i % actions)) = value;
+  ERPO_ASSIGN_OR_RETURN(const std::vector<double> values, base::NpyToDoubles(array));
+  const auto actions = static_cast<int>(array.shape[1]);
+  envs::PolicyTable policy(static_cast<int>(array.shape[0]), actions);
+  for (size_t i = 0; i < values.size(); ++i) {
+    policy(static_cast<int>(i / static_cast<size_t>(actions)), static_cast<int>(i % static_cast<size_t>(actions))) =
+        values[i];
   }
   return policy;
 }

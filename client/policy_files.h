@@ -12,7 +12,7 @@ namespace erpo::client {
 // Policy files, chosen by extension (docs/CLI.md has the exact layouts):
 //   .json  {"format": "erpo-policy-v1", "states": S, "actions": A, "probabilities": [[...], ...]}
 //   .csv   '#' comment line, then S lines of A comma-separated probabilities
-//   .npy   NumPy float32 array of shape [S, A] (np.load gives it directly)
+//   .npy   NumPy float64 array of shape [S, A] (np.load gives it directly; float32 is read too)
 // Rows are states in the environment's state order (Gymnasium's for the Gymnasium families).
 absl::Status WritePolicyFile(const std::string& path, const envs::PolicyTable& policy);
 

@@ -214,6 +214,7 @@ MapRules MapRulesFor(Family family) {
   switch (family) {
     case Family::kFrozenLake:
       rules.dialect = MapDialect::kFrozenLake;
+      rules.max_starts = 1'000'000;  // Gymnasium starts uniformly among the 'S' cells
       break;
     case Family::kCliffWalking:
       rules.allow_holes = false;
@@ -271,7 +272,9 @@ absl::StatusOr<Environment> BuildEnvironment(const EnvironmentSpec& spec) {
   int cap = 0;
   switch (spec.family) {
     case Family::kFrozenLake: {
-      cap = spec.max_steps.value_or(paper ? kPaperFrozenLakeCap : (cells <= 16 ? 100 : 200));
+      // Gymnasium: gym.make("FrozenLake-v1", desc=rows), the usual way to run a custom map, caps
+      // at 100 whatever the size (FrozenLake8x8-v1's 200 is `max_steps: 200`).
+      cap = spec.max_steps.value_or(paper ? kPaperFrozenLakeCap : 100);
       WalkerRules rules{kFrozenLakeMoves, spec.slippery.value_or(true), spec.success_rate, cap,
                         RewardTerm{}, paper ? RewardTerm{double(cap), -1.0} : RewardTerm{1.0, 0.0},
                         RewardTerm{}};

@@ -236,20 +236,35 @@ grpc::Status ErpoServiceImpl::GetPolicy(grpc::ServerContext* context, const v1::
 grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, const v1::ListEnvironmentsRequest*,
                                                v1::ListEnvironmentsResponse* response) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
+  // The first call computes what `erpo envs` shows, optima included (about 1.5 s on this
+  // machine), once for the process.
   std::call_once(catalogue_once_, [this] {
-    for (const envs::CatalogueEntry& entry : envs::BuiltinCatalogue()) {
+    auto summaries = envs::SummarizeLevels(envs::BuiltinCatalogue());
+    if (!summaries.ok()) {
+      catalogue_status_ = summaries.status();
+      return;
+    }
+    for (const envs::LevelSummary& level : *summaries) {
       v1::EnvironmentSummary* s = catalogue_.add_environments();
-      s->set_name(entry.name);
-      s->set_family(std::string(envs::FamilyName(entry.spec.family)));
-      s->set_description(entry.spec.description);
-      s->set_base(entry.spec.base);
-      if (auto env = envs::BuildEnvironment(entry.spec); env.ok()) {
-        s->set_states(env->mdp.num_states());
-        s->set_actions(env->mdp.num_actions());
-        s->set_max_steps(env->mdp.max_steps());
+      s->set_name(level.name);
+      s->set_family(level.family);
+      s->set_description(level.description);
+      s->set_base(level.base);
+      s->set_states(level.states);
+      s->set_actions(level.actions);
+      s->set_max_steps(level.max_steps);
+      if (level.shift) {
+        s->mutable_shift()->set_mean_tv(level.shift->mean_tv);
+        s->mutable_shift()->set_max_tv(level.shift->max_tv);
+        s->mutable_shift()->set_pairs_compared(level.shift->pairs_compared);
+        s->mutable_shift()->set_pairs_changed(level.shift->pairs_changed);
       }
+      if (level.optimal_return) s->set_optimal_return(*level.optimal_return);
+      if (level.base_policy_return) s->set_base_policy_return(*level.base_policy_return);
+      s->set_oracle_note(level.oracle_note);
     }
   });
+  if (!catalogue_status_.ok()) return ToGrpc(catalogue_status_);
   *response = catalogue_;
   return grpc::Status::OK;
 }

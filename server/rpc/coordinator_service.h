@@ -44,6 +44,7 @@ class ErpoServiceImpl final : public v1::ErpoService::Service {
   const Authenticator* auth_;
   std::once_flag catalogue_once_;
   v1::ListEnvironmentsResponse catalogue_;  // built once, on first use
+  absl::Status catalogue_status_;           // why it could not be, if so
 };
 
 class WorkerServiceImpl final : public v1::WorkerService::Service {

@@ -168,12 +168,15 @@ TEST(FrozenLakeOptionsTest, GymnasiumRewardsAndCaps) {
   EXPECT_EQ(small->mdp.Reward(goal, 57), 1.0);
   EXPECT_EQ(small->mdp.Reward(OutcomeTo(small->mdp, 14, fl::kRight, 10), 3), 0.0);
 
-  // Gymnasium's 8x8 map (ENVIRONMENTS.md): FrozenLake8x8-v1 caps episodes at 200 steps.
-  auto large = BuildFromText(
-      "family: frozenlake\nreward: gymnasium\nmap:\n"
-      "SFFFFFFF\nFFFFFFFF\nFFFHFFFF\nFFFFFHFF\nFFFHFFFF\nFHHFFFHF\nFHFFHFHF\nFFFHFFFG\n");
+  // Gymnasium's 8x8 map (ENVIRONMENTS.md): gym.make("FrozenLake-v1", desc=rows), how a custom
+  // map is run, caps at 100 at any size; FrozenLake8x8-v1's 200 is asked for with max_steps.
+  constexpr char k8x8[] = "SFFFFFFF\nFFFFFFFF\nFFFHFFFF\nFFFFFHFF\nFFFHFFFF\nFHHFFFHF\nFHFFHFHF\nFFFHFFFG\n";
+  auto large = BuildFromText(absl::StrCat("family: frozenlake\nreward: gymnasium\nmap:\n", k8x8));
   ASSERT_TRUE(large.ok()) << large.status();
-  EXPECT_EQ(large->mdp.max_steps(), 200);
+  EXPECT_EQ(large->mdp.max_steps(), 100);
+  auto registered = BuildFromText(absl::StrCat("family: frozenlake\nreward: gymnasium\nmax_steps: 200\nmap:\n", k8x8));
+  ASSERT_TRUE(registered.ok()) << registered.status();
+  EXPECT_EQ(registered->mdp.max_steps(), 200);
   EXPECT_EQ(large->mdp.num_states(), 64);
   // State 62 (row 7, col 6), Right: Down stays, Right reaches the goal 63, Up goes to 54.
   EXPECT_EQ(large->mdp.Reward(OutcomeTo(large->mdp, 62, fl::kRight, 63), 10), 1.0);
@@ -691,8 +694,21 @@ TEST(EnvironmentTest, MapRulesPerFamily) {
   EXPECT_FALSE(MapRulesFor(Family::kCliffWalking).allow_holes);
   EXPECT_TRUE(MapRulesFor(Family::kMinigrid).directional_start);
   EXPECT_GT(MapRulesFor(Family::kGridWorld).max_starts, 1);
-  EXPECT_EQ(MapRulesFor(Family::kFrozenLake).max_starts, 1);
+  EXPECT_GT(MapRulesFor(Family::kFrozenLake).max_starts, 1);  // Gymnasium: uniform among 'S'
+  EXPECT_EQ(MapRulesFor(Family::kCliffWalking).max_starts, 1);
+}
+
+// Gymnasium starts a FrozenLake episode uniformly among its 'S' cells.
+TEST(FrozenLakeOptionsTest, SeveralStartCellsStartUniformly) {
+  auto env = BuildFromText("family: frozenlake\nmap:\nSFS\nFHF\nSFG\n");
+  ASSERT_TRUE(env.ok()) << env.status();
+  EXPECT_THAT(std::vector<int32_t>(env->mdp.start_states().begin(), env->mdp.start_states().end()),
+              ::testing::ElementsAre(0, 2, 6));
+  for (const double p : env->mdp.start_probabilities()) EXPECT_DOUBLE_EQ(p, 1.0 / 3.0);
+  auto cliff = BuildFromText("family: cliffwalking\nmap:\nS.S\n..G\n");
+  EXPECT_FALSE(cliff.ok());  // CliffWalking's cliff sends the agent back to its one start
 }
 
 }  // namespace
 }  // namespace erpo::envs
+

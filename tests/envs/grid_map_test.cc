@@ -124,8 +124,10 @@ TEST(GridMapTest, NoStartOrNoGoal) {
 }
 
 TEST(GridMapTest, TooManyStarts) {
-  EXPECT_THAT(ErrorOf("SFS\nFFG\n", FrozenLakeRules()),
+  // CliffWalking has one start (its cliff sends the agent back there); FrozenLake may have many.
+  EXPECT_THAT(ErrorOf("S.S\n..G\n", MapRulesFor(Family::kCliffWalking)),
               AllOf(HasSubstr("line 1, column 3"), HasSubstr("too many start")));
+  EXPECT_TRUE(ParseGridMap("SFS\nFFG\n", FrozenLakeRules()).ok());
   EXPECT_THAT(ErrorOf("#####\n#>.G#\n#.<.#\n#####\n", MapRulesFor(Family::kMinigrid)),
               AllOf(HasSubstr("line 3, column 3"), HasSubstr("too many start")));
   MapRules rules = MapRulesFor(Family::kGridWorld);

@@ -92,7 +92,7 @@ TEST(IntegrationPolicyCli, FormatsAndWhich) {
     }
   }
 
-  // NPY: version 1.0, little-endian float32, C order, shape (64, 4).
+  // NPY: version 1.0, little-endian float64, C order, shape (64, 4): the doubles themselves.
   const std::string npy_path = cluster.dir() + "/train.npy";
   r = policy_get({"-o", npy_path});
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -105,15 +105,15 @@ TEST(IntegrationPolicyCli, FormatsAndWhich) {
     const size_t header_len = static_cast<unsigned char>(bytes[8]) | (static_cast<size_t>(static_cast<unsigned char>(bytes[9])) << 8);
     ASSERT_GE(bytes.size(), 10 + header_len);
     const std::string header = bytes.substr(10, header_len);
-    EXPECT_NE(header.find("'descr': '<f4'"), std::string::npos) << header;
+    EXPECT_NE(header.find("'descr': '<f8'"), std::string::npos) << header;
     EXPECT_NE(header.find("'fortran_order': False"), std::string::npos) << header;
     EXPECT_NE(header.find("'shape': (64, 4)"), std::string::npos) << header;
     EXPECT_EQ((10 + header_len) % 16, 0u) << "NumPy wants the data aligned";
-    ASSERT_EQ(bytes.size(), 10 + header_len + sizeof(float) * kStates * kActions);
+    ASSERT_EQ(bytes.size(), 10 + header_len + sizeof(double) * kStates * kActions);
     for (int i = 0; i < kStates * kActions; ++i) {
-      float v = 0;
-      std::memcpy(&v, bytes.data() + 10 + header_len + sizeof(float) * static_cast<size_t>(i), sizeof v);
-      EXPECT_EQ(v, static_cast<float>(train.probabilities[static_cast<size_t>(i)])) << "entry " << i;
+      double v = 0;
+      std::memcpy(&v, bytes.data() + 10 + header_len + sizeof(double) * static_cast<size_t>(i), sizeof v);
+      EXPECT_EQ(v, train.probabilities[static_cast<size_t>(i)]) << "entry " << i;
     }
   }
 

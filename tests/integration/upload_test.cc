@@ -6,6 +6,7 @@
 #include <iterator>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "base/sha256.h"
 #include "gtest/gtest.h"
 #include "tests/integration/cluster.h"
@@ -176,6 +177,31 @@ TEST(IntegrationUpload, RefusedOverTheLimitsAndWhenNotWhatItClaims) {
   ASSERT_FALSE(submitted.ok());
   EXPECT_EQ(submitted.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(submitted.status().message().find("spec.env.upload_digest"), std::string::npos) << submitted.status();
+}
+
+// ListEnvironments carries what `erpo envs --output json` prints: the optima and the shift.
+TEST(IntegrationEnvironments, ListingCarriesTheOptimaAndShift) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  grpc::ClientContext context;
+  v1::ListEnvironmentsResponse listing;
+  ASSERT_TRUE(cluster.stub().ListEnvironments(&context, v1::ListEnvironmentsRequest(), &listing).ok());
+  const CommandResult cli = RunCli({"envs", "--output", "json"}, cluster.dir());
+  ASSERT_EQ(cli.exit_code, 0) << cli.err;
+  bool seen = false;
+  for (const v1::EnvironmentSummary& s : listing.environments()) {
+    if (s.name() != "frozenlake/level3") continue;
+    seen = true;
+    ASSERT_TRUE(s.has_optimal_return());
+    ASSERT_TRUE(s.has_base_policy_return());
+    EXPECT_NEAR(s.optimal_return(), 383.13, 0.01);
+    EXPECT_NEAR(s.base_policy_return(), 34.14, 0.01);
+    EXPECT_NEAR(s.shift().mean_tv(), 0.1568, 1e-4);
+    EXPECT_EQ(s.base(), "frozenlake/base");
+    // The same numbers as the CLI's listing, to the digits it prints.
+    EXPECT_NE(cli.out.find(absl::StrCat(s.optimal_return()).substr(0, 6)), std::string::npos);
+  }
+  EXPECT_TRUE(seen);
 }
 
 }  // namespace

@@ -67,12 +67,12 @@ def test_policy_is_the_clis_bit_for_bit(cluster, finished, tmp_path, which):
                         "--format", fmt, "--out", out], check=True, capture_output=True)
         return out
 
-    # The JSON file carries the doubles themselves; the .npy file is float32 (docs/CLI.md).
+    # Both files carry the doubles themselves (docs/CLI.md).
     from_json = np.array(json.loads(cli_policy("json").read_text())["probabilities"], dtype=np.float64)
     assert np.array_equal(policy.view(np.uint64), from_json.view(np.uint64))
     from_npy = np.load(cli_policy("npy"))
-    assert from_npy.dtype == np.float32
-    assert np.array_equal(policy.astype(np.float32).view(np.uint32), from_npy.view(np.uint32))
+    assert from_npy.dtype == np.float64
+    assert np.array_equal(policy.view(np.uint64), from_npy.view(np.uint64))
     if which == "greedy":
         assert set(np.unique(policy)) == {0.0, 1.0}
         np.testing.assert_array_equal(erpo.to_gymnasium_policy(policy, greedy=True), policy.argmax(axis=1))
