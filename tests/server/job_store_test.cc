@@ -133,6 +133,42 @@ TEST_F(JobStoreTest, JobStateNamesRoundTripAndUnknownNamesAreRejected) {
   EXPECT_THAT(bad.status().message(), HasSubstr("queued, running"));
 }
 
+// Uploads: pieces in order only, survive a reopen, read back whole; complete and delete.
+TEST_F(JobStoreTest, UploadPiecesAppendInOrderAndSurviveAReopen) {
+  const std::string digest = "sha256:" + std::string(64, 'a');
+  {
+    auto store = OpenStore();
+    ASSERT_NE(store, nullptr);
+    EXPECT_EQ(store->GetUpload(digest).status().code(), absl::StatusCode::kNotFound);
+    EXPECT_EQ(store->AppendUpload(digest, 10, 3, "abc").code(), absl::StatusCode::kFailedPrecondition);
+    ASSERT_TRUE(store->AppendUpload(digest, 10, 0, "0123").ok());
+    EXPECT_EQ(store->AppendUpload(digest, 10, 0, "0123").code(), absl::StatusCode::kFailedPrecondition);
+    EXPECT_EQ(store->AppendUpload(digest, 11, 4, "45").code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_EQ(store->AppendUpload(digest, 10, 4, "4567890").code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_EQ(store->CompleteUpload(digest, 1, 1).code(), absl::StatusCode::kFailedPrecondition);
+    auto stored = store->UploadedBytes();
+    ASSERT_TRUE(stored.ok());
+    EXPECT_EQ(*stored, 10);
+  }
+  auto store = OpenStore();
+  ASSERT_NE(store, nullptr);
+  auto partial = store->GetUpload(digest);
+  ASSERT_TRUE(partial.ok()) << partial.status();
+  EXPECT_EQ(partial->received_bytes, 4);
+  EXPECT_FALSE(partial->complete);
+  ASSERT_TRUE(store->AppendUpload(digest, 10, 4, "456789").ok());
+  EXPECT_EQ(*store->ReadUpload(digest), "0123456789");
+  ASSERT_TRUE(store->CompleteUpload(digest, 7, 2).ok());
+  auto complete = store->GetUpload(digest);
+  ASSERT_TRUE(complete.ok());
+  EXPECT_TRUE(complete->complete);
+  EXPECT_EQ(complete->states, 7);
+  EXPECT_EQ(store->AppendUpload(digest, 10, 10, "").code(), absl::StatusCode::kAlreadyExists);
+  ASSERT_TRUE(store->DeleteUpload(digest).ok());
+  EXPECT_EQ(store->GetUpload(digest).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(*store->UploadedBytes(), 0);
+}
+
 TEST_F(JobStoreTest, CreateGetListRoundTrip) {
   auto store = OpenStore();
   ASSERT_NE(store, nullptr);
@@ -382,7 +418,7 @@ TEST_F(JobStoreTest, OpensInWalModeAtTheCurrentSchemaVersion) {
   ASSERT_NE(OpenStore(), nullptr);
   RawDatabase raw(DbPath());
   EXPECT_EQ(raw.Query("PRAGMA journal_mode"), "wal");  // persistent in the file
-  EXPECT_EQ(raw.Query("PRAGMA user_version"), "2");
+  EXPECT_EQ(raw.Query("PRAGMA user_version"), "3");
 }
 
 // A database written by a version-1 coordinator (no summaries) opens, keeps its jobs and
@@ -412,7 +448,7 @@ TEST_F(JobStoreTest, VersionOneDatabaseIsMigratedAndKeepsItsJobs) {
   }
   auto store = OpenStore();
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(RawDatabase(DbPath()).Query("PRAGMA user_version"), "2");
+  EXPECT_EQ(RawDatabase(DbPath()).Query("PRAGMA user_version"), "3");
   auto old = store->GetJob("old");
   ASSERT_TRUE(old.ok()) << old.status();
   EXPECT_EQ(old->spec, "{\"v\":1}");
@@ -451,11 +487,11 @@ TEST_F(JobStoreTest, SummaryAndLastRecordComeWithTheJobAndTheSpecOnlyWhenAsked) 
 
 TEST_F(JobStoreTest, NewerSchemaVersionIsRefused) {
   ASSERT_NE(OpenStore(), nullptr);
-  RawDatabase(DbPath()).Exec("PRAGMA user_version = 3");
+  RawDatabase(DbPath()).Exec("PRAGMA user_version = 4");
   auto store = JobStore::Open(dir_);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_THAT(store.status().message(), HasSubstr("schema version 3, newer"));
+  EXPECT_THAT(store.status().message(), HasSubstr("schema version 4, newer"));
 }
 
 TEST_F(JobStoreTest, StateDirUnderARegularFileIsAClearError) {
