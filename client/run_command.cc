@@ -165,13 +165,25 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     out << "erpo run: " << setup->env_name << " from " << setup->base_label << "; "
         << core::FormatErpoParams(setup->params) << "; threads=" << threads << "\n";
     if (!setup->oracle_note.empty()) out << "note: " << setup->oracle_note << "\n";
-    out << absl::StrFormat("%5s %6s %12s %12s %10s %12s %9s\n", "iter", "w", "batch_return",
-                           "exact_return", "optimality", "env_steps", "wall_s");
   }
   const auto start = std::chrono::steady_clock::now();
   auto seconds = [&] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };
+  // Where the adaptation starts: pi_old's exact return, to read the iteration lines against.
+  if (const auto& start_return = (*job)->start_exact_return(); start_return && setup->optimal_return) {
+    const double optimality = envs::Optimality(*start_return, *setup->optimal_return);
+    if (json) {
+      out << nlohmann::json{{"type", "start"}, {"exact_return", *start_return}, {"optimality", optimality}}.dump()
+          << "\n";
+    } else {
+      out << absl::StrFormat("start: pi_old's exact return %.2f, optimality %.4f\n", *start_return, optimality);
+    }
+  }
+  if (!json) {
+    out << absl::StrFormat("%5s %6s %12s %12s %10s %12s %9s\n", "iter", "w", "batch_return",
+                           "exact_return", "optimality", "env_steps", "wall_s");
+  }
   std::optional<core::IterationRecord> last;
   while (!(*job)->done()) {
     auto record = (*job)->RunIteration(**source);

@@ -151,7 +151,7 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
   }
   options.pi_old = SoftenOneHotRows(std::move(options.pi_old), options.params.eps_soft);
   std::optional<double> start_exact;
-  if (options.optimal_return && options.params.guard) {
+  if (options.optimal_return) {  // the guard's reference, and what erpo run prints first
     auto r = envs::ExpectedReturn(*options.mdp, options.pi_old, options.oracle);
     if (r.ok()) start_exact = *r;
   }

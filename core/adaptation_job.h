@@ -103,6 +103,8 @@ class AdaptationJob {
   const ErpoParams& params() const { return options_.params; }
 
   const envs::PolicyTable& pi_old() const { return options_.pi_old; }
+  // pi_old's exact return (softened, as sampled), where the oracle runs (Options::optimal_return).
+  const std::optional<double>& start_exact_return() const { return start_exact_return_; }
   const envs::PolicyTable& pi_new() const { return pi_new_; }
   // The weight the next iteration samples with; the training policy uses it. With guard on,
   // iteration 0 samples pi_old alone (w = 1) and the schedule starts at iteration 1.
