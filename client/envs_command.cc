@@ -40,7 +40,7 @@ constexpr char kSummary[] =
     "return (oracle), and the exact return of the base's optimal policy on it. Offline.";
 
 std::optional<double> BaseOptimality(const envs::LevelSummary& s) {
-  if (!s.optimal_return || !s.base_policy_return || *s.optimal_return == 0.0) return std::nullopt;
+  if (!s.optimal_return || !s.base_policy_return || !envs::OptimalityDefined(*s.optimal_return)) return std::nullopt;
   return envs::Optimality(*s.base_policy_return, *s.optimal_return);
 }
 

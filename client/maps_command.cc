@@ -144,7 +144,7 @@ absl::StatusOr<MapReport> MakeMap(const MapsSettings& settings, uint64_t seed) {
 
 std::string FormatReport(const MapReport& r) {
   const std::string optimality =
-      r.shifted_optimal > 0.0
+      envs::OptimalityDefined(r.shifted_optimal)
           ? absl::StrFormat("%.4f", envs::Optimality(r.shifted_return, r.shifted_optimal))
           : std::string("-");
   return absl::StrFormat(

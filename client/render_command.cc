@@ -257,8 +257,7 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
     auto value = envs::ExpectedReturn(mdp, policy, oracle);
     if (!value.ok()) return failure(value.status().message());
     policy_return = *value;
-    // eta / eta*, defined for eta* != 0 (as erpo envs reports it).
-    if (*optimal_return != 0.0) optimality = envs::Optimality(*policy_return, *optimal_return);
+    if (envs::OptimalityDefined(*optimal_return)) optimality = envs::Optimality(*policy_return, *optimal_return);
   }
 
   const std::string view = ViewDescription(**env, options);

@@ -137,9 +137,10 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
   if (options.mdp == nullptr) return absl::InvalidArgumentError("an adaptation job needs an MDP");
   ERPO_RETURN_IF_ERROR(ValidateErpoParams(options.params, options.mdp->num_actions()));
   ERPO_RETURN_IF_ERROR(options.pi_old.Validate(options.mdp->num_states(), options.mdp->num_actions()));
-  if (options.optimal_return && !(*options.optimal_return > 0.0)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "optimality needs a positive optimal return; got ", *options.optimal_return));
+  if (options.optimal_return && !envs::OptimalityDefined(*options.optimal_return)) {
+    return absl::FailedPreconditionError(
+        "optimality is undefined when the optimal return is 0 (docs/ALGORITHM.md, \"Optimality\"); run without "
+        "exact evaluation (erpo run --no-eval) or shift the rewards");
   }
   // A base given as a policy has no table: the model starts empty (docs/ALGORITHM.md).
   if (options.base_mdp == nullptr) options.params.model_prior = 0.0;

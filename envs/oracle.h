@@ -55,9 +55,13 @@ absl::StatusOr<double> ExpectedReturn(const TabularMdp& mdp, const PolicyTable& 
 absl::StatusOr<double> ExpectedReturn(const TabularMdp& mdp, const std::vector<int>& actions,
                                       const OracleOptions& options = {});
 
-// eta(policy) / eta*, the measure every result reports. Defined for eta* > 0.
+// The measure every result reports, 1 at the optimum and below it for worse policies, for an
+// optimum of either sign (docs/ALGORITHM.md, "Optimality"): eta / eta* when eta* > 0 (the
+// paper's), eta* / eta when eta* < 0 (a cost ratio: a policy that costs twice the optimum's
+// scores 0.5; eta <= eta* < 0). Undefined for eta* = 0: callers check (OptimalityDefined).
+inline bool OptimalityDefined(double optimal_return) { return optimal_return != 0.0; }
 inline double Optimality(double expected_return, double optimal_return) {
-  return expected_return / optimal_return;
+  return optimal_return > 0.0 ? expected_return / optimal_return : optimal_return / expected_return;
 }
 
 }  // namespace erpo::envs

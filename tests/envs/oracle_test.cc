@@ -49,6 +49,18 @@ TabularMdp SlipChain(int max_steps = 3) {
 //   t = 0 (step 1): Q(go) = 0.5 * (10 - 1) + 0.5 * 6.5   = 7.75; Q(wait) = 3 + 6.5 = 9.5  -> 9.5
 // So V*_0(0) = 9.5 with the time-dependent plan wait, wait, go; the greedy action at t = 0 is
 // wait.
+TEST(OracleTest, OptimalityIsAtMostOneForEitherSign) {
+  EXPECT_DOUBLE_EQ(Optimality(250.0, 500.0), 0.5);
+  EXPECT_DOUBLE_EQ(Optimality(500.0, 500.0), 1.0);
+  // Costs: twice the optimum's cost is 0.5, not 2.
+  EXPECT_DOUBLE_EQ(Optimality(-26.0, -13.0), 0.5);
+  EXPECT_DOUBLE_EQ(Optimality(-13.0, -13.0), 1.0);
+  EXPECT_LT(Optimality(-17.0, -13.0), 1.0);
+  EXPECT_GT(Optimality(-17.0, -13.0), Optimality(-1700.0, -13.0));
+  EXPECT_FALSE(OptimalityDefined(0.0));
+  EXPECT_TRUE(OptimalityDefined(-1e-9));
+}
+
 TEST(OracleTest, SolvesTheSlipChainByHand) {
   const TabularMdp mdp = SlipChain();
   auto solution = SolveOptimal(mdp);
