@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "client/compare_command.h"
+#include "client/envs_command.h"
 #include "client/exit_codes.h"
 #include "envs/oracle.h"
 #include "gmock/gmock.h"
@@ -236,6 +237,47 @@ TEST(ComparisonTest, BadFlagsAreUsageErrors) {
   EXPECT_EQ(r.code, kExitUsage);
   EXPECT_THAT(Compare({"--stop-at", "2"}).err, HasSubstr("--stop-at"));
   EXPECT_EQ(Compare({"--help"}).code, kExitOk);
+}
+
+}  // namespace
+}  // namespace erpo::client
+
+namespace erpo::client {
+namespace {
+
+// A table file compares like the level it copies; planners refuse it; a file needs a base.
+TEST(ComparisonTest, TableLevelsCompareWithABaseFile) {
+  const std::string level = TempPath("level1.npz");
+  const std::string base = TempPath("base.npz");
+  std::ostringstream sink;
+  ASSERT_EQ(RunEnvsCommand({"--show", "cliffwalking/level1", "--export", "npz", "--out", level}, sink, sink), 0);
+  ASSERT_EQ(RunEnvsCommand({"--show", "cliffwalking/base", "--export", "npz", "--out", base}, sink, sink), 0);
+  const std::vector<std::string> common = {"--methods", "erpo", "--seeds", "1", "--budget", "1e5", "--output", "json"};
+  std::vector<std::string> file_args = {"--levels", level, "--base", base};
+  file_args.insert(file_args.end(), common.begin(), common.end());
+  std::vector<std::string> catalogue_args = {"--levels", "cliffwalking/level1"};
+  catalogue_args.insert(catalogue_args.end(), common.begin(), common.end());
+  const CommandResult file = Compare(file_args);
+  ASSERT_EQ(file.code, kExitOk) << file.err;
+  const CommandResult catalogue = Compare(catalogue_args);
+  ASSERT_EQ(catalogue.code, kExitOk) << catalogue.err;
+  // The same run: the same steps and optimality (only the name and the clock differ).
+  const nlohmann::json a = nlohmann::json::parse(file.out, nullptr, false);
+  const nlohmann::json b = nlohmann::json::parse(catalogue.out, nullptr, false);
+  ASSERT_TRUE(a.is_array() && b.is_array() && a.size() == b.size() && !a.empty()) << file.out;
+  for (size_t i = 0; i < a.size(); ++i) {
+    for (const auto& [key, value] : b[i].items()) {
+      if (key == "level" || key.find("seconds") != std::string::npos) continue;
+      EXPECT_EQ(a[i][key], value) << key;
+    }
+  }
+
+  const CommandResult planner = Compare({"--levels", level, "--base", base, "--methods", "astar"});
+  EXPECT_EQ(planner.code, kExitUsage);
+  EXPECT_THAT(planner.err, HasSubstr("table environment"));
+  const CommandResult no_base = Compare({"--levels", level, "--methods", "erpo"});
+  EXPECT_EQ(no_base.code, kExitUsage);
+  EXPECT_THAT(no_base.err, HasSubstr("--base"));
 }
 
 }  // namespace

@@ -324,3 +324,50 @@ TEST(EnvsCommandTest, OracleLimitSkipsTheOracle) {
 
 }  // namespace
 }  // namespace erpo::client
+
+namespace erpo::client {
+namespace {
+
+// --export writes a table that --file and --show read back with the same optimum.
+TEST(EnvsCommandTest, ExportedTablesSummariseLikeTheLevel) {
+  for (const char* format : {"npz", "gym-json"}) {
+    SCOPED_TRACE(format);
+    const std::string level = WriteTempFile(std::string("level3.") + format, "");
+    const std::string base = WriteTempFile(std::string("base.") + format, "");
+    ASSERT_EQ(Envs({"--show", "frozenlake/level3", "--export", format, "--out", level}).code, kExitOk);
+    ASSERT_EQ(Envs({"--show", "frozenlake/base", "--export", format, "--out", base}).code, kExitOk);
+    const CommandResult table = Envs({"--file", level, "--base", base, "--output", "json"});
+    ASSERT_EQ(table.code, kExitOk) << table.err;
+    const CommandResult catalogue = Envs({"--output", "json"});
+    const nlohmann::json listed = ParseJson(catalogue.out);
+    const nlohmann::json mine = ParseJson(table.out);
+    ASSERT_EQ(mine.size(), 2u);
+    EXPECT_EQ(mine[1]["family"], "table");
+    for (const nlohmann::json& entry : listed) {
+      if (entry["name"] != "frozenlake/level3") continue;
+      for (const char* key : {"optimal_return", "base_policy_return", "tv_mean", "tv_max", "pairs_changed"}) {
+        EXPECT_EQ(mine[1][key], entry[key]) << key;
+      }
+    }
+    const CommandResult show = Envs({"--show", level});
+    ASSERT_EQ(show.code, kExitOk) << show.err;
+    EXPECT_THAT(show.out, HasSubstr("family: table"));
+    EXPECT_THAT(show.out, HasSubstr("64 states, 4 actions"));
+  }
+  EXPECT_EQ(Envs({"--show", "frozenlake/level3", "--export", "csv", "--out", "x"}).code, kExitUsage);
+  EXPECT_EQ(Envs({"--show", "frozenlake/level3", "--export", "npz"}).code, kExitUsage);
+  EXPECT_EQ(Envs({"--export", "npz", "--out", "x"}).code, kExitUsage);
+}
+
+// A base: line that names no catalogue level is refused (it used to be ignored, and the level
+// compared with itself).
+TEST(EnvsCommandTest, FileWithAnUnknownBaseLineIsRefused) {
+  const std::string path =
+      WriteTempFile("typo.env", "family: frozenlake\nbase: frozenlake/bsae\nmap:\nSFF\nFHF\nFFG\n");
+  const CommandResult run = Envs({"--file", path});
+  EXPECT_EQ(run.code, kExitFailure);
+  EXPECT_THAT(run.err, AllOf(HasSubstr("frozenlake/bsae"), HasSubstr("not a catalogue level"), HasSubstr("--base")));
+}
+
+}  // namespace
+}  // namespace erpo::client

@@ -1,4 +1,6 @@
 #include "client/render_command.h"
+#include "client/envs_command.h"
+#include "client/exit_codes.h"
 
 #include <algorithm>
 #include <array>
@@ -590,6 +592,21 @@ TEST(RenderMapTest, TaxiCellActionReadsTheViewsStateAndTaxiMoveHeadingItsDirecti
   EXPECT_EQ(TaxiMoveHeading(kNorth), 3);
   EXPECT_EQ(TaxiMoveHeading(kEast), 0);
   EXPECT_EQ(TaxiMoveHeading(kWest), 2);
+}
+
+}  // namespace
+}  // namespace erpo::client
+
+namespace erpo::client {
+namespace {
+
+TEST(RenderCommandTest, TableEnvironmentsHaveNoMapToDraw) {
+  const std::string path = ::testing::TempDir() + "/render_table.npz";
+  std::ostringstream sink;
+  ASSERT_EQ(RunEnvsCommand({"--show", "frozenlake/base", "--export", "npz", "--out", path}, sink, sink), 0);
+  std::ostringstream out, err;
+  EXPECT_EQ(RunRenderCommand({"--env", path, "--base", path}, out, err), kExitFailure);
+  EXPECT_THAT(err.str(), ::testing::HasSubstr("no map to draw"));
 }
 
 }  // namespace

@@ -130,6 +130,26 @@ TEST(ErpoParamsTest, PaperPresetForMapsCatalogueFamilies) {
   }
 }
 
+// A spec file gets the paper preset of the family it says (a copy of a catalogue level is not
+// refused for its name); Minigrid's two are told apart only by name.
+TEST(ErpoParamsTest, PaperPresetForAFileGoesByItsFamily) {
+  EXPECT_EQ(*PaperPresetFor("l3.env", "frozenlake"), "paper-frozenlake");
+  EXPECT_EQ(*PaperPresetFor("/tmp/cliff.env", "cliffwalking"), "paper-cliffwalking");
+  EXPECT_EQ(*PaperPresetFor("taxi.env", "taxi"), "paper-taxi");
+  EXPECT_EQ(*PaperPresetFor("frozenlake/level3", "frozenlake"), "paper-frozenlake");
+  const auto minigrid = PaperPresetFor("mine.env", "minigrid");
+  ASSERT_FALSE(minigrid.ok());
+  EXPECT_THAT(minigrid.status().message(), HasSubstr("paper-distshift or paper-wallslava"));
+  const auto table = PaperPresetFor("mine.npz", "table");
+  ASSERT_FALSE(table.ok());
+  EXPECT_THAT(table.status().message(), HasSubstr("family table"));
+  PresetContext context = Context("l3.env", true);
+  context.family = "frozenlake";
+  auto paper = ErpoPreset("paper", context);
+  ASSERT_TRUE(paper.ok()) << paper.status();
+  EXPECT_EQ(paper->batch_size, ErpoPreset("paper-frozenlake")->batch_size);
+}
+
 // Each bad field is rejected with INVALID_ARGUMENT naming the field.
 TEST(ErpoParamsTest, ValidationNamesTheBadField) {
   struct Case {
