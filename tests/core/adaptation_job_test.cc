@@ -199,8 +199,12 @@ TEST(AdaptationJobTest, CreateValidatesItsOptions) {
 
   AdaptationJob::Options zero_optimum = TinyOptions(SmallParams());
   zero_optimum.optimal_return = 0.0;
+  // Not a bad command line (exit 2) but a property of the environment: optimality is undefined.
   EXPECT_EQ(AdaptationJob::Create(zero_optimum).status().code(),
-            absl::StatusCode::kInvalidArgument);
+            absl::StatusCode::kFailedPrecondition);
+  AdaptationJob::Options negative_optimum = TinyOptions(SmallParams());
+  negative_optimum.optimal_return = -13.0;  // costs only: the cost ratio (docs/ALGORITHM.md)
+  EXPECT_TRUE(AdaptationJob::Create(negative_optimum).ok());
 }
 
 // pi_old is softened with eps_soft, pi_new starts uniform, pi_train mixes them with w0, and the
