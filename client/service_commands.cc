@@ -202,7 +202,9 @@ grpc::Status Upload(const Connection& c, const std::string& digest, const std::s
   chunk.set_digest(digest);
   chunk.set_total_bytes(static_cast<int64_t>(bytes.size()));
   const bool report = bytes.size() > (size_t{64} << 20);
-  for (size_t at = static_cast<size_t>(offset); at < bytes.size(); at += kChunk) {
+  // At least one chunk: an upload whose bytes are all in but not yet checked (the coordinator
+  // stopped in between) completes with an empty one.
+  for (size_t at = static_cast<size_t>(offset); at < bytes.size() || at == static_cast<size_t>(offset); at += kChunk) {
     chunk.set_offset(static_cast<int64_t>(at));
     chunk.set_data(bytes.substr(at, kChunk));
     if (!writer->Write(chunk)) break;  // Finish says why

@@ -44,11 +44,13 @@ set(worker_message_dirs ${corpus}/worker_message ${seeds}/worker_message)
 set(policy_file_sources ${PROJECT_SOURCE_DIR}/client/policy_files.cc)
 set(policy_file_libs erpo::envs absl::strings absl::str_format nlohmann_json::nlohmann_json)
 set(policy_file_dirs ${corpus}/policy_file)
+set(table_libs erpo::envs)
+set(table_dirs ${corpus}/table)
 
 # Mutations per target in tests/run: under a second each (most mutants fail to parse early).
 set(replay_mutations 50000)
 
-foreach(target map job_spec worker_message policy_file)
+foreach(target map job_spec worker_message policy_file table)
   if(ERPO_FUZZ)
     set(exe ${target}_fuzzer)
     add_executable(${exe} ${target}_fuzzer.cc ${${target}_sources})

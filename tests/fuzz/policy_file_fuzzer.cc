@@ -30,8 +30,8 @@ void FuzzPolicyBytes(const std::string& bytes) {
       ERPO_FUZZ_CHECK(std::isfinite(p), "a decoded policy has an entry that is not finite");
       probabilities = probabilities && p >= 0.0 && p <= 1.0;
     }
-    // Writing is for policies: .npy stores float32, where a finite double beyond 3.4e38 has no
-    // finite value, so only tables of probabilities are required to survive the round trip.
+    // Writing is for policies: only tables of probabilities are required to survive the round
+    // trip (the formats would carry any finite value, but that is not their contract).
     if (!probabilities) continue;
     absl::StatusOr<std::string> encoded = EncodePolicy(*table, format);
     ERPO_FUZZ_CHECK(encoded.ok(), "a decoded policy does not encode");
