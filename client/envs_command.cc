@@ -3,6 +3,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "client/policy_files.h"
 #include "base/command_line.h"
 #include "base/file_write.h"
 #include "envs/table_environment.h"
@@ -21,7 +23,9 @@ const std::vector<base::FlagSpec>& EnvsFlags() {
       {"output", "text|json", "output format (default text)"},
       {"show", "NAME|FILE", "print one environment's spec and map text (a table: its sizes)"},
       {"file", "FILE", "summarise your own environment (spec, .npz or Gymnasium-P JSON file) instead of the catalogue"},
-      {"export", "npz|gym-json", "with --show: write the environment as a table file (docs/ENVIRONMENTS.md) to --out"},
+      {"export", "npz|gym-json|optimum",
+       "with --show: write the environment as a table file (docs/ENVIRONMENTS.md), or its exact optimum's greedy "
+       "policy (a policy file by --out's extension: .npy, .json, .csv), to --out"},
       {"out", "FILE", "with --export: the file to write"},
       {"base", "NAME|FILE", "with --file: the base (catalogue name or spec file) to compare with"},
       {"oracle-limit", "N",
@@ -31,8 +35,11 @@ const std::vector<base::FlagSpec>& EnvsFlags() {
   return *flags;
 }
 
+// Generated maps up to 256 x 256 (65 KB) are printed, as comments, by --show.
+constexpr int64_t kMaxCommentedMapCells = 256 * 256;
+
 constexpr char kUsage[] =
-    "erpo envs [--output text|json] [--show NAME|FILE [--export npz|gym-json --out FILE]]\n"
+    "erpo envs [--output text|json] [--show NAME|FILE [--export npz|gym-json|optimum --out FILE]]\n"
     "          [--file FILE [--base NAME|FILE]]";
 constexpr char kSummary[] =
     "Lists the built-in environment catalogue: for each level its states, actions, step cap,\n"
@@ -136,9 +143,15 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
     err << "erpo envs: --export needs --out FILE, and --out needs --export npz|gym-json\n";
     return kExitUsage;
   }
-  if (auto format = line->Get("export"); format && *format != "npz" && *format != "gym-json") {
-    err << "erpo envs: --export must be npz or gym-json; got '" << *format << "'\n";
+  if (auto format = line->Get("export"); format && *format != "npz" && *format != "gym-json" && *format != "optimum") {
+    err << "erpo envs: --export must be npz, gym-json or optimum; got '" << *format << "'\n";
     return kExitUsage;
+  }
+  if (line->Get("export") == "optimum") {
+    if (auto policy_format = PolicyFormatOf(*line->Get("out")); !policy_format.ok()) {
+      err << "erpo envs: --out: " << policy_format.status().message() << "\n";
+      return kExitUsage;
+    }
   }
   if (auto name = line->Get("show")) {
     auto entry = envs::LoadEnvironmentEntry(*name);
@@ -150,6 +163,25 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
     if (!env.ok()) {
       err << "erpo envs: " << entry->name << ": " << env.status().message() << "\n";
       return kExitFailure;
+    }
+    if (line->Get("export") == "optimum") {
+      // A base optimum as a policy file: what `--base-policy` takes when the base is too large
+      // for a submission to solve (raise --oracle-limit here, once).
+      err << "erpo envs: solving the exact optimum of " << entry->name << " (" << env->mdp.num_states()
+          << " states, " << env->mdp.max_steps() << " steps)...\n";
+      auto solution = envs::SolveOptimal(env->mdp, oracle);
+      if (!solution.ok()) {
+        err << "erpo envs: " << entry->name << ": " << solution.status().message() << "\n";
+        return kExitFailure;
+      }
+      const envs::PolicyTable greedy = envs::PolicyTable::Deterministic(env->mdp.num_actions(), solution->greedy_actions);
+      if (absl::Status written = WritePolicyFile(*line->Get("out"), greedy); !written.ok()) {
+        err << "erpo envs: " << written.message() << "\n";
+        return kExitFailure;
+      }
+      err << "erpo envs: wrote the greedy optimum of " << entry->name << " (optimal return "
+          << absl::StrFormat("%.6g", solution->optimal_return) << ") to " << *line->Get("out") << "\n";
+      return kExitOk;
     }
     if (auto format = line->Get("export")) {
       envs::TableEnvironment table = envs::TableOf(env->mdp);
@@ -180,7 +212,18 @@ int RunEnvsCommand(const std::vector<std::string>& args, std::ostream& out, std:
       out << j.dump(2) << "\n";
     } else {
       out << envs::FormatEnvironmentSpec(entry->spec) << table_note;
-      if (entry->spec.generator) out << "# generated map:\n" << env->MapText();
+      // A generated map as comments, so the output parses back as the spec (which regenerates
+      // it); large ones not at all.
+      if (entry->spec.generator) {
+        const auto& g = *entry->spec.generator;
+        if (static_cast<int64_t>(g.width) * g.height <= kMaxCommentedMapCells) {
+          out << "# generated map:\n";
+          for (absl::string_view row : absl::StrSplit(env->MapText(), '\n', absl::SkipEmpty())) out << "# " << row << "\n";
+        } else {
+          out << "# generated map: " << g.width << " x " << g.height
+              << " cells, not printed (--output json has it; erpo render draws it)\n";
+        }
+      }
     }
     return kExitOk;
   }

@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "client/exit_codes.h"
+#include "client/policy_files.h"
+#include "envs/environment_loader.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "envs/oracle.h"
@@ -186,16 +188,44 @@ TEST(EnvsCommandTest, ShowGeneratedGridWorldPrintsTheGeneratedMap) {
   const CommandResult run = Envs({"--show", "gridworld/100x100"});
   ASSERT_EQ(run.code, kExitOk) << run.err;
   EXPECT_THAT(run.out, AllOf(HasSubstr("width: 100\n"), HasSubstr("# generated map:\n")));
-  // 100 rows of 100 cells after the marker.
+  // 100 commented rows of 100 cells after the marker.
   const std::string map = run.out.substr(run.out.find("# generated map:\n") + 17);
   std::istringstream rows(map);
   std::string row;
   int count = 0;
   while (std::getline(rows, row)) {
-    EXPECT_EQ(row.size(), 100u);
+    EXPECT_EQ(row.size(), 102u);
+    EXPECT_EQ(row.substr(0, 2), "# ");
     ++count;
   }
   EXPECT_EQ(count, 100);
+  // What it prints parses back as the level's spec, which regenerates the same map.
+  auto parsed = envs::ParseEnvironmentSpec(run.out);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(envs::FormatEnvironmentSpec(*parsed), envs::FormatEnvironmentSpec((*envs::FindCatalogueEntry("gridworld/100x100"))->spec));
+  // A 10^6-cell map is not printed.
+  const CommandResult large = Envs({"--show", "gridworld/1000x1000"});
+  ASSERT_EQ(large.code, kExitOk) << large.err;
+  EXPECT_LT(large.out.size(), 2000u);
+  EXPECT_THAT(large.out, HasSubstr("1000 x 1000 cells, not printed"));
+  EXPECT_TRUE(envs::ParseEnvironmentSpec(large.out).ok());
+}
+
+// --export optimum writes the base's greedy optimum as a policy file --base-policy takes.
+TEST(EnvsCommandTest, ExportOptimumWritesTheGreedyOptimum) {
+  const std::string path = WriteTempFile("optimum.npy", "");
+  const CommandResult run = Envs({"--show", "frozenlake/base", "--export", "optimum", "--out", path});
+  ASSERT_EQ(run.code, kExitOk) << run.err;
+  EXPECT_THAT(run.err, HasSubstr("optimal return 435.04"));
+  auto policy = ReadPolicyFile(path);
+  ASSERT_TRUE(policy.ok()) << policy.status();
+  auto env = envs::LoadEnvironment("frozenlake/base");
+  ASSERT_TRUE(env.ok());
+  auto solution = envs::SolveOptimal((*env)->mdp);
+  for (int s = 0; s < policy->num_states(); ++s) EXPECT_EQ((*policy)(s, solution->greedy_actions[s]), 1.0) << s;
+  EXPECT_EQ(Envs({"--show", "frozenlake/base", "--export", "optimum", "--out", "pi.txt"}).code, kExitUsage);
+  const CommandResult over = Envs({"--show", "frozenlake/base", "--export", "optimum", "--out", path, "--oracle-limit", "10"});
+  EXPECT_EQ(over.code, kExitFailure);
 }
 
 TEST(EnvsCommandTest, ShowJson) {
