@@ -5,6 +5,8 @@
 #include <iterator>
 #include <memory>
 #include <optional>
+#include <random>
+#include <thread>
 #include <sstream>
 
 #include "absl/strings/numbers.h"
@@ -47,6 +49,9 @@ const std::vector<base::FlagSpec>& SubmitFlags() {
       {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2", true},
       {"no-eval", "", "skip the per-iteration exact evaluation"},
       {"wait", "", "wait for the job to end, showing progress, then print its result"},
+      {"request-id", "ID",
+       "name the submission (1-128 of A-Za-z0-9._:-): submitting again with it returns the same job "
+       "(default: a fresh random one, used for this command's own retries)"},
       kReconnectFlag,
       kOutputFlag,
       kHelpFlag,
@@ -484,12 +489,37 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
     for (const auto& [digest, bytes] : uploads) {
       if (grpc::Status st = Upload(c, digest, bytes, err); !st.ok()) return Fail(err, command, st, c.address);
     }
-    grpc::ClientContext context;
-    c.Prepare(context, 60);
     v1::SubmitJobRequest request;
     *request.mutable_spec() = *std::move(spec);
+    if (auto id = line->Get("request-id")) {
+      request.set_request_id(*id);
+    } else {
+      std::random_device random;
+      request.set_request_id(absl::StrFormat("cli-%08x%08x%08x%08x", random(), random(), random(), random()));
+    }
+    // A large job takes the coordinator a while to prepare; a retry with the same request id
+    // gets the same job, never a second one.
     v1::SubmitJobResponse response;
-    if (grpc::Status st = c.stub->SubmitJob(&context, request, &response); !st.ok()) return Fail(err, command, st, c.address);
+    grpc::Status submitted;
+    for (int attempt = 0; attempt < 3; ++attempt) {
+      grpc::ClientContext context;
+      c.Prepare(context, 60);
+      submitted = c.stub->SubmitJob(&context, request, &response);
+      if (submitted.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED &&
+          submitted.error_code() != grpc::StatusCode::UNAVAILABLE) {
+        break;
+      }
+      err << "erpo submit: no answer yet (" << Describe(submitted, c.address) << "); asking again with request id "
+          << request.request_id() << "\n";
+      if (submitted.error_code() == grpc::StatusCode::UNAVAILABLE) std::this_thread::sleep_for(std::chrono::seconds(1));
+    }
+    if (!submitted.ok()) {
+      if (submitted.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+        err << "erpo submit: the coordinator may still be preparing the job: submit again with --request-id "
+            << request.request_id() << " to get it, not a second one\n";
+      }
+      return Fail(err, command, submitted, c.address);
+    }
     if (!line->Has("wait")) {
       if (as_json) {
         out << json{{"job_id", response.job_id()}}.dump() << "\n";

@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "base/mutex.h"
+#include "base/sha256.h"
 #include "base/status_macros.h"
 #include "rollout/parallel_sampler.h"
 #include "server/job_codec.h"
@@ -172,11 +173,27 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   return job;
 }
 
-absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
-  std::random_device random;
-  const uint64_t bits = (uint64_t{random()} << 32) ^ random();
-  std::string id = absl::StrFormat("job-%016x", bits);
+absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_view request_id) {
+  std::string id;
+  if (request_id.empty()) {
+    std::random_device random;
+    const uint64_t bits = (uint64_t{random()} << 32) ^ random();
+    id = absl::StrFormat("job-%016x", bits);
+  } else {
+    // The first 16 hex digits of the request id's SHA-256: the same id for every retry.
+    id = absl::StrCat("job-", base::Sha256Digest(request_id).substr(7, 16));
+  }
   const std::string spec = EncodeJobRequest(request);
+  // A retry of a stored submission: the same job, nothing started.
+  auto same_request = [&]() -> absl::StatusOr<std::string> {
+    ERPO_ASSIGN_OR_RETURN(const StoredJob earlier, store_->GetJob(id));
+    if (earlier.spec != spec) {
+      return absl::InvalidArgumentError(absl::StrCat("request_id '", request_id, "' was used for job ", id,
+                                                     " with another spec; choose a new request_id"));
+    }
+    return id;
+  };
+  if (!request_id.empty() && store_->GetJob(id, /*with_spec=*/false).ok()) return same_request();
   ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, CreateJob(id, std::move(request)));
   StoredJob stored;
   stored.job_id = id;
@@ -186,7 +203,11 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request) {
     base::MutexLock lock(mu_);  // the job is not shared yet; ViewOf's contract all the same
     stored.summary = EncodeSummary(ViewOf(*job));
   }
-  ERPO_RETURN_IF_ERROR(store_->CreateJob(stored));  // acknowledged only once durable
+  if (absl::Status created = store_->CreateJob(stored); !created.ok()) {  // acknowledged only once durable
+    // Two submissions with one request id at once: the first stored wins, both get its job.
+    if (absl::IsAlreadyExists(created) && !request_id.empty()) return same_request();
+    return created;
+  }
   // The store's stamp, so the job shows the same time once it is answered for from there.
   const absl::StatusOr<StoredJob> created = store_->GetJob(id, /*with_spec=*/false);
   job->created_unix_ms = job->updated_unix_ms = created.ok() ? created->created_unix_ms : NowUnixMs();

@@ -100,7 +100,10 @@ class JobManager {
   ~JobManager();  // stops the job threads (jobs stay running in the store, to resume)
 
   // Client side.
-  absl::StatusOr<std::string> Submit(JobRequest request);
+  // With a `request_id` (SubmitJobRequest.request_id, validated by the caller), the job id is
+  // derived from it: a second Submit with it returns the first's job, or INVALID_ARGUMENT if
+  // the spec differs.
+  absl::StatusOr<std::string> Submit(JobRequest request, absl::string_view request_id = {});
   // Uploaded table environments, which jobs name by digest.
   TableUploads& uploads() { return *uploads_; }
   absl::StatusOr<JobView> GetJob(absl::string_view job_id);

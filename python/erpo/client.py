@@ -154,7 +154,8 @@ class Client:
         return Job(self, job_id)
 
     def submit(self, env, base=None, base_policy=None, preset: str = "default",
-               params: Optional[Mapping[str, object]] = None, seed: int = 0, evaluate: bool = True) -> "Job":
+               params: Optional[Mapping[str, object]] = None, seed: int = 0, evaluate: bool = True,
+               request_id: str = "") -> "Job":
         """Submits an adaptation job (SubmitJob) and returns it.
 
         env, base: a catalogue name; a spec file (.env text, sent as its text); a table file
@@ -164,6 +165,8 @@ class Client:
         base_policy: pi_old as a [states, actions] array instead of a base environment.
         preset, params (key -> value, as `--set`), seed (0: the preset's) and evaluate (exact
             evaluation of every iteration) as in `erpo submit`.
+        request_id: optional name of the submission (1-128 of A-Za-z0-9._:-); submitting again
+            with it returns the same job, so a retry after a timeout is safe.
         """
         if (base is None) == (base_policy is None):
             raise ValueError("give exactly one of base (an environment) and base_policy (a [states, actions] array)")
@@ -179,7 +182,8 @@ class Client:
             if not isinstance(key, str) or isinstance(value, bool) or not isinstance(value, (str, int, float)):
                 raise ValueError(f"params maps names to strings or numbers; got {key!r}: {value!r}")
             spec.params[key] = str(value)
-        answer = self._call("SubmitJob", jobs_pb2.SubmitJobRequest(spec=spec), self.submit_timeout)
+        answer = self._call("SubmitJob", jobs_pb2.SubmitJobRequest(spec=spec, request_id=request_id),
+                            self.submit_timeout)
         return Job(self, answer.job_id)
 
     def _environment_ref(self, value, field: str, ref) -> None:

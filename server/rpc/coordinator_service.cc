@@ -4,6 +4,7 @@
 #include <mutex>
 #include <utility>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "envs/catalogue.h"
 #include "envs/environment.h"
@@ -129,9 +130,15 @@ void JobViewToProto(const JobView& view, v1::Job* out) {
 grpc::Status ErpoServiceImpl::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                         v1::SubmitJobResponse* response) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
+  const std::string& request_id = request->request_id();
+  if (request_id.size() > 128 ||
+      !std::all_of(request_id.begin(), request_id.end(),
+                   [](char c) { return absl::ascii_isalnum(c) || c == '.' || c == '_' || c == ':' || c == '-'; })) {
+    return Invalid("request_id: 1 to 128 of A-Z a-z 0-9 . _ : - (or empty)");
+  }
   auto job_request = JobRequestFromProto(request->spec());
   if (!job_request.ok()) return ToGrpc(job_request.status());
-  auto id = manager_->Submit(*std::move(job_request));
+  auto id = manager_->Submit(*std::move(job_request), request_id);
   if (!id.ok()) return ToGrpc(id.status());
   spdlog::info("job {} submitted", *id);
   response->set_job_id(*id);

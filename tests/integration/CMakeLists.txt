@@ -19,6 +19,7 @@ add_executable(integration_tests
   policy_test.cc
   random_kill_test.cc
   security_test.cc
+  submit_test.cc
   upload_test.cc)
 target_link_libraries(integration_tests PRIVATE erpo_integration_cluster nlohmann_json::nlohmann_json
                       GTest::gtest_main)
