@@ -153,6 +153,9 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   }
   job->max_iterations = setup.params.max_iterations;
   job->optimal_return = setup.optimal_return;
+  job->memory_bytes = static_cast<int64_t>(setup.mdp->TableBytes()) +
+                      (setup.base_mdp != nullptr ? static_cast<int64_t>(setup.base_mdp->TableBytes()) : 0) +
+                      int64_t{5} * setup.mdp->num_pairs() * static_cast<int64_t>(sizeof(double));
   job->params_text = core::FormatErpoParams(setup.params);
   core::AdaptationJob::Options options;
   options.params = setup.params;
@@ -261,8 +264,12 @@ void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, cons
 
 void JobManager::KeepEnded(const std::shared_ptr<Job>& job) {
   ended_in_memory_.push_back(job);
-  while (static_cast<int>(ended_in_memory_.size()) > std::max(0, options_.ended_jobs_in_memory)) {
+  ended_in_memory_bytes_ += job->memory_bytes;
+  while (!ended_in_memory_.empty() &&
+         (static_cast<int>(ended_in_memory_.size()) > std::max(0, options_.ended_jobs_in_memory) ||
+          ended_in_memory_bytes_ > options_.ended_jobs_memory_bytes)) {
     const std::string id = ended_in_memory_.front()->id;
+    ended_in_memory_bytes_ -= ended_in_memory_.front()->memory_bytes;
     ended_in_memory_.pop_front();
     // Those still holding it (its thread's last steps, an old lease, a GetPolicy) free it.
     jobs_.erase(id);

@@ -71,6 +71,9 @@ struct ManagerOptions {
   // pi_old from the spec, so costs what a submission does), so memory does not grow with the
   // jobs run.
   int ended_jobs_in_memory = 16;
+  // And while they hold more than this many bytes (Job::memory_bytes, estimated), oldest first:
+  // sixteen ended 10^6-state jobs held 2.3 GB.
+  int64_t ended_jobs_memory_bytes = int64_t{512} << 20;
   UploadLimits uploads;
 };
 
@@ -168,7 +171,7 @@ class JobManager {
   void RunJob(std::shared_ptr<Job> job);
   void FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message);
   // Puts an ended job in the queue of those kept in memory and evicts the oldest beyond
-  // options_.ended_jobs_in_memory.
+  // options_.ended_jobs_in_memory or options_.ended_jobs_memory_bytes.
   void KeepEnded(const std::shared_ptr<Job>& job) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Rebuilds an ended job's policies from the store (as a restart does).
   absl::StatusOr<std::shared_ptr<Job>> Reload(absl::string_view job_id);
@@ -202,6 +205,7 @@ class JobManager {
   std::map<uint64_t, std::unique_ptr<Worker>> workers_ ABSL_GUARDED_BY(mu_);
   uint64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
   std::deque<std::shared_ptr<Job>> ended_in_memory_ ABSL_GUARDED_BY(mu_);  // oldest first
+  int64_t ended_in_memory_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
   // Job threads; those whose job has ended are joined when the next job starts (an exited

@@ -39,6 +39,9 @@ struct JobManager::Job {
   // What views show, fixed at creation so that it outlives a release.
   std::optional<std::pair<int, int>> base_policy_shape;
   std::optional<double> optimal_return;
+  // What the job holds, estimated at creation: its MDPs' tables and five policy tables (pi_old,
+  // pi_new, the committed and best copies, pi_train's sampling tables).
+  int64_t memory_bytes = 0;
   int max_iterations = 0;
   std::string params_text;
   // The store's latest snapshot is of the last committed iteration, so the store alone can

@@ -343,6 +343,31 @@ TEST(JobManagerTest, CancelledJobKeepsItsCommittedPolicy) {
   EXPECT_EQ(policy->second, view.iterations);
 }
 
+// Ended jobs also leave memory once those kept hold more than ended_jobs_memory_bytes, however
+// few they are; they are then answered for from the store.
+TEST(JobManagerTest, EndedJobsAreEvictedByTheirBytesToo) {
+  const std::string dir = FreshDir("evict_bytes");
+  ManagerOptions options;
+  options.ended_jobs_in_memory = 16;
+  options.ended_jobs_memory_bytes = 5000;  // a FrozenLake job holds about 8 KB of tables
+  auto manager = *JobManager::Open(dir, options);
+  std::vector<std::pair<std::string, envs::PolicyTable>> done;
+  {
+    ThreadWorker worker(manager.get());
+    for (uint64_t seed = 1; seed <= 2; ++seed) {
+      const std::string id = *manager->Submit(FrozenLakeRequest(4, seed));
+      ASSERT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+      done.emplace_back(id, manager->GetPolicy(id, PolicyWhich::kTrain)->first);
+    }
+  }
+  EXPECT_EQ(manager->counters().jobs_evicted, 2);
+  for (const auto& [id, train] : done) {
+    auto again = manager->GetPolicy(id, PolicyWhich::kTrain);
+    ASSERT_TRUE(again.ok()) << again.status();
+    EXPECT_TRUE(again->first.data() == train.data());
+  }
+}
+
 // Ended jobs beyond ManagerOptions::ended_jobs_in_memory leave memory; what the manager then
 // answers for them comes from the store and must be what it answered before, also after a
 // restart (which loads no ended job).
