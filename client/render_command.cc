@@ -254,10 +254,17 @@ int RunRenderCommand(const std::vector<std::string>& args, std::ostream& out, st
     }
   }
   if (optimal_return) {
+    // The optimum may come from shortest paths where a stochastic policy's return would need
+    // the induction, over the limit: then the return is skipped with the note.
     auto value = envs::ExpectedReturn(mdp, policy, oracle);
-    if (!value.ok()) return failure(value.status().message());
-    policy_return = *value;
-    if (envs::OptimalityDefined(*optimal_return)) optimality = envs::Optimality(*policy_return, *optimal_return);
+    if (value.ok()) {
+      policy_return = *value;
+      if (envs::OptimalityDefined(*optimal_return)) optimality = envs::Optimality(*policy_return, *optimal_return);
+    } else if (value.status().code() == absl::StatusCode::kResourceExhausted) {
+      oracle_note = std::string(value.status().message());
+    } else {
+      return failure(value.status().message());
+    }
   }
 
   const std::string view = ViewDescription(**env, options);

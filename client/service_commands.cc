@@ -6,7 +6,6 @@
 #include <memory>
 #include <optional>
 #include <random>
-#include <thread>
 #include <sstream>
 
 #include "absl/strings/numbers.h"
@@ -505,13 +504,10 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
       grpc::ClientContext context;
       c.Prepare(context, 60);
       submitted = c.stub->SubmitJob(&context, request, &response);
-      if (submitted.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED &&
-          submitted.error_code() != grpc::StatusCode::UNAVAILABLE) {
-        break;
-      }
-      err << "erpo submit: no answer yet (" << Describe(submitted, c.address) << "); asking again with request id "
-          << request.request_id() << "\n";
-      if (submitted.error_code() == grpc::StatusCode::UNAVAILABLE) std::this_thread::sleep_for(std::chrono::seconds(1));
+      // Only a coordinator that is there but slow is asked again; one that cannot be reached
+      // fails at once, in one line (docs/CLI.md, exit 3).
+      if (submitted.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED || attempt == 2) break;
+      err << "erpo submit: no answer within 60 s; asking again with request id " << request.request_id() << "\n";
     }
     if (!submitted.ok()) {
       if (submitted.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {

@@ -115,6 +115,12 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(AdaptationRequest request) {
   auto solution = envs::SolveOptimal(*setup.mdp, request.oracle);
   if (solution.ok()) {
     setup.optimal_return = solution->optimal_return;
+    if (const int64_t work = envs::OracleWork(*setup.mdp); work > request.oracle.max_work) {
+      // The optimum came from shortest paths; pi_train (stochastic) still needs the induction.
+      setup.oracle_note = absl::StrCat(
+          "exact evaluation of pi_train skipped: ", work, " outcome evaluations an iteration, over the limit of ",
+          request.oracle.max_work, "; the greedy policy's exact optimality is still reported (JSON greedy_optimality)");
+    }
   } else {
     setup.oracle_note = std::string(solution.status().message());
   }

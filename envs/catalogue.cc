@@ -111,9 +111,16 @@ absl::StatusOr<std::vector<LevelSummary>> SummarizeLevels(const std::vector<Cata
     summary.max_steps = mdp.max_steps();
     if (level.solution.ok()) {
       summary.optimal_return = level.solution->optimal_return;
-      ERPO_ASSIGN_OR_RETURN(
-          summary.uniform_policy_return,
-          ExpectedReturn(mdp, PolicyTable::Uniform(mdp.num_states(), mdp.num_actions()), options));
+      // A stochastic policy needs the induction, which may be over the limit where the
+      // shortest-path optimum was not.
+      auto uniform = ExpectedReturn(mdp, PolicyTable::Uniform(mdp.num_states(), mdp.num_actions()), options);
+      if (uniform.ok()) {
+        summary.uniform_policy_return = *uniform;
+      } else if (absl::IsResourceExhausted(uniform.status())) {
+        summary.oracle_note = absl::StrCat("uniform policy not evaluated: ", uniform.status().message());
+      } else {
+        return uniform.status();
+      }
     } else {
       summary.oracle_note = std::string(level.solution.status().message());
     }

@@ -42,16 +42,22 @@ struct OptimalSolution {
   std::vector<double> q_values;
 };
 
-// The exact optimum by backward induction.
+// The exact optimum. On a deterministic MDP with the grid families' goal rewards (continuing
+// steps pay 0; episodes end with 0 or at goals paying constant + p * t, one p <= 0) it is a
+// shortest-path problem, solved by Dijkstra in S x A x log S with no work limit, to the same
+// values; otherwise, and where the cap binds, by backward induction (within options).
 absl::StatusOr<OptimalSolution> SolveOptimal(const TabularMdp& mdp,
                                              const OracleOptions& options = {});
+// Always by backward induction: the reference the shortest-path solution is checked against.
+absl::StatusOr<OptimalSolution> SolveOptimalByInduction(const TabularMdp& mdp, const OracleOptions& options = {});
 
 // The exact expected return (from the start distribution, with the step cap) of a stationary
 // policy. Fails if the policy's shape differs from the MDP's.
 absl::StatusOr<double> ExpectedReturn(const TabularMdp& mdp, const PolicyTable& policy,
                                       const OracleOptions& options = {});
 
-// The same for a deterministic policy given as one action per state.
+// The same for a deterministic policy given as one action per state. On a deterministic MDP
+// it follows each start's path (starts x T at most, no work limit), to the same value.
 absl::StatusOr<double> ExpectedReturn(const TabularMdp& mdp, const std::vector<int>& actions,
                                       const OracleOptions& options = {});
 

@@ -122,12 +122,14 @@ TEST(EnvsCommandTest, JsonListsTheWholeCatalogue) {
       EXPECT_LE(level["tv_mean"].get<double>(), level["tv_max"].get<double>());
       EXPECT_LE(level["tv_max"].get<double>(), 1.0);
     }
-    // The oracle runs everywhere but on the 1000 x 1000 pair, which says why.
+    // The optima everywhere (the 1000 x 1000 pair's by shortest paths); the uniform policy's
+    // return, which needs the induction, everywhere but there, which says why.
     const bool huge = entry.name.find("1000x1000") != std::string::npos;
-    EXPECT_EQ(level["optimal_return"].is_null(), huge);
-    EXPECT_EQ(level["base_policy_return"].is_null(), huge);
+    EXPECT_FALSE(level["optimal_return"].is_null());
+    EXPECT_FALSE(level["base_policy_return"].is_null());
+    EXPECT_EQ(level["uniform_policy_return"].is_null(), huge);
     if (huge) {
-      EXPECT_THAT(level.value("oracle_note", ""), HasSubstr("exact oracle skipped"));
+      EXPECT_THAT(level.value("oracle_note", ""), HasSubstr("uniform policy not evaluated: exact oracle skipped"));
       EXPECT_EQ(level["states"].get<int>(), 1000000);
     }
   }
@@ -169,7 +171,7 @@ TEST(EnvsCommandTest, TextTableNamesEveryLevel) {
   }
   EXPECT_THAT(run.out, AllOf(HasSubstr("tv_mean"), HasSubstr("optimal"), HasSubstr("base_pol")));
   // The skipped oracle is explained under the table.
-  EXPECT_THAT(run.out, HasSubstr("gridworld/1000x1000: exact oracle skipped"));
+  EXPECT_THAT(run.out, HasSubstr("gridworld/1000x1000: uniform policy not evaluated: exact oracle skipped"));
 }
 
 TEST(EnvsCommandTest, ShowPrintsTheSpecAndMap) {
@@ -342,7 +344,10 @@ TEST(EnvsCommandTest, BadUserFilesExitOneWithTheLineAndColumn) {
 }
 
 TEST(EnvsCommandTest, OracleLimitSkipsTheOracle) {
-  const std::string path = WriteTempFile("limit.env", kUserLake);
+  // Slippery: the optimum needs the induction, over the limit.
+  std::string slippery = kUserLake;
+  slippery.replace(slippery.find("slippery: false\n"), 16, "");
+  const std::string path = WriteTempFile("limit.env", slippery);
   const CommandResult run = Envs({"--file", path, "--oracle-limit", "10", "--output", "json"});
   ASSERT_EQ(run.code, kExitOk) << run.err;
   const nlohmann::json list = ParseJson(run.out);
@@ -350,6 +355,15 @@ TEST(EnvsCommandTest, OracleLimitSkipsTheOracle) {
   ASSERT_EQ(list.size(), 1u);
   EXPECT_TRUE(list[0]["optimal_return"].is_null());
   EXPECT_THAT(list[0].value("oracle_note", ""), HasSubstr("over the limit of 10"));
+  // Deterministic: the optimum is a shortest-path solution with no limit; only the uniform
+  // policy's return (stochastic) is skipped.
+  const std::string deterministic = WriteTempFile("limit-det.env", kUserLake);
+  const CommandResult det = Envs({"--file", deterministic, "--oracle-limit", "10", "--output", "json"});
+  ASSERT_EQ(det.code, kExitOk) << det.err;
+  const nlohmann::json det_list = ParseJson(det.out);
+  EXPECT_NEAR(det_list[0]["optimal_return"].get<double>(), 494.0, 1e-9);
+  EXPECT_TRUE(det_list[0]["uniform_policy_return"].is_null());
+  EXPECT_THAT(det_list[0].value("oracle_note", ""), HasSubstr("uniform policy not evaluated"));
 }
 
 }  // namespace

@@ -307,10 +307,16 @@ TEST(RenderCommandTest, OracleLimitSkipsTheReturnWithANote) {
   EXPECT_TRUE(j["return"].is_null());
   EXPECT_TRUE(j["optimality"].is_null());
   EXPECT_THAT(j["oracle_note"].get<std::string>(), HasSubstr("over the limit of 10"));
-  // --base needs the oracle for the base's optimum itself.
+  // --base takes the base's optimum, which on this deterministic lake is a shortest-path
+  // solution with no limit; its greedy policy's return needs none either.
   const CommandResult base = Render({"--env", env, "--base", env, "--oracle-limit", "10"});
-  EXPECT_EQ(base.code, kExitFailure);
-  EXPECT_THAT(base.err, AllOf(StartsWith("erpo render: "), HasSubstr("exact oracle skipped")));
+  EXPECT_EQ(base.code, kExitOk) << base.err;
+  EXPECT_THAT(base.lines.back(), HasSubstr("optimality 1.0000"));
+  // On a slippery lake the base's optimum needs the induction: over the limit, refused.
+  const std::string slippery = WriteTempFile("slippery.env", "family: frozenlake\nmap:\nSFH\nFFF\nHFG\n");
+  const CommandResult slip = Render({"--env", slippery, "--base", slippery, "--oracle-limit", "10"});
+  EXPECT_EQ(slip.code, kExitFailure);
+  EXPECT_THAT(slip.err, AllOf(StartsWith("erpo render: "), HasSubstr("exact oracle skipped")));
 }
 
 // ---- --format svg ----

@@ -49,6 +49,50 @@ TabularMdp SlipChain(int max_steps = 3) {
 //   t = 0 (step 1): Q(go) = 0.5 * (10 - 1) + 0.5 * 6.5   = 7.75; Q(wait) = 3 + 6.5 = 9.5  -> 9.5
 // So V*_0(0) = 9.5 with the time-dependent plan wait, wait, go; the greedy action at t = 0 is
 // wait.
+// On every catalogue level the optimum SolveOptimal returns (the shortest-path solution where
+// the MDP allows it) is the induction's, double for double, and so is a deterministic policy's
+// return by following paths.
+TEST(OracleTest, ShortestPathOptimumIsTheInductionsOnEveryCatalogueLevel) {
+  int deterministic = 0;
+  for (const CatalogueEntry& entry : BuiltinCatalogue()) {
+    if (entry.name.find("1000x1000") != std::string::npos) continue;  // beyond the induction's limit
+    SCOPED_TRACE(entry.name);
+    auto env = BuildEnvironment(entry.spec);
+    ASSERT_TRUE(env.ok()) << env.status();
+    const TabularMdp& mdp = env->mdp;
+    auto fast = SolveOptimal(mdp);
+    auto slow = SolveOptimalByInduction(mdp);
+    ASSERT_TRUE(fast.ok() && slow.ok());
+    EXPECT_EQ(fast->optimal_return, slow->optimal_return);
+    EXPECT_EQ(fast->values, slow->values);
+    EXPECT_EQ(fast->q_values, slow->q_values);
+    EXPECT_EQ(fast->greedy_actions, slow->greedy_actions);
+    auto followed = ExpectedReturn(mdp, slow->greedy_actions);
+    auto induced = ExpectedReturn(mdp, PolicyTable::Deterministic(mdp.num_actions(), slow->greedy_actions));
+    ASSERT_TRUE(followed.ok() && induced.ok());
+    EXPECT_EQ(*followed, *induced);
+    deterministic += mdp.deterministic() && mdp.certain();
+  }
+  EXPECT_GE(deterministic, 8);  // GridWorld and Minigrid levels: the fast path is exercised
+}
+
+// The 10^6-state GridWorld, 8e10 outcome evaluations for the induction, solves with the default
+// limit: the shortest-path solution has none.
+TEST(OracleTest, MillionStateGridWorldSolvesWithoutTheInduction) {
+  auto entry = FindCatalogueEntry("gridworld/1000x1000-base");
+  ASSERT_TRUE(entry.ok());
+  auto env = BuildEnvironment((*entry)->spec);
+  ASSERT_TRUE(env.ok()) << env.status();
+  EXPECT_FALSE(SolveOptimalByInduction(env->mdp).ok());
+  auto solution = SolveOptimal(env->mdp);
+  ASSERT_TRUE(solution.ok()) << solution.status();
+  EXPECT_GT(solution->optimal_return, 0.0);
+  EXPECT_LE(solution->optimal_return, env->mdp.max_steps());
+  auto followed = ExpectedReturn(env->mdp, solution->greedy_actions);
+  ASSERT_TRUE(followed.ok()) << followed.status();
+  EXPECT_EQ(*followed, solution->optimal_return);  // the greedy policy attains it from every start
+}
+
 TEST(OracleTest, OptimalityIsAtMostOneForEitherSign) {
   EXPECT_DOUBLE_EQ(Optimality(250.0, 500.0), 0.5);
   EXPECT_DOUBLE_EQ(Optimality(500.0, 500.0), 1.0);
@@ -188,12 +232,16 @@ TEST(OracleTest, RefusesWorkOverTheLimit) {
   EXPECT_TRUE(SolveOptimal(mdp, tight).ok());
 }
 
+// Its induction is over the default limit, so a stochastic policy's evaluation is refused; the
+// optimum is not (the shortest-path solution).
 TEST(OracleTest, TheThousandByThousandWorldIsOverTheDefaultLimit) {
   const Environment* env = CatalogueEnvironment("gridworld/1000x1000");
   ASSERT_NE(env, nullptr);
   EXPECT_GT(OracleWork(env->mdp), OracleOptions{}.max_work);
-  auto solution = SolveOptimal(env->mdp);
-  EXPECT_EQ(solution.status().code(), absl::StatusCode::kResourceExhausted);
+  auto uniform = ExpectedReturn(env->mdp, PolicyTable::Uniform(env->mdp.num_states(), env->mdp.num_actions()));
+  EXPECT_EQ(uniform.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(SolveOptimalByInduction(env->mdp).status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_TRUE(SolveOptimal(env->mdp).ok());
 }
 
 TEST(OracleTest, RejectsPoliciesOfTheWrongShape) {
