@@ -40,21 +40,25 @@ void AddCounters(benchmark::State& state, const TabularMdp& mdp) {
       benchmark::Counter::kIsRate);
 }
 
-void BM_SolveOptimal(benchmark::State& state, const std::string& name) {
+// SolveOptimal (shortest paths on deterministic goal-reward MDPs, else the induction) or
+// SolveOptimalByInduction, by `induction`. The outcomes/s counter is the induction's work over
+// the time taken, for either.
+void BM_SolveOptimal(benchmark::State& state, const std::string& name, bool induction) {
   auto env = Catalogue(name);
   if (!env.ok()) {
     state.SkipWithError(std::string(env.status().message()).c_str());
     return;
   }
   const TabularMdp& mdp = (*env)->mdp;
-  // Fail fast, before timing, when the oracle refuses this size (the 1000 x 1000 world).
-  if (OracleWork(mdp) > OracleOptions{}.max_work) {
-    const auto refused = SolveOptimal(mdp);
+  auto solve = [&] { return induction ? SolveOptimalByInduction(mdp) : SolveOptimal(mdp); };
+  // Fail fast, before timing, when the induction refuses this size (the 1000 x 1000 world).
+  if (induction && OracleWork(mdp) > OracleOptions{}.max_work) {
+    const auto refused = solve();
     state.SkipWithError(std::string(refused.status().message()).c_str());
     return;
   }
   for (auto _ : state) {
-    auto solution = SolveOptimal(mdp);
+    auto solution = solve();
     if (!solution.ok()) {
       state.SkipWithError(std::string(solution.status().message()).c_str());
       break;
@@ -84,11 +88,13 @@ void BM_ExpectedReturnUniform(benchmark::State& state, const std::string& name) 
 }
 
 // gridworld/100x100 runs with the catalogue's T = 2000 (20 steps per side).
-BENCHMARK_CAPTURE(BM_SolveOptimal, gridworld_100x100, std::string("gridworld/100x100"))
+BENCHMARK_CAPTURE(BM_SolveOptimal, gridworld_100x100, std::string("gridworld/100x100"), false)
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_SolveOptimal, frozenlake_level3, std::string("frozenlake/level3"))
+BENCHMARK_CAPTURE(BM_SolveOptimal, gridworld_100x100_induction, std::string("gridworld/100x100"), true)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_SolveOptimal, frozenlake_level3, std::string("frozenlake/level3"), false)
     ->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_SolveOptimal, taxi_level3, std::string("taxi/level3"))
+BENCHMARK_CAPTURE(BM_SolveOptimal, taxi_level3, std::string("taxi/level3"), false)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_ExpectedReturnUniform, gridworld_100x100, std::string("gridworld/100x100"))
     ->Unit(benchmark::kMillisecond);
@@ -96,10 +102,10 @@ BENCHMARK_CAPTURE(BM_ExpectedReturnUniform, frozenlake_level3, std::string("froz
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_ExpectedReturnUniform, taxi_level3, std::string("taxi/level3"))
     ->Unit(benchmark::kMillisecond);
-// Over the oracle's limit: reported as skipped with the oracle's ResourceExhausted message.
-BENCHMARK_CAPTURE(BM_SolveOptimal, gridworld_1000x1000, std::string("gridworld/1000x1000"))
+// Shortest paths: a few iterations (about a second each). The induction would be over its limit.
+BENCHMARK_CAPTURE(BM_SolveOptimal, gridworld_1000x1000, std::string("gridworld/1000x1000"), false)
     ->Unit(benchmark::kMillisecond)
-    ->Iterations(1);
+    ->Iterations(3);
 
 }  // namespace
 }  // namespace erpo::envs
