@@ -39,6 +39,9 @@ const std::vector<base::FlagSpec>& RunFlags() {
       {"policy-out", "FILE", "write the policy to FILE (.json, .csv or .npy); repeatable", true},
       {"policy-which", "train|new|greedy", "which policy --policy-out writes (default train)"},
       {"no-eval", "", "skip the per-iteration exact evaluation (oracle)"},
+      {"eval-every", "N|auto",
+       "evaluate pi_train exactly every N-th iteration, or (auto, the default) within 10% of the sampling's cost; "
+       "the first and last always"},
       {"oracle-limit", "N", "skip the oracle above N outcome evaluations (default 2e9)"},
       {"output", "text|json", "text lines, or JSON lines (the last one the summary)"},
       {"help", "", "show this help"},
@@ -124,6 +127,12 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
       return usage_error("--threads must be an integer in [1, 256]; got '" + *t + "'");
     }
   }
+  int64_t eval_every = 0;  // auto
+  if (auto e = line->Get("eval-every"); e && *e != "auto") {
+    if (!absl::SimpleAtoi(*e, &eval_every) || eval_every < 1) {
+      return usage_error("--eval-every must be a positive integer or auto; got '" + *e + "'");
+    }
+  }
   envs::OracleOptions oracle;
   if (auto limit = line->Get("oracle-limit")) {
     auto max_work = envs::ParseOracleLimit(*limit);
@@ -147,6 +156,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   options.pi_old = std::move(setup->pi_old);  // the job keeps the only copy
   options.base_mdp = setup->base_mdp;
   if (!line->Has("no-eval")) options.optimal_return = setup->optimal_return;
+  options.eval_every = eval_every;
   options.oracle = oracle;
   auto job = core::AdaptationJob::Create(std::move(options));
   if (!job.ok()) {

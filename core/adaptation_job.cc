@@ -133,6 +133,18 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
   }
 }
 
+bool AdaptationJob::EvaluatesIteration(const IterationRecord& record) const {
+  if (record.iteration == 0 || done_) return true;
+  if (options_.eval_every > 0) return record.iteration % options_.eval_every == 0;
+  // Another evaluation each time the budget, kEvalShare of the steps' cost so far, grows past
+  // another multiple of one evaluation's work: stateless, so a restored job keeps the schedule.
+  const double work = std::max<double>(1.0, static_cast<double>(envs::OracleWork(*options_.mdp)));
+  const double per_step = kEvalShare * kOutcomesPerStep;
+  const double before = per_step * static_cast<double>(record.total_env_steps - record.env_steps);
+  const double after = per_step * static_cast<double>(record.total_env_steps);
+  return std::floor(after / work) > std::floor(before / work);
+}
+
 absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options options) {
   if (options.mdp == nullptr) return absl::InvalidArgumentError("an adaptation job needs an MDP");
   ERPO_RETURN_IF_ERROR(ValidateErpoParams(options.params, options.mdp->num_actions()));
@@ -455,16 +467,22 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
   }
 
   if (options_.optimal_return) {
+    const bool evaluate = EvaluatesIteration(record);
+    const bool cheap_greedy = options_.mdp->deterministic() && options_.mdp->certain();  // paths
     const envs::PolicyTable train = ResultPolicy();
-    auto train_return = envs::ExpectedReturn(*options_.mdp, train, options_.oracle);
-    auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
-    if (train_return.ok()) {
-      record.train_return = *train_return;
-      record.train_optimality = envs::Optimality(*train_return, *options_.optimal_return);
+    if (evaluate) {
+      auto train_return = envs::ExpectedReturn(*options_.mdp, train, options_.oracle);
+      if (train_return.ok()) {
+        record.train_return = *train_return;
+        record.train_optimality = envs::Optimality(*train_return, *options_.optimal_return);
+      }
     }
-    if (greedy_return.ok()) {
-      record.greedy_return = *greedy_return;
-      record.greedy_optimality = envs::Optimality(*greedy_return, *options_.optimal_return);
+    if (evaluate || cheap_greedy) {
+      auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
+      if (greedy_return.ok()) {
+        record.greedy_return = *greedy_return;
+        record.greedy_optimality = envs::Optimality(*greedy_return, *options_.optimal_return);
+      }
     }
   }
   return record;

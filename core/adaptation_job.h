@@ -55,6 +55,12 @@ class AdaptationJob {
     envs::PolicyTable pi_old;                     // softened here if rows are one-hot
     // Oracle evaluation per iteration; off when optimal_return is unset.
     std::optional<double> optimal_return;
+    // Which iterations evaluate pi_train exactly (with optimal_return): every eval_every-th, or
+    // with 0 ("auto") those that keep the evaluation's work within kEvalShare of the sampling's,
+    // counting an env step as kOutcomesPerStep outcome evaluations; the first and the last
+    // always. A function of the env steps, so the same on a replay. The greedy policy's return is
+    // evaluated with them, or every iteration where it is cheap (a deterministic MDP).
+    int64_t eval_every = 1;
     envs::OracleOptions oracle;
     // The base environment's table, for the model fitness mode's prior (model_prior > 0).
     std::shared_ptr<const envs::TabularMdp> base_mdp;
@@ -75,6 +81,11 @@ class AdaptationJob {
   // Whether `a` is significantly below `b`: one-sided Welch z-test at 99% (z > 2.326); when
   // both batches are constant, any drop beyond rounding (1e-9 of `scale`).
   static bool SignificantlyBelow(const ReturnEstimate& a, const ReturnEstimate& b, double scale);
+  // eval_every = 0: at most this share of the sampling's cost on exact evaluation...
+  static constexpr double kEvalShare = 0.1;
+  // ...with an env step costing about this many outcome evaluations (rollouts at 5e6 steps/s
+  // against the induction's 5e8 outcomes/s on this machine, docs/BENCHMARKS.md).
+  static constexpr double kOutcomesPerStep = 100.0;
 
   static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
 
@@ -131,6 +142,8 @@ class AdaptationJob {
   absl::Status Restore(absl::string_view snapshot);
 
  private:
+  // Whether this iteration's record gets pi_train's exact return (Options::eval_every).
+  bool EvaluatesIteration(const IterationRecord& record) const;
   explicit AdaptationJob(Options options);
   // Whether the job stopped with no_signal and its last batch did no better than its first.
   bool NoSignalAndNoGain() const;

@@ -21,7 +21,8 @@ import sys
 
 
 def run_one(erpo, shifted, base, preset, seed, max_iterations):
-    cmd = [erpo, "run", "--env", shifted, "--base", base, "--preset", preset, "--seed", str(seed),
+    # Every iteration evaluated: steps_to_95 is read off the curve.
+    cmd = [erpo, "run", "--env", shifted, "--base", base, "--preset", preset, "--seed", str(seed), "--eval-every", "1",
            "--set", f"max_iterations={max_iterations}", "--output", "json"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     start = None

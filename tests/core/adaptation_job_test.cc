@@ -464,6 +464,56 @@ TEST(AdaptationJobTest, RecordsExactReturnsWhenEvaluationIsOn) {
   EXPECT_FALSE(plain->train_optimality.has_value());
 }
 
+// eval_every: every N-th iteration, or (0) the budget's schedule; the first and last always.
+TEST(AdaptationJobTest, EvalEverySchedulesTheExactEvaluations) {
+  auto mdp = testing_jobs::CatalogueMdp("frozenlake/level1");
+  ASSERT_NE(mdp, nullptr);
+  const envs::PolicyTable pi_old = testing_jobs::OptimalPolicyOf("frozenlake/base");
+  auto optimum = envs::SolveOptimal(*mdp);
+  ASSERT_TRUE(optimum.ok());
+  auto params = ErpoPreset("mc-stochastic");
+  ASSERT_TRUE(params.ok());
+  params->max_iterations = 40;
+  params->patience = 1000;
+  for (const int64_t every : {int64_t{3}, int64_t{0}}) {
+    SCOPED_TRACE(every);
+    AdaptationJob::Options options;
+    options.params = *params;
+    options.mdp = mdp;
+    options.pi_old = pi_old;
+    options.optimal_return = optimum->optimal_return;
+    options.eval_every = every;
+    auto job = AdaptationJob::Create(options);
+    ASSERT_TRUE(job.ok()) << job.status();
+    auto source = rollout::LocalBatchSource::Create(mdp, {params->fitness_mode, params->gamma}, 1);
+    ASSERT_TRUE(source.ok());
+    std::vector<IterationRecord> records;
+    while (!(*job)->done()) records.push_back(*(*job)->RunIteration(**source));
+    ASSERT_EQ(records.size(), 40u);
+    const double work = static_cast<double>(envs::OracleWork(*mdp));
+    int evaluated = 0;
+    for (const IterationRecord& r : records) {
+      bool want = r.iteration == 0 || r.iteration == 39;
+      if (every > 0) {
+        want = want || r.iteration % every == 0;
+      } else {
+        const double per_step = AdaptationJob::kEvalShare * AdaptationJob::kOutcomesPerStep;
+        want = want || std::floor(per_step * static_cast<double>(r.total_env_steps) / work) >
+                           std::floor(per_step * static_cast<double>(r.total_env_steps - r.env_steps) / work);
+      }
+      EXPECT_EQ(r.train_return.has_value(), want) << r.iteration;
+      evaluated += r.train_return.has_value();
+    }
+    if (every == 0) {
+      // Within the budget, give or take the first and last.
+      const double budget = AdaptationJob::kEvalShare * AdaptationJob::kOutcomesPerStep *
+                            static_cast<double>(records.back().total_env_steps) / work;
+      EXPECT_LE(evaluated, budget + 2);
+      EXPECT_LT(evaluated, 40);
+    }
+  }
+}
+
 // Determinism with the real in-process sampler on a stochastic catalogue level.
 class AdaptationDeterminismTest : public ::testing::TestWithParam<FitnessTransformKind> {
  protected:
