@@ -160,14 +160,13 @@ using TableUploads = std::map<std::string, std::string>;
 // A catalogue name, a spec file's text, or a table file's digest (its bytes into `uploads`).
 // The file is checked here, so a bad one fails before anything is sent.
 absl::Status EnvRefFrom(const std::string& name_or_file, v1::EnvironmentRef* ref, TableUploads* uploads) {
-  auto entry = envs::LoadEnvironmentEntry(name_or_file);
+  std::string bytes;
+  auto entry = envs::LoadEnvironmentEntry(name_or_file, &bytes);
   if (!entry.ok()) return entry.status();
   if (entry->name == name_or_file && envs::FindCatalogueEntry(name_or_file).ok()) {
     ref->set_catalogue_name(name_or_file);
     return absl::OkStatus();
   }
-  std::ifstream in(name_or_file, std::ios::binary);
-  std::string bytes(std::istreambuf_iterator<char>(in), {});
   if (entry->spec.family == envs::Family::kTable) {
     if (auto mdp = envs::CompileTable(*entry->spec.table); !mdp.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(name_or_file, ": ", mdp.status().message()));

@@ -133,13 +133,13 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
   }
 }
 
-bool AdaptationJob::EvaluatesIteration(const IterationRecord& record) const {
+bool AdaptationJob::EvaluatesIteration(const IterationRecord& record, double work, double share) const {
   if (record.iteration == 0 || done_) return true;
   if (options_.eval_every > 0) return record.iteration % options_.eval_every == 0;
-  // Another evaluation each time the budget, kEvalShare of the steps' cost so far, grows past
+  // Another evaluation each time the budget, `share` of the steps' cost so far, grows past
   // another multiple of one evaluation's work: stateless, so a restored job keeps the schedule.
-  const double work = std::max<double>(1.0, static_cast<double>(envs::OracleWork(*options_.mdp)));
-  const double per_step = kEvalShare * kOutcomesPerStep;
+  work = std::max(1.0, work);
+  const double per_step = share * kOutcomesPerStep;
   const double before = per_step * static_cast<double>(record.total_env_steps - record.env_steps);
   const double after = per_step * static_cast<double>(record.total_env_steps);
   return std::floor(after / work) > std::floor(before / work);
@@ -467,8 +467,16 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
   }
 
   if (options_.optimal_return) {
-    const bool evaluate = EvaluatesIteration(record);
-    const bool cheap_greedy = options_.mdp->deterministic() && options_.mdp->certain();  // paths
+    const envs::TabularMdp& mdp = *options_.mdp;
+    const bool evaluate = EvaluatesIteration(record, static_cast<double>(envs::OracleWork(mdp)), kEvalShare);
+    // On a deterministic MDP the greedy return is a path followed: about three passes over the
+    // table (pi_train, its greedy actions) and the starts' paths, so it comes more often.
+    const bool cheap_greedy =
+        mdp.deterministic() && mdp.certain() && options_.eval_every == 0 &&
+        EvaluatesIteration(record,
+                           3.0 * mdp.num_pairs() + static_cast<double>(mdp.start_states().size()) * mdp.max_steps(),
+                           kGreedyEvalShare);
+    if (!evaluate && !cheap_greedy) return record;
     const envs::PolicyTable train = ResultPolicy();
     if (evaluate) {
       auto train_return = envs::ExpectedReturn(*options_.mdp, train, options_.oracle);
@@ -477,12 +485,10 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
         record.train_optimality = envs::Optimality(*train_return, *options_.optimal_return);
       }
     }
-    if (evaluate || cheap_greedy) {
-      auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
-      if (greedy_return.ok()) {
-        record.greedy_return = *greedy_return;
-        record.greedy_optimality = envs::Optimality(*greedy_return, *options_.optimal_return);
-      }
+    auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
+    if (greedy_return.ok()) {
+      record.greedy_return = *greedy_return;
+      record.greedy_optimality = envs::Optimality(*greedy_return, *options_.optimal_return);
     }
   }
   return record;

@@ -59,7 +59,8 @@ class AdaptationJob {
     // with 0 ("auto") those that keep the evaluation's work within kEvalShare of the sampling's,
     // counting an env step as kOutcomesPerStep outcome evaluations; the first and the last
     // always. A function of the env steps, so the same on a replay. The greedy policy's return is
-    // evaluated with them, or every iteration where it is cheap (a deterministic MDP).
+    // evaluated with them, and with 0 also within kGreedyEvalShare where it is cheap (a
+    // deterministic MDP: a path followed), which on small maps is every iteration.
     int64_t eval_every = 1;
     envs::OracleOptions oracle;
     // The base environment's table, for the model fitness mode's prior (model_prior > 0).
@@ -86,6 +87,8 @@ class AdaptationJob {
   // ...with an env step costing about this many outcome evaluations (rollouts at 5e6 steps/s
   // against the induction's 5e8 outcomes/s on this machine, docs/BENCHMARKS.md).
   static constexpr double kOutcomesPerStep = 100.0;
+  // The greedy policy's return alone, where it is cheap (a deterministic MDP), within this share.
+  static constexpr double kGreedyEvalShare = 0.02;
 
   static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
 
@@ -143,7 +146,8 @@ class AdaptationJob {
 
  private:
   // Whether this iteration's record gets pi_train's exact return (Options::eval_every).
-  bool EvaluatesIteration(const IterationRecord& record) const;
+  // `work` is one evaluation's, in outcome evaluations; `share` the budget's share.
+  bool EvaluatesIteration(const IterationRecord& record, double work, double share) const;
   explicit AdaptationJob(Options options);
   // Whether the job stopped with no_signal and its last batch did no better than its first.
   bool NoSignalAndNoGain() const;

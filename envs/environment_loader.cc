@@ -24,7 +24,7 @@ bool LooksBinary(absl::string_view bytes) {
 
 }  // namespace
 
-absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& name_or_file) {
+absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& name_or_file, std::string* file_bytes) {
   if (auto entry = envs::FindCatalogueEntry(name_or_file); entry.ok()) return **entry;
   std::ifstream in(name_or_file, std::ios::binary);
   if (!in) {
@@ -33,7 +33,9 @@ absl::StatusOr<envs::CatalogueEntry> LoadEnvironmentEntry(const std::string& nam
   }
   std::stringstream buffer;
   buffer << in.rdbuf();
-  const std::string bytes = buffer.str();
+  std::string local;
+  std::string& bytes = file_bytes != nullptr ? *file_bytes : local;
+  bytes = buffer.str();
   if (DetectTableFormat(bytes)) {
     auto table = ReadTable(bytes);
     if (!table.ok()) {

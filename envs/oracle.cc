@@ -75,8 +75,6 @@ double StartValue(const TabularMdp& mdp, const std::vector<double>& values) {
   return eta;
 }
 
-bool IsZero(const RewardTerm& r) { return r.constant == 0.0 && r.per_step == 0.0; }
-
 // Every outcome certain and the only one of its pair.
 bool DeterministicAndCertain(const TabularMdp& mdp) { return mdp.deterministic() && mdp.certain(); }
 
@@ -103,7 +101,7 @@ std::optional<OptimalSolution> ShortestPathOptimum(const TabularMdp& mdp) {
     for (int a = 0; a < A; ++a) {
       const Transition& o = mdp.transitions()[mdp.outcome_begin(s * A + a)];
       const RewardTerm& r = terms[o.reward_id];
-      if (IsZero(r)) continue;
+      if (r == RewardTerm{}) continue;
       if (!o.terminal || r.per_step > 0.0 || r.At(T) < 0.0) return std::nullopt;
       if (goal_slope && *goal_slope != r.per_step) return std::nullopt;
       goal_slope = r.per_step;
@@ -153,7 +151,7 @@ std::optional<OptimalSolution> ShortestPathOptimum(const TabularMdp& mdp) {
     if (!mdp.is_live(s)) continue;
     for (int a = 0; a < A; ++a) {
       const Transition& o = mdp.transitions()[mdp.outcome_begin(s * A + a)];
-      if (!o.terminal || IsZero(terms[o.reward_id])) continue;
+      if (!o.terminal || terms[o.reward_id] == RewardTerm{}) continue;
       const Label goal{o.reward_id, 1};
       if (better(goal, best[s])) {
         best[s] = goal;

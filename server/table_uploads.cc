@@ -46,7 +46,6 @@ absl::StatusOr<StoredUpload> TableUploads::Finish(absl::string_view digest) {
   ERPO_ASSIGN_OR_RETURN(const std::string bytes, store_->ReadUpload(digest));
   const std::string actual = base::Sha256Digest(bytes);
   absl::Status problem;
-  std::shared_ptr<const envs::TableEnvironment> shared;
   int64_t states = 0;
   int64_t actions = 0;
   if (actual != digest) {
@@ -59,17 +58,12 @@ absl::StatusOr<StoredUpload> TableUploads::Finish(absl::string_view digest) {
   } else {
     states = table->num_states;
     actions = table->num_actions;
-    shared = std::make_shared<const envs::TableEnvironment>(*std::move(table));
   }
   if (!problem.ok()) {
     ERPO_RETURN_IF_ERROR(store_->DeleteUpload(digest));  // nothing partial is kept
     return problem;
   }
   ERPO_RETURN_IF_ERROR(store_->CompleteUpload(digest, states, actions));
-  {
-    base::MutexLock lock(mu_);
-    tables_[std::string(digest)] = shared;
-  }
   return store_->GetUpload(digest);
 }
 
