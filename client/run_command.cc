@@ -41,7 +41,7 @@ const std::vector<base::FlagSpec>& RunFlags() {
       {"no-eval", "", "skip the per-iteration exact evaluation (oracle)"},
       {"eval-every", "N|auto",
        "evaluate pi_train exactly every N-th iteration, or (auto, the default) within 10% of the sampling's cost; "
-       "the first and last always"},
+       "the first and last always; on a thread of its own, so the iterations never wait for it"},
       {"oracle-limit", "N", "skip the oracle above N outcome evaluations (default 2e9)"},
       {"output", "text|json", "text lines, or JSON lines (the last one the summary)"},
       {"help", "", "show this help"},
@@ -54,12 +54,14 @@ constexpr char kUsage[] =
     "[--set key=value ...] [--policy-out FILE]";
 constexpr char kSummary[] =
     "Adapts an old policy to a shifted environment with ERPO, in this process. Prints one line\n"
-    "per iteration (iteration, w, mean batch return, exact return of pi_train, its optimality,\n"
-    "env steps so far, wall time) and a summary, with a warning when the result is not the final\n"
+    "per iteration (iteration, w, mean batch return and its 95% interval, exact return of\n"
+    "pi_train and its optimality as of iteration eval_of, the newest evaluated, the newest greedy\n"
+    "policy's optimality, env steps so far, wall time) and a summary, with a warning when the result is not the final\n"
     "pi_train or nothing was learnt. Exit 0, or 5 when nothing was learnt (the policy is still\n"
     "written). Parameters: docs/ALGORITHM.md.";
 
-nlohmann::json OptionalJson(const std::optional<double>& v) {
+template <typename T>
+nlohmann::json OptionalJson(const std::optional<T>& v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
 }
 
@@ -157,6 +159,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
   options.base_mdp = setup->base_mdp;
   if (!line->Has("no-eval")) options.optimal_return = setup->optimal_return;
   options.eval_every = eval_every;
+  options.background_evaluation = true;  // the iterations never wait for the oracle
   options.oracle = oracle;
   auto job = core::AdaptationJob::Create(std::move(options));
   if (!job.ok()) {
@@ -191,10 +194,17 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     }
   }
   if (!json) {
-    out << absl::StrFormat("%5s %6s %12s %12s %10s %12s %9s\n", "iter", "w", "batch_return",
-                           "exact_return", "optimality", "env_steps", "wall_s");
+    // exact_return and optimality are of pi_train after iteration eval_of's update (the newest
+    // evaluation finished, which on a large map lags a little), greedy_opt of the newest greedy
+    // policy evaluated; +-95% is batch_return's interval.
+    out << absl::StrFormat("%5s %6s %12s %9s %12s %10s %7s %10s %12s %9s\n", "iter", "w", "batch_return", "+-95%",
+                           "exact_return", "optimality", "eval_of", "greedy_opt", "env_steps", "wall_s");
   }
   std::optional<core::IterationRecord> last;
+  // The newest evaluations: of pi_train (with its iteration), and of the greedy policy (on
+  // deterministic maps more frequent).
+  std::optional<core::IterationRecord> evaluated;
+  std::optional<double> greedy_optimality;
   while (!(*job)->done()) {
     auto record = (*job)->RunIteration(**source);
     if (!record.ok()) {
@@ -202,22 +212,29 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
       return kExitFailure;
     }
     const double wall = seconds();
-    if (json) {
+    if (record->train_return) evaluated = *record;
+    if (record->greedy_optimality) greedy_optimality = record->greedy_optimality;
+    if (json) {  // an evaluation once, on the record it came with
       nlohmann::json j = {{"type", "iteration"},
                           {"iteration", record->iteration},
                           {"w", record->w},
                           {"batch_return", record->mean_return},
+                          {"batch_return_ci95", record->return_ci95},
+                          {"evaluated_iteration", OptionalJson(record->evaluated_iteration)},
                           {"exact_return", OptionalJson(record->train_return)},
                           {"optimality", OptionalJson(record->train_optimality)},
                           {"greedy_optimality", OptionalJson(record->greedy_optimality)},
                           {"env_steps", record->total_env_steps},
                           {"wall_seconds", wall}};
       out << j.dump() << "\n";
-    } else {
-      out << absl::StrFormat("%5d %6.3f %12.2f %12s %10s %12d %9.3f\n", record->iteration,
-                             record->w, record->mean_return,
-                             OptionalText(record->train_return, "%.2f"),
-                             OptionalText(record->train_optimality, "%.4f"),
+    } else {  // the newest evaluation on every line
+      const std::optional<double> evaluated_iteration =
+          evaluated ? std::optional<double>(static_cast<double>(*evaluated->evaluated_iteration)) : std::nullopt;
+      out << absl::StrFormat("%5d %6.3f %12.2f %9.2f %12s %10s %7s %10s %12d %9.3f\n", record->iteration,
+                             record->w, record->mean_return, record->return_ci95,
+                             OptionalText(evaluated ? evaluated->train_return : std::nullopt, "%.2f"),
+                             OptionalText(evaluated ? evaluated->train_optimality : std::nullopt, "%.4f"),
+                             OptionalText(evaluated_iteration, "%.0f"), OptionalText(greedy_optimality, "%.4f"),
                              record->total_env_steps, wall);
     }
     last = *record;

@@ -143,15 +143,26 @@ json JobJson(const v1::Job& job) {
               {"optimal_return", OptionalJson(job.has_optimal_return(), job.optimal_return())},
               {"optimality", OptionalJson(last.has_train_optimality(), last.train_optimality())},
               {"greedy_optimality", OptionalJson(last.has_greedy_optimality(), last.greedy_optimality())},
+              {"evaluated_iteration",
+               last.has_evaluated_iteration() ? json(last.evaluated_iteration()) : json(nullptr)},
               {"batch_return", job.iterations() > 0 ? json(last.mean_return()) : json(nullptr)},
+              {"batch_return_ci95", job.iterations() > 0 ? json(last.mean_return_ci95()) : json(nullptr)},
               {"wall_seconds", last.wall_seconds()},
               {"params", job.params()},
               {"result", last.result().empty() ? json(nullptr) : json(last.result())},
               {"warning", last.warning().empty() ? json(nullptr) : json(last.warning())}};
 }
 
+// pi_train's exact optimality, with the iteration it is of when that is an earlier one; where
+// there is none, the greedy policy's.
 std::string OptimalityText(const v1::IterationEvent& e) {
-  return e.has_train_optimality() ? absl::StrFormat("%.4f", e.train_optimality()) : std::string("-");
+  std::string text = e.has_train_optimality()    ? absl::StrFormat("%.4f", e.train_optimality())
+                     : e.has_greedy_optimality() ? absl::StrFormat("%.4f greedy", e.greedy_optimality())
+                                                 : std::string("-");
+  if (e.has_evaluated_iteration() && e.evaluated_iteration() != e.iteration()) {
+    absl::StrAppend(&text, " (of iteration ", e.evaluated_iteration(), ")");
+  }
+  return text;
 }
 
 // Table files to upload before submitting: digest -> their bytes.
@@ -287,7 +298,10 @@ void PrintIteration(const std::string& job_id, const v1::IterationEvent& e, int6
                 {"iteration", e.iteration()},
                 {"w", e.w()},
                 {"batch_return", e.mean_return()},
+                {"batch_return_ci95", e.mean_return_ci95()},
                 {"optimality", OptionalJson(e.has_train_optimality(), e.train_optimality())},
+                {"greedy_optimality", OptionalJson(e.has_greedy_optimality(), e.greedy_optimality())},
+                {"evaluated_iteration", e.has_evaluated_iteration() ? json(e.evaluated_iteration()) : json(nullptr)},
                 {"env_steps", e.total_env_steps()},
                 {"wall_seconds", e.wall_seconds()}}
                .dump()

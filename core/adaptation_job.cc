@@ -170,6 +170,12 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
   }
   auto job = std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
   job->start_exact_return_ = start_exact;
+  const Options& o = job->options_;
+  if (o.optimal_return) {
+    job->evaluator_ = std::make_unique<PolicyEvaluator>(o.mdp, *o.optimal_return, o.oracle);
+    job->evaluate_inline_ =
+        !o.background_evaluation || static_cast<double>(envs::OracleWork(*o.mdp)) <= kInlineEvalWork;
+  }
   return job;
 }
 
@@ -307,7 +313,7 @@ absl::Status AdaptationJob::Restore(absl::string_view snapshot) {
   }
   std::optional<Best> best;
   if (best_estimate) {
-    best.emplace();
+    best = Best{};  // not emplace(): clang finds Best not default-constructible there
     best->estimate = *best_estimate;
     if (!Get(snapshot, &best->iteration) || !Get(snapshot, &best->w) || !(best->w >= 0.0 && best->w <= 1.0) ||
         !GetTable(snapshot, states, actions, &best->pi_new)) {
@@ -363,7 +369,7 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
   request.w = record.w;
   request.seed = params.seed;
   request.batch_size = params.batch_size;
-  request.shard_size = params.shard_size;
+  request.shard_size = params.ShardSize();
   request.pi_old = &options_.pi_old;
   request.pi_new = &pi_new_;
   request.changed_states = changed_states_;
@@ -422,6 +428,7 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
   all_changed_ = false;
 
   record.mean_return = stats.return_sum.Mean(stats.episodes);
+  record.return_ci95 = 1.96 * std::sqrt(estimate.variance / static_cast<double>(stats.episodes));
   record.episodes = stats.episodes;
   record.env_steps = stats.steps;
   total_env_steps_ += stats.steps;
@@ -466,32 +473,35 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
     record.nothing_learnt = nothing_learnt();
   }
 
-  if (options_.optimal_return) {
-    const envs::TabularMdp& mdp = *options_.mdp;
-    const bool evaluate = EvaluatesIteration(record, static_cast<double>(envs::OracleWork(mdp)), kEvalShare);
-    // On a deterministic MDP the greedy return is a path followed: about three passes over the
-    // table (pi_train, its greedy actions) and the starts' paths, so it comes more often.
-    const bool cheap_greedy =
-        mdp.deterministic() && mdp.certain() && options_.eval_every == 0 &&
-        EvaluatesIteration(record,
-                           3.0 * mdp.num_pairs() + static_cast<double>(mdp.start_states().size()) * mdp.max_steps(),
-                           kGreedyEvalShare);
-    if (!evaluate && !cheap_greedy) return record;
-    const envs::PolicyTable train = ResultPolicy();
-    if (evaluate) {
-      auto train_return = envs::ExpectedReturn(*options_.mdp, train, options_.oracle);
-      if (train_return.ok()) {
-        record.train_return = *train_return;
-        record.train_optimality = envs::Optimality(*train_return, *options_.optimal_return);
-      }
-    }
-    auto greedy_return = envs::ExpectedReturn(*options_.mdp, train.GreedyActions(), options_.oracle);
-    if (greedy_return.ok()) {
-      record.greedy_return = *greedy_return;
-      record.greedy_optimality = envs::Optimality(*greedy_return, *options_.optimal_return);
-    }
-  }
+  Evaluate(record);
   return record;
+}
+
+void AdaptationJob::Evaluate(IterationRecord& record) {
+  if (evaluator_ == nullptr) return;
+  const envs::TabularMdp& mdp = *options_.mdp;
+  const double work = static_cast<double>(envs::OracleWork(mdp));
+  const bool evaluate = EvaluatesIteration(record, work, kEvalShare);
+  // On a deterministic MDP the greedy return is a path followed: about three passes over the
+  // table (pi_train, its greedy actions) and the starts' paths, so it comes more often.
+  const bool cheap_greedy =
+      mdp.deterministic() && mdp.certain() && options_.eval_every == 0 &&
+      EvaluatesIteration(record,
+                         3.0 * mdp.num_pairs() + static_cast<double>(mdp.start_states().size()) * mdp.max_steps(),
+                         kGreedyEvalShare);
+  std::optional<PolicyEvaluation> evaluation;
+  if (evaluate_inline_) {
+    if (evaluate || cheap_greedy) evaluation = evaluator_->Evaluate(record.iteration, ResultPolicy(), evaluate);
+  } else {
+    if (evaluate || cheap_greedy) evaluator_->Offer(record.iteration, ResultPolicy(), evaluate);
+    evaluation = done_ ? evaluator_->Finish() : evaluator_->Take();
+  }
+  if (!evaluation) return;
+  record.evaluated_iteration = evaluation->iteration;
+  record.train_return = evaluation->train_return;
+  record.train_optimality = evaluation->train_optimality;
+  record.greedy_return = evaluation->greedy_return;
+  record.greedy_optimality = evaluation->greedy_optimality;
 }
 
 }  // namespace erpo::core

@@ -11,6 +11,7 @@
 #include "absl/types/span.h"
 #include "core/erpo_params.h"
 #include "core/model_fitness.h"
+#include "core/policy_evaluator.h"
 #include "envs/oracle.h"
 #include "envs/policy_table.h"
 #include "envs/tabular_mdp.h"
@@ -36,8 +37,14 @@ struct IterationRecord {
   std::string result;
   std::string warning;
   bool nothing_learnt = false;
-  // Exact return (oracle) of the training policy after the update and of its greedy policy,
-  // and their optimality, when evaluation is on.
+  // Half the 95% confidence interval of mean_return as an estimate of the sampled policy's
+  // expected return (1.96 standard errors): the figure to go by where no exact one is.
+  double return_ci95 = 0.0;
+  // Exact return (oracle) of the training policy after iteration `evaluated_iteration`'s update
+  // and of its greedy policy, and their optimality, when this record carries an evaluation.
+  // Inline (Options::background_evaluation off, or a small MDP) that is this iteration; in the
+  // background the newest one finished since the last record, an earlier iteration's.
+  std::optional<int64_t> evaluated_iteration;
   std::optional<double> train_return;
   std::optional<double> greedy_return;
   std::optional<double> train_optimality;
@@ -62,6 +69,11 @@ class AdaptationJob {
     // evaluated with them, and with 0 also within kGreedyEvalShare where it is cheap (a
     // deterministic MDP: a path followed), which on small maps is every iteration.
     int64_t eval_every = 1;
+    // Evaluate on a thread of the job's own so that iterations never wait for it (the last one
+    // does, so the final record has the result's figures), where one evaluation is more than
+    // kInlineEvalWork. Records then carry earlier iterations' evaluations. Off: every
+    // evaluation is of its own iteration, as curves need (erpo compare).
+    bool background_evaluation = false;
     envs::OracleOptions oracle;
     // The base environment's table, for the model fitness mode's prior (model_prior > 0).
     std::shared_ptr<const envs::TabularMdp> base_mdp;
@@ -89,6 +101,9 @@ class AdaptationJob {
   static constexpr double kOutcomesPerStep = 100.0;
   // The greedy policy's return alone, where it is cheap (a deterministic MDP), within this share.
   static constexpr double kGreedyEvalShare = 0.02;
+  // Evaluations up to this many outcome evaluations (about 0.4 ms) run inline even with
+  // background_evaluation: the hand-over would cost more than they do.
+  static constexpr double kInlineEvalWork = 2e5;
 
   static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
 
@@ -149,6 +164,8 @@ class AdaptationJob {
   // `work` is one evaluation's, in outcome evaluations; `share` the budget's share.
   bool EvaluatesIteration(const IterationRecord& record, double work, double share) const;
   explicit AdaptationJob(Options options);
+  // Adds the scheduled evaluation of the iteration just applied, or one finished since.
+  void Evaluate(IterationRecord& record);
   // Whether the job stopped with no_signal and its last batch did no better than its first.
   bool NoSignalAndNoGain() const;
   // Sets result_source_ and warning_ once the job is done.
@@ -179,6 +196,8 @@ class AdaptationJob {
   ResultSource result_source_ = ResultSource::kFinal;
   std::string warning_;
   std::unique_ptr<EmpiricalModel> model_;  // fitness_mode=model
+  std::unique_ptr<PolicyEvaluator> evaluator_;  // with optimal_return
+  bool evaluate_inline_ = true;
 };
 
 // "final", "best" or "start".

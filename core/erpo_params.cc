@@ -43,6 +43,11 @@ constexpr Preset kPaperPresets[] = {
 
 }  // namespace
 
+int64_t ErpoParams::ShardSize() const {
+  if (shard_size > 0) return shard_size;
+  return std::clamp<int64_t>((batch_size + kAutoShards - 1) / kAutoShards, 1, kAutoShardMax);
+}
+
 double ErpoParams::WeightAt(int64_t steps) const {
   return std::max(w0 - static_cast<double>(steps) * nu, w_floor);
 }
@@ -51,8 +56,8 @@ absl::Status ValidateErpoParams(const ErpoParams& p, int num_actions) {
   if (p.batch_size < 1 || p.batch_size > kMaxBatch) {
     return RangeError("batch_size", static_cast<double>(p.batch_size), "integers in [1, 10000000]");
   }
-  if (p.shard_size < 1 || p.shard_size > kMaxShard) {
-    return RangeError("shard_size", static_cast<double>(p.shard_size), "integers in [1, 1000000]");
+  if (p.shard_size < 0 || p.shard_size > kMaxShard) {
+    return RangeError("shard_size", static_cast<double>(p.shard_size), "auto or integers in [1, 1000000]");
   }
   if (!(p.w0 >= 0.0 && p.w0 <= 1.0)) return RangeError("w0", p.w0, "[0, 1]");
   if (!(p.nu >= 0.0 && p.nu <= 1.0)) return RangeError("nu", p.nu, "[0, 1]");
@@ -85,7 +90,17 @@ namespace {
 absl::Status SetErpoParamOnCopy(ErpoParams& p, absl::string_view key, absl::string_view value) {
   auto parse = [&](auto& field) { return param_text::Parse(key, value, field); };
   if (key == "batch_size" || key == "B") return parse(p.batch_size);
-  if (key == "shard_size") return parse(p.shard_size);
+  if (key == "shard_size") {
+    if (value == "auto") {
+      p.shard_size = 0;
+      return absl::OkStatus();
+    }
+    ERPO_RETURN_IF_ERROR(parse(p.shard_size));
+    if (p.shard_size == 0) {
+      return absl::InvalidArgumentError("shard_size must be auto or an integer in [1, 1000000]; got 0");
+    }
+    return absl::OkStatus();
+  }
   if (key == "w0") return parse(p.w0);
   if (key == "nu") return parse(p.nu);
   if (key == "w_floor" || key == "epsilon") return parse(p.w_floor);
@@ -267,10 +282,10 @@ absl::StatusOr<std::string> PaperPresetFor(absl::string_view environment_name, a
 
 std::string FormatErpoParams(const ErpoParams& p) {
   return absl::StrFormat(
-      "batch_size=%d shard_size=%d w0=%g nu=%g w_floor=%g alpha=%g fitness_mode=%s gamma=%g "
+      "batch_size=%d shard_size=%s w0=%g nu=%g w_floor=%g alpha=%g fitness_mode=%s gamma=%g "
       "transform=%s kappa=%g beta=%g p_floor=%g eps_soft=%g delta=%g patience=%d "
       "max_iterations=%d seed=%d schedule=%s pi_new_start=%s guard=%d model_prior=%g",
-      p.batch_size, p.shard_size, p.w0, p.nu, p.w_floor, p.alpha,
+      p.batch_size, p.shard_size > 0 ? absl::StrCat(p.shard_size) : std::string("auto"), p.w0, p.nu, p.w_floor, p.alpha,
       p.fitness_mode == rollout::FitnessMode::kReturnToGo ? "to-go"
       : p.ModelFitness()                                   ? "model"
                                                            : "episode",

@@ -35,8 +35,9 @@ enum class PiNewStart { kUniform, kOld };
 // they were chosen); the paper's settings are presets too. Plain value type.
 struct ErpoParams {
   int64_t batch_size = 200;          // B: episodes per iteration
-  int64_t shard_size = 100;          // episodes per shard (the unit of work handed out; a
-                                     // shard costs a lease round trip, about 0.1 ms)
+  int64_t shard_size = 0;            // episodes per shard (the unit of work handed out; a
+                                     // shard costs a lease round trip, about 0.1 ms); 0 is
+                                     // "auto": ShardSize()
   double w0 = 1.0;                   // initial weight of pi_old in pi_train
   double nu = 0.05;                  // w decrease per iteration
   double w_floor = 0.0;              // w never drops below this (the paper's epsilon)
@@ -66,6 +67,13 @@ struct ErpoParams {
   // w after `steps` steps of the schedule: max(w0 - steps * nu, w_floor), from the integer so
   // no drift accumulates. Under kFixed the step count is the iteration.
   double WeightAt(int64_t steps) const;
+  // The shard size in effect: shard_size, or for auto the batch cut into kAutoShards shards of
+  // at most kAutoShardMax episodes, so that every core and worker gets work in every iteration
+  // (a function of the parameters, so the cut is the same wherever the job runs; the results
+  // do not depend on it in any case, docs/ALGORITHM.md).
+  int64_t ShardSize() const;
+  static constexpr int64_t kAutoShards = 8;
+  static constexpr int64_t kAutoShardMax = 100;
   // Whether workers may send sufficient statistics (phi affine in x).
   bool AllowsSufficientStatistics() const { return transform != FitnessTransformKind::kExponential; }
   bool ModelFitness() const { return fitness_mode == rollout::FitnessMode::kModel; }

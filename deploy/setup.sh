@@ -13,7 +13,10 @@ set -euo pipefail
 # clang-14 for tests/thread_safety, which checks the lock annotations GCC ignores (and for the
 # libFuzzer build of tests/fuzz/run); zlib for reading numpy's compressed .npz tables; OpenSSL's libcrypto for the SHA-256 that names uploads; the
 # python3 packages for the Python client (python/erpo: gRPC, protobuf, numpy, tqdm) and its
-# pytest suite.
+# pytest suite; kubernetes-client (kubectl) and python3-yaml for tests/deploy/k8s_manifest_test,
+# which renders deploy/k8s with `kubectl kustomize` and reads the result (no cluster is needed;
+# a kubectl already on PATH from elsewhere, such as the Google Cloud SDK's package, which owns
+# /usr/bin/kubectl so that Debian's cannot be installed beside it, does as well).
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
@@ -22,10 +25,12 @@ PACKAGES=(
   nlohmann-json3-dev libsqlite3-dev openssl
   python3-matplotlib clang-14 zlib1g-dev libssl-dev
   python3-grpcio python3-protobuf python3-numpy python3-pytest python3-tqdm
+  kubernetes-client python3-yaml
 )
 
 missing=()
 for p in "${PACKAGES[@]}"; do
+  if [ "$p" = kubernetes-client ] && command -v kubectl >/dev/null 2>&1; then continue; fi
   # dpkg-query is fast and needs no package lists.
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
     missing+=("$p")

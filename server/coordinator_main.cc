@@ -59,6 +59,9 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"tls-cert", "F", "serve TLS with this certificate chain (PEM), with --tls-key"},
       {"tls-key", "F", "private key of --tls-cert (PEM)"},
       {"tls-client-ca", "F", "mutual TLS: require client certificates signed by this CA"},
+      {"local-sampling-steps", "N",
+       "sample an iteration here rather than lease it when its last one took at most N env steps (on tables "
+       "of up to 2^18 pairs; default 10000; 0: always lease)"},
       {"help", "", "show this help"},
   };
   return *flags;
@@ -114,6 +117,14 @@ int main(int argc, char** argv) {
     auto max_work = erpo::envs::ParseOracleLimit(*text);
     if (!max_work.ok()) return UsageError(std::string(max_work.status().message()));
     options.oracle.max_work = *max_work;
+  }
+  options.local_sampling_steps = 10000;
+  if (auto text = line->Get("local-sampling-steps")) {
+    int64_t steps = 0;
+    if (!absl::SimpleAtoi(*text, &steps) || steps < 0 || steps > 1000000000) {
+      return UsageError("--local-sampling-steps must be an integer in [0, 1e9]");
+    }
+    options.local_sampling_steps = steps;
   }
   if (auto text = line->Get("upload-quota")) {
     int64_t bytes = 0;

@@ -92,6 +92,8 @@ std::string EncodeReport(const IterationReport& report) {
               {"greedy_return", OptionalJson(r.greedy_return)},
               {"train_optimality", OptionalJson(r.train_optimality)},
               {"greedy_optimality", OptionalJson(r.greedy_optimality)},
+              {"evaluated_iteration", r.evaluated_iteration ? json(*r.evaluated_iteration) : json(nullptr)},
+              {"return_ci95", r.return_ci95},
               {"wall_seconds", report.wall_seconds},
               {"result", r.result},
               {"warning", r.warning},
@@ -117,6 +119,12 @@ absl::StatusOr<IterationReport> DecodeReport(absl::string_view text) {
     r.greedy_return = OptionalFromJson(j, "greedy_return");
     r.train_optimality = OptionalFromJson(j, "train_optimality");
     r.greedy_optimality = OptionalFromJson(j, "greedy_optimality");
+    r.return_ci95 = j.value("return_ci95", 0.0);
+    if (const auto it = j.find("evaluated_iteration"); it != j.end() && !it->is_null()) {
+      r.evaluated_iteration = it->get<int64_t>();
+    } else if (r.train_optimality || r.greedy_optimality) {
+      r.evaluated_iteration = r.iteration;  // recorded before evaluations could lag
+    }
     report.wall_seconds = j.value("wall_seconds", 0.0);
     r.result = j.value("result", std::string());
     r.warning = j.value("warning", std::string());

@@ -164,6 +164,7 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   options.base_mdp = setup.base_mdp;
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
   options.eval_every = 0;  // within 10% of the sampling (AdaptationJob::Options::eval_every)
+  options.background_evaluation = true;  // iterations never wait for the oracle
   options.oracle = options_.oracle;
   ERPO_ASSIGN_OR_RETURN(job->adaptation, core::AdaptationJob::Create(std::move(options)));
   {
@@ -288,7 +289,23 @@ JobView JobManager::ViewOf(const Job& job) const {
   view.state = job.state;
   view.message = job.message;
   view.iterations = static_cast<int64_t>(job.reports.size());
-  if (!job.reports.empty()) view.last = job.reports.back();
+  if (!job.reports.empty()) {
+    view.last = job.reports.back();
+    // The newest evaluation so far: with background evaluation most records carry none.
+    core::IterationRecord& last = view.last->record;
+    if (!last.evaluated_iteration && job.optimal_return && job.request.evaluate) {
+      for (auto it = job.reports.rbegin(); it != job.reports.rend(); ++it) {
+        const core::IterationRecord& r = it->record;
+        if (!r.evaluated_iteration) continue;
+        last.evaluated_iteration = r.evaluated_iteration;
+        last.train_return = r.train_return;
+        last.train_optimality = r.train_optimality;
+        last.greedy_return = r.greedy_return;
+        last.greedy_optimality = r.greedy_optimality;
+        break;
+      }
+    }
+  }
   if (view.last) view.total_env_steps = view.last->record.total_env_steps;
   view.optimal_return = job.optimal_return;
   view.created_unix_ms = job.created_unix_ms;

@@ -75,6 +75,10 @@ struct ManagerOptions {
   // sixteen ended 10^6-state jobs held 2.3 GB.
   int64_t ended_jobs_memory_bytes = int64_t{512} << 20;
   UploadLimits uploads;
+  // An iteration estimated at this many env steps or fewer (the last iteration's count) is
+  // sampled by the coordinator itself, on small tables, rather than leased: under it a lease
+  // round trip costs more than the sampling (docs/BENCHMARKS.md, "Small jobs"). 0: always lease.
+  int64_t local_sampling_steps = 0;
 };
 
 // Counters for logs and tests.
@@ -86,6 +90,7 @@ struct ManagerCounters {
   int64_t results_stale = 0;      // for a shard already done or an iteration already over
   int64_t results_rejected = 0;   // malformed (wrong size, keys out of range)
   int64_t jobs_evicted = 0;       // ended jobs dropped from memory (the store answers for them)
+  int64_t iterations_sampled_here = 0;  // by the coordinator (local_sampling_steps), not leased
   int workers = 0;
 };
 

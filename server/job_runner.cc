@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "base/status_macros.h"
+#include "rollout/local_batch_source.h"
 #include "rollout/parallel_sampler.h"
 #include "server/job_codec.h"
 #include "server/job_manager.h"
@@ -19,22 +20,73 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   RemoteSource(JobManager* manager, std::shared_ptr<Job> job) : manager_(manager), job_(std::move(job)) {}
 
   absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
+    if (rollout::BatchSource* here = HereFor(request)) {
+      ERPO_ASSIGN_OR_RETURN(rollout::BatchStatistics total, here->SampleStatistics(Resynced(request)));
+      Sampled(total.steps);
+      return total;
+    }
     ERPO_RETURN_IF_ERROR(Sample(request, false).status());
     rollout::BatchStatistics total;
     base::MutexLock lock(job_->merge_mu);
     std::swap(total, job_->merged);
+    Sampled(total.steps);
     return total;
   }
 
   absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest& request) override {
-    ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
     std::vector<rollout::EpisodeBatch> batches;
-    batches.reserve(results.size());
-    for (ShardBatch& r : results) batches.push_back(std::get<rollout::EpisodeBatch>(std::move(r)));
+    if (rollout::BatchSource* here = HereFor(request)) {
+      ERPO_ASSIGN_OR_RETURN(batches, here->SampleEpisodes(Resynced(request)));
+    } else {
+      ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
+      batches.reserve(results.size());
+      for (ShardBatch& r : results) batches.push_back(std::get<rollout::EpisodeBatch>(std::move(r)));
+    }
+    int64_t steps = 0;
+    for (const rollout::EpisodeBatch& b : batches) steps += b.num_steps();
+    Sampled(steps);
     return batches;
   }
 
  private:
+  // The coordinator's own sampler for this request, when its estimated cost (the last
+  // iteration's env steps, or the batch's step bound before the first) is under
+  // ManagerOptions::local_sampling_steps: below that a lease round trip costs more than the
+  // sampling. The episodes are the same whoever samples them (their streams depend on the seed,
+  // iteration and episode index alone), so this changes no result.
+  rollout::BatchSource* HereFor(const rollout::SampleRequest& request) {
+    const int64_t limit = manager_->options_.local_sampling_steps;
+    const envs::TabularMdp& mdp = *job_->setup.mdp;
+    const int64_t estimate = last_steps_ >= 0 ? last_steps_ : request.batch_size * mdp.max_steps();
+    sampling_here_ = limit > 0 && estimate <= limit && mdp.num_pairs() <= kLocalSamplingMaxPairs;
+    if (!sampling_here_) return nullptr;
+    if (here_ == nullptr) {
+      auto source = rollout::LocalBatchSource::Create(
+          job_->setup.mdp, {job_->setup.params.fitness_mode, job_->setup.params.gamma}, 1);
+      if (!source.ok()) {
+        sampling_here_ = false;
+        return nullptr;
+      }
+      here_ = *std::move(source);
+      here_in_sync_ = false;
+    }
+    return here_.get();
+  }
+  // The request for the coordinator's sampler: its tables miss the updates of iterations the
+  // workers sampled, so after those it rebuilds them whole.
+  rollout::SampleRequest Resynced(rollout::SampleRequest request) const {
+    if (!here_in_sync_) request.all_states_changed = true;
+    return request;
+  }
+  void Sampled(int64_t steps) {
+    last_steps_ = steps;
+    here_in_sync_ = sampling_here_;
+    if (sampling_here_) {
+      base::MutexLock lock(manager_->mu_);
+      ++manager_->counters_.iterations_sampled_here;
+    }
+  }
+
   absl::StatusOr<std::vector<ShardBatch>> Sample(const rollout::SampleRequest& request, bool episodes) {
     std::vector<ShardBatch> results;
     {
@@ -79,8 +131,16 @@ class JobManager::RemoteSource : public rollout::BatchSource {
     return results;
   }
 
+  // Tables of this many (state, action) pairs or fewer: the coordinator's copy of the sampling
+  // tables stays small (a few MB).
+  static constexpr int64_t kLocalSamplingMaxPairs = int64_t{1} << 18;
+
   JobManager* manager_;
   std::shared_ptr<Job> job_;
+  std::unique_ptr<rollout::LocalBatchSource> here_;  // created on first use
+  bool here_in_sync_ = false;  // here_'s tables are of the last iteration's policies
+  bool sampling_here_ = false;
+  int64_t last_steps_ = -1;
 };
 
 // Commits a job's iterations in order on a thread of its own, one at a time, so iteration i's

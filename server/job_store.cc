@@ -19,7 +19,7 @@ namespace {
 // The schema this binary writes, in PRAGMA user_version. A database at an older version is
 // migrated on Open by running kMigrations[v] for each v from its version up; one at a newer
 // version (written by a newer coordinator) is refused rather than misread.
-constexpr int kSchemaVersion = 3;
+constexpr int kSchemaVersion = 4;
 
 // kMigrations[v] takes the schema from version v to v + 1.
 //
@@ -33,6 +33,10 @@ constexpr int kSchemaVersion = 3;
 // Version 3. Uploaded table environments (UploadEnvironment): one row each, and their bytes in
 // pieces as received (an upload resumes after a restart from received_bytes; pieces also keep
 // every blob under SQLite's 1e9-byte limit).
+//
+// Version 4. Specs in a table of their own: every commit updates the job's row, and SQLite
+// rewrites a row whole, so a spec carrying a 16 MB base policy was read and written again with
+// every iteration (30% of the coordinator's time an iteration on 10^6 states).
 constexpr std::array<const char*, kSchemaVersion> kMigrations = {
     R"sql(
 CREATE TABLE jobs (
@@ -75,6 +79,14 @@ CREATE TABLE upload_pieces (
   data BLOB NOT NULL,
   PRIMARY KEY (digest, offset)
 ) STRICT;
+)sql",
+    R"sql(
+CREATE TABLE job_specs (
+  job_id TEXT PRIMARY KEY NOT NULL REFERENCES jobs (job_id),
+  spec TEXT NOT NULL
+) STRICT;
+INSERT INTO job_specs (job_id, spec) SELECT job_id, spec FROM jobs;
+ALTER TABLE jobs DROP COLUMN spec;
 )sql",
 };
 
@@ -313,7 +325,7 @@ absl::Status Configure(sqlite3* db, const std::string& db_path, int busy_timeout
 // Reads a jobs row (as j) selected as JobColumns(), joined to its last iteration (as i) by
 // kLastIterationJoin. Without the spec a listing never reads a large submitted policy.
 std::string JobColumns(bool with_spec) {
-  return absl::StrCat("j.job_id, ", with_spec ? "j.spec" : "''",
+  return absl::StrCat("j.job_id, ", with_spec ? "(SELECT s.spec FROM job_specs AS s WHERE s.job_id = j.job_id)" : "''",
                       ", j.state, j.message, j.iterations, j.created_unix_ms, j.updated_unix_ms, "
                       "j.summary, i.record");
 }
@@ -460,25 +472,37 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
   }
   base::MutexLock lock(mu_);
   const int64_t now = now_unix_ms_();
-  ERPO_ASSIGN_OR_RETURN(
-      Statement stmt,
-      Statement::Prepare(db_,
-                         "INSERT INTO jobs (job_id, spec, state, message, iterations, "
-                         "created_unix_ms, updated_unix_ms, summary) "
-                         "VALUES (?1, ?2, ?3, ?4, 0, ?5, ?5, ?6)",
-                         "CreateJob"));
-  stmt.BindText(1, job.job_id);
-  stmt.BindText(2, job.spec);
-  stmt.BindText(3, JobStateName(job.state));
-  stmt.BindText(4, job.message);
-  stmt.BindInt64(5, now);
-  stmt.BindText(6, job.summary);
-  absl::Status status = stmt.Run();
-  if (status.code() == absl::StatusCode::kAlreadyExists) {  // the primary key: name the job
-    return absl::AlreadyExistsError(
-        absl::StrCat("CreateJob: job '", job.job_id, "' exists (", status.message(), ")"));
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "CreateJob: begin"));
+  {
+    ERPO_ASSIGN_OR_RETURN(
+        Statement stmt,
+        Statement::Prepare(db_,
+                           "INSERT INTO jobs (job_id, state, message, iterations, "
+                           "created_unix_ms, updated_unix_ms, summary) "
+                           "VALUES (?1, ?2, ?3, 0, ?4, ?4, ?5)",
+                           "CreateJob"));
+    stmt.BindText(1, job.job_id);
+    stmt.BindText(2, JobStateName(job.state));
+    stmt.BindText(3, job.message);
+    stmt.BindInt64(4, now);
+    stmt.BindText(5, job.summary);
+    absl::Status status = stmt.Run();
+    if (status.code() == absl::StatusCode::kAlreadyExists) {  // the primary key: name the job
+      return absl::AlreadyExistsError(
+          absl::StrCat("CreateJob: job '", job.job_id, "' exists (", status.message(), ")"));
+    }
+    ERPO_RETURN_IF_ERROR(status);
   }
-  return status;
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db_, "INSERT INTO job_specs (job_id, spec) VALUES (?1, ?2)",
+                                             "CreateJob: spec"));
+    stmt.BindText(1, job.job_id);
+    stmt.BindText(2, job.spec);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  return txn.Commit("CreateJob: commit");
 }
 
 absl::Status JobStore::SetState(absl::string_view job_id, JobState state,

@@ -35,7 +35,11 @@ def _optional(message, field: str) -> Optional[float]:
 @dataclass(frozen=True)
 class IterationEvent:
     """One committed iteration (jobs.proto IterationEvent). `result`, `warning` and
-    `nothing_learnt` are set on the last iteration of a finished job only."""
+    `nothing_learnt` are set on the last iteration of a finished job only. The exact figures
+    (`train_return`, `train_optimality`, `greedy_optimality`) are of pi_train after iteration
+    `evaluated_iteration`'s update, which on large maps is an earlier iteration (the
+    coordinator evaluates on a thread of its own); None when the event carries no evaluation.
+    `mean_return_ci95` is half the 95% confidence interval of `mean_return`."""
     iteration: int
     w: float
     mean_return: float
@@ -46,6 +50,8 @@ class IterationEvent:
     train_return: Optional[float]
     train_optimality: Optional[float]
     greedy_optimality: Optional[float]
+    evaluated_iteration: Optional[int]
+    mean_return_ci95: float
     wall_seconds: float
     result: Optional[str]
     warning: Optional[str]
@@ -56,7 +62,9 @@ class IterationEvent:
         return cls(iteration=e.iteration, w=e.w, mean_return=e.mean_return, episodes=e.episodes,
                    env_steps=e.env_steps, total_env_steps=e.total_env_steps, states_updated=e.states_updated,
                    train_return=_optional(e, "train_return"), train_optimality=_optional(e, "train_optimality"),
-                   greedy_optimality=_optional(e, "greedy_optimality"), wall_seconds=e.wall_seconds,
+                   greedy_optimality=_optional(e, "greedy_optimality"),
+                   evaluated_iteration=_optional(e, "evaluated_iteration"), mean_return_ci95=e.mean_return_ci95,
+                   wall_seconds=e.wall_seconds,
                    result=e.result or None, warning=e.warning or None, nothing_learnt=e.nothing_learnt)
 
 

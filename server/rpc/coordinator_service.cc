@@ -65,6 +65,8 @@ void ReportToProto(const IterationReport& report, v1::IterationEvent* out) {
   if (r.train_return) out->set_train_return(*r.train_return);
   if (r.train_optimality) out->set_train_optimality(*r.train_optimality);
   if (r.greedy_optimality) out->set_greedy_optimality(*r.greedy_optimality);
+  if (r.evaluated_iteration) out->set_evaluated_iteration(*r.evaluated_iteration);
+  out->set_mean_return_ci95(r.return_ci95);
   out->set_wall_seconds(report.wall_seconds);
   out->set_result(r.result);
   out->set_warning(r.warning);
@@ -174,6 +176,7 @@ grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::L
   out->set_results_rejected(counters.results_rejected);
   out->set_workers(counters.workers);
   out->set_jobs_evicted(counters.jobs_evicted);
+  out->set_iterations_sampled_here(counters.iterations_sampled_here);
   return grpc::Status::OK;
 }
 

@@ -7,6 +7,7 @@ add_executable(core_tests
   erpo_params_test.cc
   job_setup_test.cc
   model_fitness_test.cc
+  policy_evaluator_test.cc
   replicator_test.cc
   replicator_theorem_test.cc
   table_copy_test.cc)

@@ -158,7 +158,7 @@ TEST(ErpoParamsTest, ValidationNamesTheBadField) {
   };
   const Case cases[] = {
       {"batch_size", [](ErpoParams& p) { p.batch_size = 0; }},
-      {"shard_size", [](ErpoParams& p) { p.shard_size = 0; }},
+      {"shard_size", [](ErpoParams& p) { p.shard_size = -1; }},
       {"w0", [](ErpoParams& p) { p.w0 = 1.5; }},
       {"w0", [](ErpoParams& p) { p.w0 = -0.1; }},
       {"nu", [](ErpoParams& p) { p.nu = -0.01; }},
@@ -256,6 +256,25 @@ TEST(WeightAtTest, ComputedFromTheIntegerIterationWithoutDrift) {
   for (int64_t i = 0; i <= 10; ++i) {
     EXPECT_EQ(p.WeightAt(i), std::max(1.0 - static_cast<double>(i) * 0.1, 0.0)) << i;
   }
+}
+
+// shard_size=auto (0, the default): 8 shards of at most 100 episodes; a number is taken as it is.
+TEST(ErpoParamsTest, AutoShardSizeCutsTheBatchInEightOfAtMostAHundred) {
+  ErpoParams p;
+  EXPECT_EQ(p.shard_size, 0);
+  for (const auto& [batch, shard] : std::vector<std::pair<int64_t, int64_t>>{
+           {1, 1}, {5, 1}, {8, 1}, {9, 2}, {50, 7}, {200, 25}, {800, 100}, {100000, 100}}) {
+    p.batch_size = batch;
+    EXPECT_EQ(p.ShardSize(), shard) << batch;
+  }
+  ASSERT_TRUE(SetErpoParam(p, "shard_size", "3").ok());
+  EXPECT_EQ(p.ShardSize(), 3);
+  ASSERT_TRUE(SetErpoParam(p, "shard_size", "auto").ok());
+  EXPECT_EQ(p.shard_size, 0);
+  EXPECT_THAT(FormatErpoParams(p), HasSubstr("shard_size=auto"));
+  const absl::Status zero = SetErpoParam(p, "shard_size", "0");
+  EXPECT_EQ(zero.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(zero.message(), HasSubstr("auto or an integer"));
 }
 
 TEST(SetErpoParamTest, SetsEveryFieldByNameAndAlias) {

@@ -1,5 +1,6 @@
 #include "tests/integration/cluster.h"
 
+#include <algorithm>
 #include <fcntl.h>
 #include <poll.h>
 #include <sys/prctl.h>
@@ -155,6 +156,12 @@ std::optional<int> ChildProcess::WaitForExit(absl::Duration timeout) {
 absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Options& options) {
   std::vector<std::string> argv = {CoordinatorBinary(), "--listen", options.listen, "--state-dir", options.state_dir};
   argv.insert(argv.end(), options.extra_flags.begin(), options.extra_flags.end());
+  // Leases for every iteration unless a test asks otherwise: the tests of workers, faults and
+  // leases need their jobs' iterations leased, small as they are.
+  if (std::find(argv.begin(), argv.end(), "--local-sampling-steps") == argv.end()) {
+    argv.push_back("--local-sampling-steps");
+    argv.push_back("0");
+  }
   if (options.lease_timeout_seconds > 0) {
     argv.push_back("--lease-timeout");
     argv.push_back(absl::StrCat(options.lease_timeout_seconds));

@@ -1,14 +1,17 @@
 // DESIGN.md "Contracts: Determinism" on a real cluster: a job's policy is a function of its
 // spec and seed alone, not of how many workers served it, nor of other jobs running beside it,
 // and equals `erpo run`'s in-process result bit for bit.
+#include <algorithm>
 #include <string>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
 #include "absl/time/time.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 #include "tests/integration/cluster.h"
 
 namespace erpo::integration {
@@ -261,6 +264,66 @@ TEST(IntegrationConcurrency, FourConcurrentJobsMatchSingleJobRuns) {
     IT_ASSERT_OK_AND_ASSIGN(const Policy policy, FetchPolicy(cluster.stub(), ids[i]));
     EXPECT_EQ(DifferingEntries(policy, alone[i]), 0) << "concurrent run differs from the job alone";
   }
+}
+
+v1::ServiceCounters CountersOf(Cluster& cluster) {
+  grpc::ClientContext context;
+  v1::ListJobsResponse list;
+  EXPECT_TRUE(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list).ok());
+  return list.counters();
+}
+
+// Iterations small enough are sampled by the coordinator itself (--local-sampling-steps), the
+// rest leased: the policy is erpo run's bit for bit either way, also when a job switches between
+// the two (the coordinator's sampling tables then miss updates and are rebuilt).
+TEST(IntegrationDeterminism, CoordinatorSamplesSmallIterationsItselfWithTheSameResult) {
+  const JobParams job = Level1Job();
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator(0, "127.0.0.1:0", {"--local-sampling-steps", "1000000"}));
+  IT_ASSERT_OK_AND_ASSIGN(const Policy in_process, RunInProcess(job, cluster.dir()));
+  // No worker at all: every iteration (at most 200 x 500 steps) is sampled by the coordinator.
+  Policy here;
+  ASSERT_NO_FATAL_FAILURE(RunToPolicy(cluster, job, &here));
+  EXPECT_EQ(DifferingEntries(here, in_process), 0) << "sampled by the coordinator";
+  EXPECT_EQ(CountersOf(cluster).iterations_sampled_here(), 30);
+  EXPECT_EQ(CountersOf(cluster).leases_offered(), 0);
+
+  // A threshold at the median of the iterations' env steps (erpo run's JSON lines), so that the
+  // job goes back and forth between its coordinator and its worker.
+  std::vector<std::string> args = {"run", "--env", job.env, "--base", job.base, "--seed", absl::StrCat(job.seed),
+                                   "--no-eval", "--output", "json"};
+  for (const auto& [key, value] : job.params) {
+    args.push_back("--set");
+    args.push_back(absl::StrCat(key, "=", value));
+  }
+  const CommandResult run = RunCli(args, cluster.dir());
+  ASSERT_TRUE(run.exit_code == 0 || run.exit_code == 5) << run.err;
+  std::vector<int64_t> steps;
+  int64_t previous = 0;
+  for (const absl::string_view line : absl::StrSplit(run.out, '\n', absl::SkipEmpty())) {
+    const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+    if (j.is_discarded() || j.value("type", "") != "iteration") continue;
+    steps.push_back(j.at("env_steps").get<int64_t>() - previous);
+    previous = j.at("env_steps").get<int64_t>();
+  }
+  ASSERT_EQ(steps.size(), 30u);
+  int switches = 0;
+  std::vector<int64_t> sorted = steps;
+  std::sort(sorted.begin(), sorted.end());
+  const int64_t median = sorted[sorted.size() / 2];
+  for (size_t i = 2; i < steps.size(); ++i) switches += (steps[i - 1] <= median) != (steps[i - 2] <= median);
+  ASSERT_GE(switches, 2) << "the iterations' steps do not cross their median back and forth";
+
+  Cluster mixed;
+  IT_ASSERT_OK(mixed.StartCoordinator(0, "127.0.0.1:0", {"--local-sampling-steps", absl::StrCat(median)}));
+  IT_ASSERT_OK(mixed.AddWorkers(1, /*threads=*/2));
+  Policy policy;
+  ASSERT_NO_FATAL_FAILURE(RunToPolicy(mixed, job, &policy));
+  EXPECT_EQ(DifferingEntries(policy, in_process), 0) << "sampled partly by the coordinator, partly by a worker";
+  const v1::ServiceCounters counters = CountersOf(mixed);
+  EXPECT_GT(counters.iterations_sampled_here(), 0);
+  EXPECT_LT(counters.iterations_sampled_here(), 30);
+  EXPECT_GT(counters.leases_offered(), 0);
 }
 
 }  // namespace

@@ -418,7 +418,7 @@ TEST_F(JobStoreTest, OpensInWalModeAtTheCurrentSchemaVersion) {
   ASSERT_NE(OpenStore(), nullptr);
   RawDatabase raw(DbPath());
   EXPECT_EQ(raw.Query("PRAGMA journal_mode"), "wal");  // persistent in the file
-  EXPECT_EQ(raw.Query("PRAGMA user_version"), "3");
+  EXPECT_EQ(raw.Query("PRAGMA user_version"), "4");
 }
 
 // A database written by a version-1 coordinator (no summaries) opens, keeps its jobs and
@@ -448,7 +448,11 @@ TEST_F(JobStoreTest, VersionOneDatabaseIsMigratedAndKeepsItsJobs) {
   }
   auto store = OpenStore();
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(RawDatabase(DbPath()).Query("PRAGMA user_version"), "3");
+  RawDatabase migrated(DbPath());
+  EXPECT_EQ(migrated.Query("PRAGMA user_version"), "4");
+  // Version 4: the spec moved out of the row every commit rewrites.
+  EXPECT_EQ(migrated.Query("SELECT COUNT(*) FROM pragma_table_info('jobs') WHERE name = 'spec'"), "0");
+  EXPECT_EQ(migrated.Query("SELECT spec FROM job_specs WHERE job_id = 'old'"), "{\"v\":1}");
   auto old = store->GetJob("old");
   ASSERT_TRUE(old.ok()) << old.status();
   EXPECT_EQ(old->spec, "{\"v\":1}");
@@ -487,11 +491,11 @@ TEST_F(JobStoreTest, SummaryAndLastRecordComeWithTheJobAndTheSpecOnlyWhenAsked) 
 
 TEST_F(JobStoreTest, NewerSchemaVersionIsRefused) {
   ASSERT_NE(OpenStore(), nullptr);
-  RawDatabase(DbPath()).Exec("PRAGMA user_version = 4");
+  RawDatabase(DbPath()).Exec("PRAGMA user_version = 5");
   auto store = JobStore::Open(dir_);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_THAT(store.status().message(), HasSubstr("schema version 4, newer"));
+  EXPECT_THAT(store.status().message(), HasSubstr("schema version 5, newer"));
 }
 
 TEST_F(JobStoreTest, StateDirUnderARegularFileIsAClearError) {
