@@ -267,6 +267,8 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
                         {"optimality", OptionalJson(last ? last->train_optimality : std::nullopt)},
                         {"greedy_return", OptionalJson(last ? last->greedy_return : std::nullopt)},
                         {"greedy_optimality", OptionalJson(last ? last->greedy_optimality : std::nullopt)},
+                        {"batch_return", OptionalJson(last ? std::optional<double>(last->mean_return) : std::nullopt)},
+                        {"batch_return_ci95", OptionalJson(last ? std::optional<double>(last->return_ci95) : std::nullopt)},
                         {"seed", setup->params.seed},
                         {"result", core::ResultSourceName(done.result_source())},
                         {"nothing_learnt", done.nothing_learnt()},
@@ -282,6 +284,12 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
       out << absl::StrFormat("pi_train: return %.2f of optimal %.2f, optimality %.4f; greedy: %.4f\n",
                              *last->train_return, *setup->optimal_return, *last->train_optimality,
                              last->greedy_optimality.value_or(0.0));
+    } else if (last && setup->optimal_return && !line->Has("no-eval")) {
+      out << absl::StrFormat(
+          "pi_train: not evaluated exactly within the budget (--eval-every 1 forces it); the last batch returned "
+          "%.2f +- %.2f (95%%) of optimal %.2f%s\n",
+          last->mean_return, last->return_ci95, *setup->optimal_return,
+          last->greedy_optimality ? absl::StrFormat("; greedy: %.4f", *last->greedy_optimality) : std::string());
     }
     for (const std::string& file : line->GetAll("policy-out")) out << "wrote " << which << " policy to " << file << "\n";
   }

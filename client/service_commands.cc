@@ -312,8 +312,8 @@ void PrintIteration(const std::string& job_id, const v1::IterationEvent& e, int6
   const double per_iteration = e.wall_seconds() / static_cast<double>(e.iteration() + 1);
   const double eta = per_iteration * static_cast<double>(std::max<int64_t>(0, max_iterations - e.iteration() - 1));
   const std::string text = absl::StrFormat(
-      "iteration %5d  w %.3f  return %10.2f  optimality %s  %.3g steps/s  ETA <= %.0f s",
-      e.iteration(), e.w(), e.mean_return(), OptimalityText(e), rate, eta);
+      "iteration %5d  w %.3f  return %10.2f +- %.2f  optimality %s  %.3g steps/s  ETA <= %.0f s",
+      e.iteration(), e.w(), e.mean_return(), e.mean_return_ci95(), OptimalityText(e), rate, eta);
   if (live) {
     out << "\r" << text << "\033[K" << std::flush;
   } else {

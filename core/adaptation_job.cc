@@ -108,7 +108,11 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
   }
   if (!options_.params.guard || !start_) return;
   if (SignificantlyBelow(last, *start_, scale)) result_source_ = ResultSource::kBest;
-  if (start_exact_return_) {
+  if (!start_exact_return_ && GuardEvaluatesExactly()) {
+    auto r = envs::ExpectedReturn(*options_.mdp, options_.pi_old, options_.oracle);
+    if (r.ok()) start_exact_return_ = *r;
+  }
+  if (start_exact_return_ && GuardEvaluatesExactly()) {
     auto exact = [&]() -> std::optional<double> {
       auto r = envs::ExpectedReturn(*options_.mdp, ResultPolicy(), options_.oracle);
       return r.ok() ? std::optional<double>(*r) : std::nullopt;
@@ -119,7 +123,11 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
       result_source_ = ResultSource::kBest;
       result = exact();
     }
-    if (result && *result < *start_exact_return_ - tolerance) result_source_ = ResultSource::kStart;
+    if (result && *result < *start_exact_return_ - tolerance) {
+      result_source_ = ResultSource::kStart;
+      result = start_exact_return_;
+    }
+    result_exact_return_ = result;
   }
   const std::string advice = "; try fitness_mode=model, a larger batch_size or a smaller nu";
   if (result_source_ == ResultSource::kBest) {
@@ -134,15 +142,22 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
 }
 
 bool AdaptationJob::EvaluatesIteration(const IterationRecord& record, double work, double share) const {
-  if (record.iteration == 0 || done_) return true;
-  if (options_.eval_every > 0) return record.iteration % options_.eval_every == 0;
+  const bool first_or_last = record.iteration == 0 || done_;
+  if (options_.eval_every > 0) return first_or_last || record.iteration % options_.eval_every == 0;
+  if (first_or_last && work <= kCheapEvalWork) return true;
+  if (done_ && work <= EvalBudget(record.total_env_steps, share)) return true;
   // Another evaluation each time the budget, `share` of the steps' cost so far, grows past
   // another multiple of one evaluation's work: stateless, so a restored job keeps the schedule.
   work = std::max(1.0, work);
-  const double per_step = share * kOutcomesPerStep;
-  const double before = per_step * static_cast<double>(record.total_env_steps - record.env_steps);
-  const double after = per_step * static_cast<double>(record.total_env_steps);
+  const double before = EvalBudget(record.total_env_steps - record.env_steps, share);
+  const double after = EvalBudget(record.total_env_steps, share);
   return std::floor(after / work) > std::floor(before / work);
+}
+
+bool AdaptationJob::GuardEvaluatesExactly() const {
+  if (!options_.optimal_return) return false;
+  const double work = oracle_work_;
+  return options_.eval_every > 0 || work <= kCheapEvalWork || 3.0 * work <= EvalBudget(total_env_steps_, kEvalShare);
 }
 
 absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options options) {
@@ -164,17 +179,21 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
   }
   options.pi_old = SoftenOneHotRows(std::move(options.pi_old), options.params.eps_soft);
   std::optional<double> start_exact;
-  if (options.optimal_return) {  // the guard's reference, and what erpo run prints first
+  const double oracle_work = static_cast<double>(envs::OracleWork(*options.mdp));
+  // The guard's reference, and what erpo run prints first; a dear one only at the end, within
+  // the budget (kCheapEvalWork).
+  if (options.optimal_return && (options.eval_every > 0 || oracle_work <= kCheapEvalWork)) {
     auto r = envs::ExpectedReturn(*options.mdp, options.pi_old, options.oracle);
     if (r.ok()) start_exact = *r;
   }
   auto job = std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
   job->start_exact_return_ = start_exact;
+  job->oracle_work_ = oracle_work;
   const Options& o = job->options_;
   if (o.optimal_return) {
     job->evaluator_ = std::make_unique<PolicyEvaluator>(o.mdp, *o.optimal_return, o.oracle);
     job->evaluate_inline_ =
-        !o.background_evaluation || static_cast<double>(envs::OracleWork(*o.mdp)) <= kInlineEvalWork;
+        !o.background_evaluation || oracle_work <= kInlineEvalWork;
   }
   return job;
 }
@@ -480,8 +499,7 @@ absl::StatusOr<IterationRecord> AdaptationJob::RunIteration(rollout::BatchSource
 void AdaptationJob::Evaluate(IterationRecord& record) {
   if (evaluator_ == nullptr) return;
   const envs::TabularMdp& mdp = *options_.mdp;
-  const double work = static_cast<double>(envs::OracleWork(mdp));
-  const bool evaluate = EvaluatesIteration(record, work, kEvalShare);
+  const bool evaluate = EvaluatesIteration(record, oracle_work_, kEvalShare);
   // On a deterministic MDP the greedy return is a path followed: about three passes over the
   // table (pi_train, its greedy actions) and the starts' paths, so it comes more often.
   const bool cheap_greedy =
@@ -490,7 +508,13 @@ void AdaptationJob::Evaluate(IterationRecord& record) {
                          3.0 * mdp.num_pairs() + static_cast<double>(mdp.start_states().size()) * mdp.max_steps(),
                          kGreedyEvalShare);
   std::optional<PolicyEvaluation> evaluation;
-  if (evaluate_inline_) {
+  if (done_ && evaluate && result_exact_return_) {
+    // The guard has just evaluated the result: only its greedy policy is left to do.
+    if (!evaluate_inline_) evaluator_->Finish();  // an earlier iteration's, superseded
+    evaluation = evaluator_->Evaluate(record.iteration, ResultPolicy(), /*train=*/false);
+    evaluation->train_return = result_exact_return_;
+    evaluation->train_optimality = envs::Optimality(*result_exact_return_, *options_.optimal_return);
+  } else if (evaluate_inline_) {
     if (evaluate || cheap_greedy) evaluation = evaluator_->Evaluate(record.iteration, ResultPolicy(), evaluate);
   } else {
     if (evaluate || cheap_greedy) evaluator_->Offer(record.iteration, ResultPolicy(), evaluate);

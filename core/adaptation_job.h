@@ -104,6 +104,12 @@ class AdaptationJob {
   // Evaluations up to this many outcome evaluations (about 0.4 ms) run inline even with
   // background_evaluation: the hand-over would cost more than they do.
   static constexpr double kInlineEvalWork = 2e5;
+  // With eval_every = 0, an evaluation of up to this much work (about 0.2 s) is always made
+  // where it is wanted: pi_old's at creation, the first and the last iteration's, the guard's
+  // exact check. A dearer one only within the budget: pi_old's and the guard's at the end if
+  // the budget affords three evaluations, the last iteration's if it affords one; otherwise
+  // the records carry the batch estimate alone (return_ci95).
+  static constexpr double kCheapEvalWork = 1e8;
 
   static absl::StatusOr<std::unique_ptr<AdaptationJob>> Create(Options options);
 
@@ -163,6 +169,10 @@ class AdaptationJob {
   // Whether this iteration's record gets pi_train's exact return (Options::eval_every).
   // `work` is one evaluation's, in outcome evaluations; `share` the budget's share.
   bool EvaluatesIteration(const IterationRecord& record, double work, double share) const;
+  // The budget's outcome evaluations after `steps` env steps (eval_every = 0).
+  static double EvalBudget(int64_t steps, double share) { return share * kOutcomesPerStep * static_cast<double>(steps); }
+  // Whether the guard's exact check (pi_old's and the result's exact returns) is made.
+  bool GuardEvaluatesExactly() const;
   explicit AdaptationJob(Options options);
   // Adds the scheduled evaluation of the iteration just applied, or one finished since.
   void Evaluate(IterationRecord& record);
@@ -185,6 +195,8 @@ class AdaptationJob {
   int64_t schedule_steps_ = 0;   // steps w has taken (the iteration count under kFixed)
   int no_signal_streak_ = 0;     // consecutive iterations without signal
   std::optional<double> start_exact_return_;  // pi_old's, where the oracle runs
+  // The result's exact return as the guard's check computed it (the last record reuses it).
+  std::optional<double> result_exact_return_;
   std::optional<ReturnEstimate> start_;
   struct Best {
     ReturnEstimate estimate;
@@ -198,6 +210,7 @@ class AdaptationJob {
   std::unique_ptr<EmpiricalModel> model_;  // fitness_mode=model
   std::unique_ptr<PolicyEvaluator> evaluator_;  // with optimal_return
   bool evaluate_inline_ = true;
+  double oracle_work_ = 0.0;  // envs::OracleWork of the MDP: a pass over it, so once
 };
 
 // "final", "best" or "start".
