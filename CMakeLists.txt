@@ -31,6 +31,10 @@ find_package(benchmark REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(OpenSSL REQUIRED)
+# Prometheus metrics (--metrics-listen): prometheus-cpp's core registry and its pull exposer.
+find_package(prometheus-cpp CONFIG REQUIRED)
+# libcurl: the HTTP client of the metrics tests (a dependency of prometheus-cpp-dev as well).
+find_package(CURL REQUIRED)
 
 enable_testing()
 

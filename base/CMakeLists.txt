@@ -5,3 +5,12 @@ add_library(erpo_base command_line.cc file_write.cc npy.cc sha256.cc zip_archive
 add_library(erpo::base ALIAS erpo_base)
 target_include_directories(erpo_base PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(erpo_base PUBLIC absl::status absl::statusor absl::strings PRIVATE ZLIB::ZLIB OpenSSL::Crypto)
+
+# `--metrics-listen`: the address check and the /metrics endpoint (prometheus-cpp's pull
+# exposer, on civetweb) of erpo-coordinator and erpo-worker. A target of its own so that only
+# they, and the tests, link an HTTP server.
+add_library(erpo_metrics_endpoint metrics_endpoint.cc)
+add_library(erpo::metrics_endpoint ALIAS erpo_metrics_endpoint)
+target_include_directories(erpo_metrics_endpoint PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(erpo_metrics_endpoint PUBLIC prometheus-cpp::core absl::status absl::statusor absl::strings
+                      PRIVATE prometheus-cpp::pull Threads::Threads)

@@ -41,7 +41,8 @@ const std::vector<base::FlagSpec>& RunFlags() {
       {"no-eval", "", "skip the per-iteration exact evaluation (oracle)"},
       {"eval-every", "N|auto",
        "evaluate pi_train exactly every N-th iteration, or (auto, the default) within 10% of the sampling's cost; "
-       "the first and last always; on a thread of its own, so the iterations never wait for it"},
+       "the first and last always with N, and with auto where cheap; on a thread of its own, so the iterations "
+       "never wait for it"},
       {"oracle-limit", "N", "skip the oracle above N outcome evaluations (default 2e9)"},
       {"output", "text|json", "text lines, or JSON lines (the last one the summary)"},
       {"help", "", "show this help"},

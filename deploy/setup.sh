@@ -16,7 +16,13 @@ set -euo pipefail
 # pytest suite; kubernetes-client (kubectl) and python3-yaml for tests/deploy/k8s_manifest_test,
 # which renders deploy/k8s with `kubectl kustomize` and reads the result (no cluster is needed;
 # a kubectl already on PATH from elsewhere, such as the Google Cloud SDK's package, which owns
-# /usr/bin/kubectl so that Debian's cannot be installed beside it, does as well).
+# /usr/bin/kubectl so that Debian's cannot be installed beside it, does as well);
+# prometheus-cpp-dev for the coordinator's and workers' --metrics-listen (prometheus-cpp's core
+# registry and its pull exposer, on civetweb; docs/METRICS.md); prometheus (the server and
+# promtool) for tests/integration/metrics_test.cc, which runs a real one against a local
+# cluster and lints /metrics with `promtool check metrics` (the test starts its own on a free
+# port; where systemd runs, Debian's package also enables a prometheus.service on :9090, which
+# nothing here needs); libcurl4-openssl-dev for that test's HTTP client.
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
@@ -26,6 +32,7 @@ PACKAGES=(
   python3-matplotlib clang-14 zlib1g-dev libssl-dev
   python3-grpcio python3-protobuf python3-numpy python3-pytest python3-tqdm
   kubernetes-client python3-yaml
+  prometheus-cpp-dev prometheus libcurl4-openssl-dev
 )
 
 missing=()

@@ -18,15 +18,18 @@
 #include <vector>
 
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "base/batch_memory.h"
 #include "base/command_line.h"
+#include "base/metrics_endpoint.h"
 #include "base/mutex.h"
 #include "envs/oracle.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/job_manager.h"
+#include "server/metrics.h"
 #include "server/rpc/coordinator_service.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
@@ -36,7 +39,7 @@ namespace {
 constexpr char kUsage[] =
     "erpo-coordinator [--listen HOST:PORT] [--state-dir DIR] [--lease-timeout SECONDS]\n"
     "                        [--oracle-limit N] [--client-token-file F --worker-token-file F]\n"
-    "                        [--tls-cert F --tls-key F [--tls-client-ca F]]";
+    "                        [--tls-cert F --tls-key F [--tls-client-ca F]] [--metrics-listen HOST:PORT]";
 constexpr char kSummary[] =
     "Serves the erpo client API (submit, watch, fetch policies) and the worker API on one port.\n"
     "Jobs, their per-iteration records and policy snapshots are kept in DIR/erpo.db; a restart on\n"
@@ -62,6 +65,9 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"local-sampling-steps", "N",
        "sample an iteration here rather than lease it when its last one took at most N env steps (on tables "
        "of up to 2^18 pairs; default 10000; 0: always lease)"},
+      {"metrics-listen", "HOST:PORT",
+       "serve Prometheus metrics at http://HOST:PORT/metrics (default: no\n"
+       "endpoint; HOST an IPv4 address or localhost; docs/METRICS.md)"},
       {"help", "", "show this help"},
   };
   return *flags;
@@ -133,6 +139,12 @@ int main(int argc, char** argv) {
     }
     options.uploads.max_total_bytes = bytes;
   }
+  std::optional<erpo::base::MetricsAddress> metrics_address;
+  if (auto text = line->Get("metrics-listen")) {
+    auto parsed = erpo::base::ParseMetricsAddress(*text);
+    if (!parsed.ok()) return UsageError(absl::StrCat("--metrics-listen: ", parsed.status().message()));
+    metrics_address = *parsed;
+  }
   const std::string client_token_file = line->Get("client-token-file").value_or("");
   const std::string worker_token_file = line->Get("worker-token-file").value_or("");
   const std::string tls_cert = line->Get("tls-cert").value_or("");
@@ -172,6 +184,19 @@ int main(int argc, char** argv) {
               << (lock_fd < 0 ? "not writable" : "in use by another coordinator") << "\n";
     return 1;
   }
+  // The metrics endpoint before the store: resuming large jobs can take minutes, and a port in
+  // use should not be found only after them.
+  auto metrics = std::make_shared<erpo::server::CoordinatorMetrics>();
+  options.metrics = metrics;
+  std::unique_ptr<erpo::base::MetricsEndpoint> metrics_endpoint;
+  if (metrics_address) {
+    auto endpoint = erpo::base::MetricsEndpoint::Start(*metrics_address, {metrics});
+    if (!endpoint.ok()) {
+      std::cerr << "erpo-coordinator: --metrics-listen: " << endpoint.status().message() << "\n";
+      return 1;
+    }
+    metrics_endpoint = *std::move(endpoint);
+  }
   auto manager = erpo::server::JobManager::Open(state_dir, options);
   if (!manager.ok()) {
     std::cerr << "erpo-coordinator: state directory '" << state_dir << "': " << manager.status().message() << "\n";
@@ -196,6 +221,11 @@ int main(int argc, char** argv) {
   std::cout << "erpo-coordinator listening on " << host << ":" << port << std::endl;
   spdlog::info("state in {}; {}, {}", state_dir, auth->enabled() ? "bearer tokens required" : "no tokens",
                tls_cert.empty() ? "plaintext" : (tls_client_ca.empty() ? "TLS" : "mutual TLS"));
+  if (metrics_endpoint != nullptr) {
+    erpo::base::MetricsAddress bound = *metrics_address;
+    bound.port = metrics_endpoint->port();
+    spdlog::info("metrics at http://{}/metrics", bound.ToString());
+  }
 
   // Even with one arena, free memory between live blocks stays mapped: the soak's RSS grew
   // some 4.6 KiB a job while the live heap did not grow. Every 10 s it is given back, all but
@@ -222,6 +252,7 @@ int main(int argc, char** argv) {
   }
   trim_stop.NotifyAll();
   trimmer.join();
+  metrics_endpoint.reset();  // no scrape reads the manager as it goes
   manager->reset();
   return 0;
 }

@@ -16,6 +16,7 @@
 #include "rollout/parallel_sampler.h"
 #include "server/job_codec.h"
 #include "server/job_manager_internal.h"
+#include "server/metrics.h"
 
 namespace erpo::server {
 bool IsFinal(JobState state) {
@@ -26,9 +27,13 @@ JobManager::JobManager(std::unique_ptr<JobStore> store, ManagerOptions options)
     : store_(std::move(store)),
       uploads_(std::make_unique<TableUploads>(store_.get(), options.uploads)),
       options_(options),
-      scheduler_(options.lease_timeout) {}
+      metrics_(options.metrics != nullptr ? options.metrics : std::make_shared<CoordinatorMetrics>()),
+      scheduler_(options.lease_timeout) {
+  metrics_->SetStateSource([this] { return MetricsState(); });
+}
 
 JobManager::~JobManager() {
+  metrics_->SetStateSource(nullptr);  // waits for a scrape in progress
   Shutdown();
   base::MutexLock lock(threads_mu_);
   for (JobThread& t : threads_) t.thread.join();
@@ -39,10 +44,15 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
   ERPO_ASSIGN_OR_RETURN(std::unique_ptr<JobStore> store, JobStore::Open(state_dir));
   auto manager = std::unique_ptr<JobManager>(new JobManager(std::move(store), options));
   ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored, manager->store_->ListJobs(/*with_specs=*/false));
+  std::array<int64_t, 5> by_state{};  // what each stored job ends up as here
+  auto count = [&by_state](JobState state) { ++by_state[static_cast<size_t>(state)]; };
   for (StoredJob& s : stored) {
     // An ended job stays in the store: GetJob, Watch and GetPolicy read it from there. One
     // stored by an older coordinator gets its summary first.
-    if (IsFinal(s.state) && !s.summary.empty()) continue;
+    if (IsFinal(s.state) && !s.summary.empty()) {
+      count(s.state);
+      continue;
+    }
     ERPO_ASSIGN_OR_RETURN(s, manager->store_->GetJob(s.job_id));
     auto request = DecodeJobRequest(s.spec);
     absl::StatusOr<std::shared_ptr<Job>> job =
@@ -55,7 +65,10 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       }
       ERPO_RETURN_IF_ERROR(manager->store_->SetSummary(s.job_id, summary));
     }
-    if (IsFinal(s.state)) continue;
+    if (IsFinal(s.state)) {
+      count(s.state);
+      continue;
+    }
     std::shared_ptr<Job> j;
     if (job.ok()) {
       j = *job;
@@ -76,24 +89,34 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       if (!restored.ok()) {
         ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, JobState::kFailed,
                                                        absl::StrCat("cannot resume: ", restored.message())));
+        count(JobState::kFailed);
         continue;
       }
     } else {
       // A job that no longer resolves (say its catalogue level was removed) is kept, failed.
       ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, JobState::kFailed,
                                                      absl::StrCat("cannot resume: ", job.status().message())));
+      count(JobState::kFailed);
       continue;
     }
     j->state = s.state;
     j->message = s.message;
     j->created_unix_ms = s.created_unix_ms;
     j->updated_unix_ms = s.updated_unix_ms;
+    count(s.state);
     {
       base::MutexLock lock(manager->mu_);
       manager->jobs_[j->id] = j;
       manager->scheduler_.AddJob(j->id);
+      // Before the job's thread can move it: the counts so far, this job's included.
+      for (size_t i = 0; i < by_state.size(); ++i) manager->jobs_by_state_[i] += by_state[i];
+      by_state = {};
     }
     manager->StartJob(j);
+  }
+  {
+    base::MutexLock lock(manager->mu_);
+    for (size_t i = 0; i < by_state.size(); ++i) manager->jobs_by_state_[i] += by_state[i];
   }
   return manager;
 }
@@ -220,6 +243,7 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
     base::MutexLock lock(mu_);
     if (shutdown_) return absl::UnavailableError("the coordinator is shutting down");
     jobs_[id] = job;
+    ++jobs_by_state_[static_cast<size_t>(job->state)];  // queued
     scheduler_.AddJob(id);
   }
   StartJob(job);
@@ -256,7 +280,7 @@ void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, cons
   const absl::Status stored = store_->SetState(job->id, state, message);
   base::MutexLock lock(mu_);
   if (saved) job->snapshot_current = true;
-  job->state = stored.ok() ? state : JobState::kFailed;
+  SetJobState(*job, stored.ok() ? state : JobState::kFailed);
   job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message(), " (recording: ", message, ")");
   job->updated_unix_ms = NowUnixMs();
   // Where the store does not say what memory does (its write failed), the job stays here.
@@ -482,6 +506,7 @@ uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
   const uint64_t id = next_worker_++;
   auto worker = std::make_unique<Worker>();
   worker->name = std::string(name);
+  worker->slots = slots;
   workers_[id] = std::move(worker);
   scheduler_.AddWorker(id, slots);
   counters_.workers = static_cast<int>(workers_.size());
@@ -520,6 +545,12 @@ LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, const Job& 
                                                  job.adaptation->pi_new(), job.version, job.changed_rows,
                                                  job.all_changed);
   return offer;
+}
+
+void JobManager::SetJobState(Job& job, JobState state) {
+  --jobs_by_state_[static_cast<size_t>(job.state)];
+  job.state = state;
+  ++jobs_by_state_[static_cast<size_t>(state)];
 }
 
 void JobManager::WorkChanged() {
@@ -645,6 +676,26 @@ ManagerCounters JobManager::counters() {
   counters.leases_reoffered = leases.leases_reoffered;
   counters.leases_duplicated = leases.leases_duplicated;
   return counters;
+}
+
+CoordinatorState JobManager::MetricsState() {
+  base::MutexLock lock(mu_);
+  CoordinatorState state;
+  state.jobs_by_state = jobs_by_state_;
+  state.workers = static_cast<int64_t>(workers_.size());
+  for (const auto& [id, worker] : workers_) state.slots += worker->slots;
+  state.shards_pending = scheduler_.pending_shards();
+  state.leases_outstanding = static_cast<int64_t>(scheduler_.outstanding_leases());
+  const LeaseScheduler::Counters& leases = scheduler_.counters();
+  state.leases_offered = leases.leases_offered;
+  state.leases_reoffered = leases.leases_reoffered;
+  state.leases_duplicated = leases.leases_duplicated;
+  state.results_accepted = counters_.results_accepted;
+  state.results_stale = counters_.results_stale;
+  state.results_rejected = counters_.results_rejected;
+  state.jobs_evicted = counters_.jobs_evicted;
+  state.iterations_sampled_here = counters_.iterations_sampled_here;
+  return state;
 }
 
 }  // namespace erpo::server

@@ -1,6 +1,7 @@
 #ifndef ERPO_SERVER_JOB_MANAGER_H_
 #define ERPO_SERVER_JOB_MANAGER_H_
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <deque>
@@ -32,6 +33,9 @@
 
 namespace erpo::server {
 
+class CoordinatorMetrics;  // server/metrics.h
+struct CoordinatorState;
+
 enum class PolicyWhich { kTrain, kNew, kGreedy };
 
 // One shard handed to a worker.
@@ -62,7 +66,8 @@ absl::StatusOr<core::AdaptationSetup> PrepareJob(const JobRequest& request, cons
 struct ManagerOptions {
   absl::Duration lease_timeout = absl::Seconds(60);
   // Policies up to this size are snapshotted with every iteration; larger ones every
-  // `snapshot_interval` and at the end (a resumed job replays the iterations since).
+  // `snapshot_interval` (or, for tables over 50 MB, the time ten writes of them take at 100
+  // MB/s) and at the end (a resumed job replays the iterations since).
   size_t snapshot_every_iteration_bytes = size_t{64} << 10;
   absl::Duration snapshot_interval = absl::Seconds(5);
   envs::OracleOptions oracle;
@@ -79,9 +84,12 @@ struct ManagerOptions {
   // sampled by the coordinator itself, on small tables, rather than leased: under it a lease
   // round trip costs more than the sampling (docs/BENCHMARKS.md, "Small jobs"). 0: always lease.
   int64_t local_sampling_steps = 0;
+  // Where the manager's metrics go (the --metrics-listen endpoint serves them); null: a set of
+  // its own, which nothing reads. The manager is their state source while it lives.
+  std::shared_ptr<CoordinatorMetrics> metrics;
 };
 
-// Counters for logs and tests.
+// Counters for logs, tests, ListJobs and the metrics.
 struct ManagerCounters {
   int64_t leases_offered = 0;
   int64_t leases_reoffered = 0;   // after a deadline or a lost worker
@@ -162,6 +170,8 @@ class JobManager {
   void Shutdown();
 
   ManagerCounters counters();
+  // The Prometheus metrics it updates, and reads its state into at each scrape.
+  CoordinatorMetrics& metrics() { return *metrics_; }
 
  private:
   struct Job;
@@ -188,10 +198,15 @@ class JobManager {
   LeaseOffer MakeOffer(const LeaseScheduler::Lease& lease, const Job& job) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Wakes WaitForWork if the scheduler's work generation moved since the last wake-up.
   void WorkChanged() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Moves a job in memory to `state`, and jobs_by_state_ with it.
+  void SetJobState(Job& job, JobState state) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // What the metrics read at a scrape (their state source).
+  CoordinatorState MetricsState() ABSL_LOCKS_EXCLUDED(mu_);
 
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<TableUploads> uploads_;  // on store_
   ManagerOptions options_;
+  const std::shared_ptr<CoordinatorMetrics> metrics_;  // never null
 
   // Lock order: mu_ (jobs, workers, leases, the scheduler), then a job's merge_mu (its running
   // statistics; RemoteSource resets them under mu_), never the reverse. No other lock is
@@ -199,7 +214,9 @@ class JobManager {
   // pi_new) and a Committer's mu_ are each released before another is taken, and the store
   // (its own mu_) is written with none of them held. tests/thread_safety checks what each lock
   // guards; ThreadSanitizer's lock-order detector (tests/sanitizers tsan) checks the nesting
-  // at run time, since clang's analysis cannot name another object's mutex.
+  // at run time, since clang's analysis cannot name another object's mutex. A scrape takes the
+  // metrics' source lock, then mu_ (MetricsState); updating a metric takes at most that
+  // metric's own lock, a leaf.
   base::Mutex mu_;
   base::CondVar work_available_;  // the scheduler's work generation changed, or shutdown
   LeaseScheduler scheduler_ ABSL_GUARDED_BY(mu_);
@@ -212,6 +229,8 @@ class JobManager {
   std::deque<std::shared_ptr<Job>> ended_in_memory_ ABSL_GUARDED_BY(mu_);  // oldest first
   int64_t ended_in_memory_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
+  // Every job the store holds by state (JobState), the ended ones dropped from memory too.
+  std::array<int64_t, 5> jobs_by_state_ ABSL_GUARDED_BY(mu_){};
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
   // Job threads; those whose job has ended are joined when the next job starts (an exited
   // thread keeps its stack mapped until joined), the rest on destruction.

@@ -78,6 +78,7 @@ struct JobManager::Job {
 // A connected worker (the scheduler keeps its slots and leases, PolicySync what it was sent).
 struct JobManager::Worker {
   std::string name;
+  int slots = 1;
 };
 
 // The job thread's batch source: puts the iteration's shards up for lease and waits for them.
@@ -86,7 +87,11 @@ struct JobManager::Worker {
 struct JobManager::Commit {
   IterationReport report;
   std::optional<std::string> snapshot;
-  envs::PolicyTable pi_new;  // and w: what GetPolicy mixes once this is committed
+  // And w: what GetPolicy mixes once this is committed. pi_new whole, or (unset) the rows of
+  // the committed copy that this iteration's update changed, row_values row-major.
+  std::optional<envs::PolicyTable> pi_new;
+  std::vector<int32_t> rows;
+  std::vector<double> row_values;
   double w = 1.0;
 };
 

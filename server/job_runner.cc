@@ -2,6 +2,7 @@
 // lease scheduler hands to workers, and a Committer that makes each iteration durable while
 // the next one samples.
 
+#include <algorithm>
 #include <chrono>
 #include <utility>
 #include <vector>
@@ -12,6 +13,7 @@
 #include "server/job_codec.h"
 #include "server/job_manager.h"
 #include "server/job_manager_internal.h"
+#include "server/metrics.h"
 
 namespace erpo::server {
 
@@ -143,8 +145,9 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   int64_t last_steps_ = -1;
 };
 
-// Commits a job's iterations in order on a thread of its own, one at a time, so iteration i's
-// fsync overlaps the sampling of i + 1; announces each (watchers, GetPolicy) once durable.
+// Commits a job's iterations in order on a thread of its own, those queued meanwhile together,
+// so the fsyncs overlap the sampling of the next iterations; announces each (watchers,
+// GetPolicy) once durable.
 class JobManager::Committer {
  public:
   Committer(JobManager* manager, std::shared_ptr<Job> job)
@@ -159,15 +162,16 @@ class JobManager::Committer {
     thread_.join();
   }
 
-  // Waits for the previous commit, then hands this one over; the previous one's error if any.
+  // Queues this commit behind the ones not yet durable (waiting while kMaxQueued are); the
+  // error of an earlier one, if any.
   absl::Status Submit(Commit commit) {
     base::MutexLock lock(mu_);
     changed_.Wait(lock, [this] {
       mu_.AssertHeld();
-      return Idle();
+      return queue_.size() < kMaxQueued || !error_.ok();
     });
     if (!error_.ok()) return error_;
-    next_ = std::move(commit);
+    queue_.push_back(std::move(commit));
     changed_.NotifyAll();
     return absl::OkStatus();
   }
@@ -182,36 +186,63 @@ class JobManager::Committer {
   }
 
  private:
-  bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !next_.has_value() && !busy_; }
-  bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return next_.has_value() || stop_; }
+  // Commits queued while the previous transaction ran go in one transaction (one fsync): on a
+  // small map an iteration takes less than an fsync, which bounded the job's pace. A job runs at
+  // most this many iterations ahead of its durable ones (their records and pi_new rows held).
+  static constexpr size_t kMaxQueued = 64;
+
+  bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return queue_.empty() && !busy_; }
+  bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !queue_.empty() || stop_; }
 
   void Loop() {
     while (true) {
-      Commit commit;
+      std::vector<Commit> commits;
       {
         base::MutexLock lock(mu_);
         changed_.Wait(lock, [this] {
           mu_.AssertHeld();
           return HasWork();
         });
-        if (!next_) return;
-        commit = *std::move(next_);
-        next_.reset();
+        if (queue_.empty()) return;
+        commits.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
+        queue_.clear();
         busy_ = true;
       }
-      const int64_t iteration = commit.report.record.iteration;
-      absl::Status st = manager_->store_->CommitIteration(job_->id, iteration, EncodeReport(commit.report),
-                                                          commit.snapshot);
+      std::vector<std::string> records;
+      std::vector<JobStore::IterationCommit> rows;
+      records.reserve(commits.size());
+      rows.reserve(commits.size());
+      for (const Commit& commit : commits) {
+        records.push_back(EncodeReport(commit.report));
+        rows.push_back({commit.report.record.iteration, records.back(), commit.snapshot});
+      }
+      const absl::Time began = absl::Now();
+      absl::Status st = manager_->store_->CommitIterations(job_->id, rows);
+      manager_->metrics_->ObserveStoreCommit(absl::Now() - began);
       if (st.ok()) {
+        // Counted before it is announced: whoever sees the iteration sees it counted.
+        for (const Commit& commit : commits) {
+          manager_->metrics_->IterationCommitted(commit.report.record.episodes, commit.report.record.env_steps);
+        }
         {
           base::WriterMutexLock lock(job_->policy_mu);
-          job_->committed_pi_new = std::move(commit.pi_new);
-          job_->committed_w = commit.w;
-          job_->committed_iterations = iteration + 1;
+          for (Commit& commit : commits) {
+            if (commit.pi_new) {
+              job_->committed_pi_new = *std::move(commit.pi_new);
+            } else {
+              const int actions = job_->committed_pi_new.num_actions();
+              for (size_t i = 0; i < commit.rows.size(); ++i) {
+                std::copy_n(commit.row_values.begin() + static_cast<std::ptrdiff_t>(i * actions), actions,
+                            job_->committed_pi_new.row(commit.rows[i]).begin());
+              }
+            }
+          }
+          job_->committed_w = commits.back().w;
+          job_->committed_iterations = commits.back().report.record.iteration + 1;
         }
         base::MutexLock lock(manager_->mu_);
-        job_->reports.push_back(commit.report);
-        job_->snapshot_current = commit.snapshot.has_value();
+        for (const Commit& commit : commits) job_->reports.push_back(commit.report);
+        job_->snapshot_current = commits.back().snapshot.has_value();
         job_->updated_unix_ms = NowUnixMs();
         manager_->job_progress_.NotifyAll();
       }
@@ -225,8 +256,8 @@ class JobManager::Committer {
   JobManager* manager_;
   std::shared_ptr<Job> job_;
   base::Mutex mu_;
-  base::CondVar changed_;  // next_, busy_ or stop_ changed
-  std::optional<Commit> next_ ABSL_GUARDED_BY(mu_);
+  base::CondVar changed_;  // queue_, busy_, error_ or stop_ changed
+  std::vector<Commit> queue_ ABSL_GUARDED_BY(mu_);
   bool busy_ ABSL_GUARDED_BY(mu_) = false;
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
   absl::Status error_ ABSL_GUARDED_BY(mu_);
@@ -240,7 +271,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       return;
     }
     base::MutexLock lock(mu_);
-    job->state = JobState::kRunning;
+    SetJobState(*job, JobState::kRunning);
     job->updated_unix_ms = NowUnixMs();
   }
   job->started = absl::Now();
@@ -249,14 +280,20 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   // and replays the iterations after it: deterministic, so they come out as committed.
   const size_t snapshot_bytes = job->adaptation->pi_new().data().size() * sizeof(double);
   const bool snapshot_always = snapshot_bytes <= options_.snapshot_every_iteration_bytes;
+  // And no more often than keeps their writing (about 100 MB/s with the fsync) near a tenth of
+  // the time: a 10^7-state table's 320 MB every 5 s took most of the coordinator's time.
+  const absl::Duration snapshot_interval =
+      std::max(options_.snapshot_interval, absl::Seconds(10.0 * static_cast<double>(snapshot_bytes) / 100e6));
   absl::Time last_snapshot = absl::Now();
   RemoteSource source(this, job);
   Committer committer(this, job);
+  bool committed_here = false;  // this run has submitted a commit (rows since are deltas)
   while (!job->adaptation->done()) {
     {
       base::MutexLock lock(mu_);
       if (job->cancel_requested || shutdown_) break;
     }
+    const absl::Time began = absl::Now();
     absl::StatusOr<core::IterationRecord> record = job->adaptation->RunIteration(source);
     if (!record.ok()) {
       if (absl::IsCancelled(record.status())) break;
@@ -264,6 +301,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       FinishJob(job, JobState::kFailed, std::string(record.status().message()));
       return;
     }
+    metrics_->ObserveIteration(absl::Now() - began);  // replayed ones too: they were sampled again
     IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
     std::optional<IterationReport> replayed;
     {
@@ -283,14 +321,28 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       continue;
     }
     std::optional<std::string> snapshot;
-    if (snapshot_always || job->adaptation->done() || absl::Now() - last_snapshot >= options_.snapshot_interval) {
+    if (snapshot_always || job->adaptation->done() || absl::Now() - last_snapshot >= snapshot_interval) {
       snapshot = job->adaptation->Snapshot();
       last_snapshot = absl::Now();
     }
-    // Committed (while the next iteration samples) before it is announced.
-    const absl::Status committed =
-        committer.Submit(Commit{report, std::move(snapshot), job->adaptation->ResultPiNew(),
-                                job->adaptation->ResultWeight()});
+    // Committed (while the next iteration samples) before it is announced. GetPolicy's copy of
+    // pi_new takes the rows the update changed; whole (32 MB on 10^6 states, a fifth of an
+    // iteration's time copied) only on this run's first commit and a result other than pi_new.
+    Commit commit{report, std::move(snapshot), std::nullopt, {}, {}, job->adaptation->ResultWeight()};
+    const envs::PolicyTable& pi_new = job->adaptation->ResultPiNew();
+    if (!committed_here || &pi_new != &job->adaptation->pi_new()) {
+      commit.pi_new = pi_new;
+    } else {
+      const absl::Span<const int32_t> rows = job->adaptation->last_changed_states();
+      commit.rows.assign(rows.begin(), rows.end());
+      commit.row_values.reserve(rows.size() * static_cast<size_t>(pi_new.num_actions()));
+      for (const int32_t s : rows) {
+        const absl::Span<const double> row = pi_new.row(s);
+        commit.row_values.insert(commit.row_values.end(), row.begin(), row.end());
+      }
+    }
+    committed_here = true;
+    const absl::Status committed = committer.Submit(std::move(commit));
     if (!committed.ok()) {
       FinishJob(job, JobState::kFailed, absl::StrCat("store: ", committed.message()));
       return;

@@ -9,6 +9,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/types/span.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "base/status_macros.h"
@@ -191,6 +192,8 @@ class Statement {
     if (rc == SQLITE_DONE) return false;
     return SqliteError(db_, rc, op_);
   }
+  // Makes the statement ready to run again, bindings kept until rebound.
+  void Reset() { sqlite3_reset(stmt_); }
   // Steps a statement that returns no rows.
   absl::Status Run() {
     ERPO_ASSIGN_OR_RETURN(const bool row, Step());
@@ -527,10 +530,24 @@ absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
 absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iteration,
                                        absl::string_view record,
                                        std::optional<absl::string_view> snapshot) {
-  if (iteration < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("CommitIteration: iteration must be >= 0, got ", iteration));
+  const IterationCommit commit{iteration, record, snapshot};
+  return CommitIterations(job_id, absl::MakeConstSpan(&commit, 1));
+}
+
+absl::Status JobStore::CommitIterations(absl::string_view job_id, absl::Span<const IterationCommit> commits) {
+  if (commits.empty()) return absl::OkStatus();
+  for (size_t i = 0; i < commits.size(); ++i) {
+    if (commits[i].iteration < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("CommitIteration: iteration must be >= 0, got ", commits[i].iteration));
+    }
+    if (i > 0 && commits[i].iteration != commits[i - 1].iteration + 1) {
+      return absl::InvalidArgumentError(absl::StrCat("CommitIterations: iterations must be consecutive; ",
+                                                     commits[i].iteration, " follows ", commits[i - 1].iteration));
+    }
   }
+  const int64_t iteration = commits.front().iteration;
+  const int64_t last = commits.back().iteration;
   base::MutexLock lock(mu_);
   const int64_t now = now_unix_ms_();
   Transaction txn(db_);
@@ -555,13 +572,18 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
         Statement::Prepare(db_,
                            "INSERT INTO iterations (job_id, iteration, record) VALUES (?1, ?2, ?3)",
                            "CommitIteration: insert iteration"));
-    stmt.BindText(1, job_id);
-    stmt.BindInt64(2, iteration);
-    stmt.BindText(3, record);
-    ERPO_RETURN_IF_ERROR(stmt.Run());
+    for (const IterationCommit& commit : commits) {
+      stmt.BindText(1, job_id);
+      stmt.BindInt64(2, commit.iteration);
+      stmt.BindText(3, commit.record);
+      ERPO_RETURN_IF_ERROR(stmt.Run());
+      stmt.Reset();
+    }
   }
-  if (snapshot.has_value()) {
-    ERPO_RETURN_IF_ERROR(WriteSnapshot(db_, job_id, iteration, *snapshot, "CommitIteration: write snapshot"));
+  for (auto it = commits.rbegin(); it != commits.rend(); ++it) {  // the newest snapshot only
+    if (!it->snapshot.has_value()) continue;
+    ERPO_RETURN_IF_ERROR(WriteSnapshot(db_, job_id, it->iteration, *it->snapshot, "CommitIteration: write snapshot"));
+    break;
   }
   {
     ERPO_ASSIGN_OR_RETURN(
@@ -570,7 +592,7 @@ absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iterati
                                            "WHERE job_id = ?1",
                                            "CommitIteration: update job"));
     stmt.BindText(1, job_id);
-    stmt.BindInt64(2, iteration + 1);
+    stmt.BindInt64(2, last + 1);
     stmt.BindInt64(3, now);
     ERPO_RETURN_IF_ERROR(stmt.Run());
   }

@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 #include "base/mutex.h"
 
 // From <sqlite3.h>; declared here so the header does not pull SQLite into its includers.
@@ -106,6 +107,14 @@ class JobStore {
   absl::Status CommitIteration(absl::string_view job_id, int64_t iteration,
                                absl::string_view record,
                                std::optional<absl::string_view> snapshot);
+  // Consecutive iterations in one transaction (one fsync): as CommitIteration of each in order,
+  // the snapshot written being the last one given; all or nothing.
+  struct IterationCommit {
+    int64_t iteration = 0;
+    absl::string_view record;
+    std::optional<absl::string_view> snapshot;
+  };
+  absl::Status CommitIterations(absl::string_view job_id, absl::Span<const IterationCommit> commits);
 
   // Replaces the job's snapshot with one taken after `iterations` committed iterations (a job
   // that ends between snapshots saves its last state this way). FAILED_PRECONDITION unless

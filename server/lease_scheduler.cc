@@ -225,6 +225,14 @@ void LeaseScheduler::OfferAgain(const Lease& lease) {
   WorkChanged();
 }
 
+int64_t LeaseScheduler::pending_shards() const {
+  int64_t pending = 0;
+  for (const auto& [id, job] : jobs_) {
+    if (job.sampling) pending += static_cast<int64_t>(job.pending.size());
+  }
+  return pending;
+}
+
 void LeaseScheduler::Release(const Lease& lease) {
   if (auto w = workers_.find(lease.worker); w != workers_.end()) --w->second.outstanding;
 }

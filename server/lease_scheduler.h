@@ -96,6 +96,8 @@ class LeaseScheduler {
   uint64_t work_generation() const { return work_generation_; }
   const Counters& counters() const { return counters_; }
   size_t outstanding_leases() const { return leases_.size(); }
+  // Shards of iterations being sampled that wait for a worker (none can take them now).
+  int64_t pending_shards() const;
 
  private:
   struct Shard {

@@ -16,11 +16,13 @@
 #include "envs/table_environment.h"
 #include "proto/channel.h"
 #include "spdlog/spdlog.h"
+#include "worker/worker_metrics.h"
 #include "worker/worker_stream.h"
 
 namespace erpo::worker {
 
 WorkerClient::WorkerClient(WorkerOptions options) : options_(std::move(options)) {
+  if (options_.metrics == nullptr) options_.metrics = std::make_shared<WorkerMetrics>(options_.threads);
   if (options_.name.empty()) {
     char host[256] = {};
     gethostname(host, sizeof(host) - 1);

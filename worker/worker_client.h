@@ -3,9 +3,12 @@
 
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <string>
 
 namespace erpo::worker {
+
+class WorkerMetrics;  // worker/worker_metrics.h
 
 struct WorkerOptions {
   std::string coordinator = "127.0.0.1:7431";
@@ -16,6 +19,9 @@ struct WorkerOptions {
   int threads = 1;          // slots: leases sampled at once
   std::string name;         // empty: host:pid
   int result_delay_ms = 0;  // a test mode: every result is held this long (a slow worker)
+  // What the worker counts (the --metrics-listen endpoint serves it); null: WorkerClient makes
+  // a set of its own, which nothing reads.
+  std::shared_ptr<WorkerMetrics> metrics;
 };
 
 // erpo-worker's RPC layer (worker.proto): connects to the coordinator, reconnecting with

@@ -2,23 +2,28 @@
 #include <algorithm>
 #include <csignal>
 #include <iostream>
+#include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "base/batch_memory.h"
 #include "base/command_line.h"
+#include "base/metrics_endpoint.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "worker/worker_client.h"
+#include "worker/worker_metrics.h"
 
 namespace {
 
 constexpr char kUsage[] =
     "erpo-worker [--coordinator HOST:PORT] [--threads N] [--name NAME] [--token-file F]\n"
-    "                   [--tls-ca F [--tls-cert F --tls-key F]]";
+    "                   [--tls-ca F [--tls-cert F --tls-key F]] [--metrics-listen HOST:PORT]";
 constexpr char kSummary[] =
     "Connects to an erpo coordinator (reconnecting with backoff when it is away), samples the\n"
     "episodes of the leases it is given and streams them back. SIGTERM or SIGINT: it stops\n"
@@ -34,6 +39,9 @@ const std::vector<erpo::base::FlagSpec>& WorkerFlags() {
       {"tls-cert", "F", "client certificate for mutual TLS (PEM), with --tls-key"},
       {"tls-key", "F", "private key of --tls-cert (PEM)"},
       {"slow", "MS", "fault tests: hold every result MS milliseconds before sending it"},
+      {"metrics-listen", "HOST:PORT",
+       "serve Prometheus metrics at http://HOST:PORT/metrics (default: no\n"
+       "endpoint; HOST an IPv4 address or localhost; docs/METRICS.md)"},
       {"help", "", "show this help"},
   };
   return *flags;
@@ -80,9 +88,28 @@ int main(int argc, char** argv) {
       return UsageError("--slow must be milliseconds in [0, 600000]");
     }
   }
+  std::optional<erpo::base::MetricsAddress> metrics_address;
+  if (auto text = line->Get("metrics-listen")) {
+    auto parsed = erpo::base::ParseMetricsAddress(*text);
+    if (!parsed.ok()) return UsageError(absl::StrCat("--metrics-listen: ", parsed.status().message()));
+    metrics_address = *parsed;
+  }
   erpo::base::WarmHeapForService();  // before any thread starts, so all share the one arena
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);  // see the coordinator
   spdlog::set_default_logger(spdlog::stderr_color_mt("worker"));
+  options.metrics = std::make_shared<erpo::worker::WorkerMetrics>(options.threads);
+  std::unique_ptr<erpo::base::MetricsEndpoint> metrics_endpoint;
+  if (metrics_address) {
+    auto endpoint = erpo::base::MetricsEndpoint::Start(*metrics_address, {options.metrics->registry()});
+    if (!endpoint.ok()) {
+      std::cerr << "erpo-worker: --metrics-listen: " << endpoint.status().message() << "\n";
+      return 1;
+    }
+    metrics_endpoint = *std::move(endpoint);
+    erpo::base::MetricsAddress bound = *metrics_address;
+    bound.port = metrics_endpoint->port();
+    spdlog::info("metrics at http://{}/metrics", bound.ToString());
+  }
   erpo::worker::WorkerClient client(options);
   g_client = &client;
   std::signal(SIGTERM, OnSignal);

@@ -91,7 +91,8 @@ WorkerStream::WorkerStream(const WorkerOptions& options, uint64_t incarnation,
       incarnation_(incarnation),
       stopping_(stopping),
       fetch_table_(std::move(fetch_table)),
-      stream_(stream) {}
+      stream_(stream),
+      metrics_(options.metrics != nullptr ? options.metrics : std::make_shared<WorkerMetrics>(options.threads)) {}
 
 std::optional<grpc::Status> WorkerStream::Run() {
   // 1. Hello.
@@ -100,7 +101,11 @@ std::optional<grpc::Status> WorkerStream::Run() {
   hello.mutable_hello()->set_incarnation(incarnation_);
   hello.mutable_hello()->set_slots(options_.threads);
   hello.mutable_hello()->set_protocol(wire::kWorkerProtocol);
-  if (!Write(hello)) return std::nullopt;
+  metrics_->SetConnected(true);  // the stream is open; the hello goes first on it
+  if (!Write(hello)) {
+    metrics_->SetConnected(false);
+    return std::nullopt;
+  }
   spdlog::info("connected to {} as {} with {} slots", options_.coordinator, options_.name,
                options_.threads);
 
@@ -112,6 +117,7 @@ std::optional<grpc::Status> WorkerStream::Run() {
 
   // 4. Closed.
   Close();
+  metrics_->SetConnected(false);
   for (std::thread& t : slots) t.join();
   watcher.join();
   return stream_.Finish();
@@ -120,6 +126,7 @@ std::optional<grpc::Status> WorkerStream::Run() {
 void WorkerStream::ReadUntilClosed() {
   v1::CoordinatorMessage message;
   while (stream_.Read(&message)) {
+    metrics_->WireReceived(message.ByteSizeLong());
     if (message.has_lease()) {
       QueueLease(message.lease());
     } else if (message.has_policy_rows()) {
@@ -176,7 +183,7 @@ void WorkerStream::RunSlot() {
       queue_.pop_front();
       ++busy_;
     }
-    ServeLease(lease, engines);
+    ServeLease(lease, engines, std::chrono::steady_clock::now());
     base::MutexLock lock(mu_);
     // An engine holds its job's compiled tables: forgotten jobs' go with them.
     std::erase_if(engines, [this](const auto& e) {
@@ -188,21 +195,28 @@ void WorkerStream::RunSlot() {
   }
 }
 
-void WorkerStream::ServeLease(const v1::Lease& lease, EnginesByJob& engines) {
+void WorkerStream::ServeLease(const v1::Lease& lease, EnginesByJob& engines,
+                              std::chrono::steady_clock::time_point taken) {
   v1::WorkerMessage reply;
-  if (absl::Status sampled = SampleLease(lease, engines, reply.mutable_result()); !sampled.ok()) {
+  int64_t env_steps = 0;
+  auto busy = [taken] { return absl::FromChrono(std::chrono::steady_clock::now() - taken); };
+  if (absl::Status sampled = SampleLease(lease, engines, reply.mutable_result(), &env_steps); !sampled.ok()) {
     reply.mutable_lease_failed()->set_lease_id(lease.lease_id());
     reply.mutable_lease_failed()->set_message(std::string(sampled.message()));
+    metrics_->LeaseFailed(busy());
     Write(reply);
     return;
   }
   if (options_.result_delay_ms > 0)
     std::this_thread::sleep_for(std::chrono::milliseconds(options_.result_delay_ms));
+  // Counted before the write, so that once the coordinator has the result this worker's
+  // counters have it too.
+  metrics_->ShardServed(lease.count(), env_steps, busy());
   Write(reply);
 }
 
 absl::Status WorkerStream::SampleLease(const v1::Lease& lease, EnginesByJob& engines,
-                                       v1::Result* result) {
+                                       v1::Result* result, int64_t* env_steps) {
   std::optional<LeaseTables> tables;
   {
     base::MutexLock lock(mu_);
@@ -241,10 +255,12 @@ absl::Status WorkerStream::SampleLease(const v1::Lease& lease, EnginesByJob& eng
   if (lease.whole_episodes()) {
     rollout::EpisodeBatch batch;
     if (absl::Status st = engine->SampleEpisodes(mixture, range, &batch); !st.ok()) return st;
+    *env_steps = batch.num_steps();
     wire::ToProto(batch, result->mutable_episodes());
   } else {
     auto stats = engine->SampleStatistics(mixture, range);
     if (!stats.ok()) return stats.status();
+    *env_steps = stats->steps;
     wire::ToProto(*stats, result->mutable_statistics());
   }
   return absl::OkStatus();
@@ -291,8 +307,12 @@ void WorkerStream::Drain() {
 }
 
 bool WorkerStream::Write(const v1::WorkerMessage& message) {
-  base::MutexLock lock(write_mu_);
-  return stream_.Write(message);
+  {
+    base::MutexLock lock(write_mu_);
+    if (!stream_.Write(message)) return false;
+  }
+  metrics_->WireSent(message.ByteSizeLong());
+  return true;
 }
 
 }  // namespace erpo::worker

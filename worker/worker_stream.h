@@ -2,6 +2,7 @@
 #define ERPO_WORKER_WORKER_STREAM_H_
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -16,6 +17,7 @@
 #include "rollout/rollout_engine.h"
 #include "worker/job_table_cache.h"
 #include "worker/worker_client.h"
+#include "worker/worker_metrics.h"
 
 namespace erpo::worker {
 
@@ -48,7 +50,8 @@ class WorkerStream {
   using TableFetcher = std::function<absl::StatusOr<std::string>(const std::string& digest)>;
 
   // `options`, `stopping` and `stream` must outlive the WorkerStream; the caller owns the
-  // stream's ClientContext.
+  // stream's ClientContext. What it serves is counted in `options.metrics` (a set of its own
+  // when that is null).
   WorkerStream(const WorkerOptions& options, uint64_t incarnation,
                const std::atomic<bool>& stopping, Stream& stream, TableFetcher fetch_table);
   WorkerStream(const WorkerStream&) = delete;
@@ -70,10 +73,13 @@ class WorkerStream {
 
   // A slot thread: serves queued leases until closed.
   void RunSlot() ABSL_LOCKS_EXCLUDED(mu_);
-  // Samples `lease` and writes its Result, or LeaseFailed saying why.
-  void ServeLease(const v1::Lease& lease, EnginesByJob& engines) ABSL_LOCKS_EXCLUDED(mu_);
-  // Fills `result` with the lease's batch; an error is the reason the lease failed.
-  absl::Status SampleLease(const v1::Lease& lease, EnginesByJob& engines, v1::Result* result)
+  // Samples `lease` and writes its Result, or LeaseFailed saying why; the slot took it at
+  // `taken` (its busy time).
+  void ServeLease(const v1::Lease& lease, EnginesByJob& engines, std::chrono::steady_clock::time_point taken)
+      ABSL_LOCKS_EXCLUDED(mu_);
+  // Fills `result` with the lease's batch and `*env_steps` with its steps; an error is the
+  // reason the lease failed.
+  absl::Status SampleLease(const v1::Lease& lease, EnginesByJob& engines, v1::Result* result, int64_t* env_steps)
       ABSL_LOCKS_EXCLUDED(mu_);
 
   // The watcher thread: steps 2 and 3.
@@ -83,8 +89,8 @@ class WorkerStream {
   // Step 3.
   void Drain() ABSL_LOCKS_EXCLUDED(mu_);
 
-  // Writes under write_mu_. False once the stream is broken; only the hello's result
-  // matters, since the reader then sees the stream end.
+  // Writes under write_mu_, and counts the bytes. False once the stream is broken; only the
+  // hello's result matters, since the reader then sees the stream end.
   bool Write(const v1::WorkerMessage& message) ABSL_LOCKS_EXCLUDED(write_mu_);
 
   // Constant after construction.
@@ -93,6 +99,7 @@ class WorkerStream {
   const std::atomic<bool>& stopping_;  // WorkerClient::Stop: draining
   const TableFetcher fetch_table_;
   Stream& stream_;                     // read by Run's thread alone; written through Write
+  const std::shared_ptr<WorkerMetrics> metrics_;  // never null; thread-safe itself
 
   // Held for each write (the slots and the watcher write); never held together with mu_.
   base::Mutex write_mu_;

@@ -1,12 +1,13 @@
-# EXAMPLE, NOT APPLIED: no kustomization includes this file, and it cannot work yet.
+# EXAMPLE, NOT APPLIED: no kustomization includes this file, since it needs what deploy/k8s
+# does not install.
 #
 # Scales the workers on the coordinator's backlog (shards waiting for a worker) as well as on
-# CPU. It needs what does not exist yet:
-#   1. the coordinator's Prometheus endpoint and its gauge erpo_shards_pending (planned:
-#      `erpo-coordinator --metrics-listen HOST:PORT`; not built, so no manifest passes that flag
-#      and the Service exposes no metrics port);
+# CPU. It needs:
+#   1. the coordinator's Prometheus gauge erpo_shards_pending (docs/METRICS.md): served by
+#      `erpo-coordinator --metrics-listen 0.0.0.0:9431`, as base/coordinator.yaml runs it, on
+#      the erpo-coordinator Service's port `metrics`;
 #   2. Prometheus scraping it with the label `service` (e.g. a ServiceMonitor on the
-#      erpo-coordinator Service);
+#      erpo-coordinator Service's port `metrics`, or endpoints discovery);
 #   3. prometheus-adapter serving it through the custom metrics API, with a rule such as
 #        rules:
 #          - seriesQuery: 'erpo_shards_pending{namespace!="",service!=""}'
@@ -15,7 +16,8 @@
 #                namespace: {resource: namespace}
 #                service: {resource: service}
 #            name: {as: erpo_shards_pending}
-#            metricsQuery: 'max(<<.Series>>{<<.LabelMatchers>>}) by (<<.GroupBy>>)'
+#            metricsQuery: 'max(max_over_time(<<.Series>>{<<.LabelMatchers>>}[1m])) by (<<.GroupBy>>)'
+#      (max over a minute: the gauge dips to 0 between iterations).
 # Then apply this in place of base/hpa.yaml (same name, it replaces the CPU-only one):
 #   kubectl apply -n NAMESPACE -f deploy/k8s/hpa-pending-shards.example.yaml
 # An Object metric with an AverageValue target divides the coordinator's one figure by the

@@ -9,6 +9,7 @@
 #include "envs/catalogue.h"
 #include "envs/environment.h"
 #include "proto/wire.h"
+#include "server/metrics.h"
 #include "server/rpc/conversions.h"
 #include "server/rpc/coordinator_worker_stream.h"
 #include "spdlog/spdlog.h"
@@ -131,6 +132,7 @@ void JobViewToProto(const JobView& view, v1::Job* out) {
 
 grpc::Status ErpoServiceImpl::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                         v1::SubmitJobResponse* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kSubmitJob);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   const std::string& request_id = request->request_id();
   if (request_id.size() > 128 ||
@@ -148,6 +150,7 @@ grpc::Status ErpoServiceImpl::SubmitJob(grpc::ServerContext* context, const v1::
 }
 
 grpc::Status ErpoServiceImpl::GetJob(grpc::ServerContext* context, const v1::GetJobRequest* request, v1::Job* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kGetJob);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   auto view = manager_->GetJob(request->job_id());
   if (!view.ok()) return ToGrpc(view.status());
@@ -157,6 +160,7 @@ grpc::Status ErpoServiceImpl::GetJob(grpc::ServerContext* context, const v1::Get
 
 grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest* request,
                                        v1::ListJobsResponse* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kListJobs);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   if (request->page_size() < 0 || request->page_size() > 10000) {
     return ToGrpc(absl::InvalidArgumentError(
@@ -182,6 +186,7 @@ grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::L
 
 grpc::Status ErpoServiceImpl::CancelJob(grpc::ServerContext* context, const v1::CancelJobRequest* request,
                                         v1::CancelJobResponse* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kCancelJob);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   auto view = manager_->Cancel(request->job_id());
   if (!view.ok()) return ToGrpc(view.status());
@@ -191,6 +196,7 @@ grpc::Status ErpoServiceImpl::CancelJob(grpc::ServerContext* context, const v1::
 
 grpc::Status ErpoServiceImpl::WatchJob(grpc::ServerContext* context, const v1::WatchJobRequest* request,
                                        grpc::ServerWriter<v1::JobEvent>* writer) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kWatchJob);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   if (request->from_iteration() < 0) return Invalid("from_iteration: must be >= 0");
   int64_t next = request->from_iteration();
@@ -215,6 +221,7 @@ grpc::Status ErpoServiceImpl::WatchJob(grpc::ServerContext* context, const v1::W
 
 grpc::Status ErpoServiceImpl::GetPolicy(grpc::ServerContext* context, const v1::GetPolicyRequest* request,
                                         grpc::ServerWriter<v1::PolicyChunk>* writer) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kGetPolicy);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   PolicyWhich which = PolicyWhich::kTrain;
   switch (request->which()) {
@@ -245,6 +252,7 @@ grpc::Status ErpoServiceImpl::GetPolicy(grpc::ServerContext* context, const v1::
 
 grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, const v1::ListEnvironmentsRequest*,
                                                v1::ListEnvironmentsResponse* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kListEnvironments);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   // The first call computes what `erpo envs` shows, optima included (about 1.5 s on this
   // machine), once for the process.
@@ -282,6 +290,7 @@ grpc::Status ErpoServiceImpl::ListEnvironments(grpc::ServerContext* context, con
 grpc::Status ErpoServiceImpl::UploadEnvironment(grpc::ServerContext* context,
                                                 grpc::ServerReader<v1::UploadEnvironmentChunk>* reader,
                                                 v1::UploadEnvironmentResponse* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kUploadEnvironment);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   v1::UploadEnvironmentChunk chunk;
   std::optional<StoredUpload> upload;
@@ -319,6 +328,7 @@ grpc::Status ErpoServiceImpl::UploadEnvironment(grpc::ServerContext* context,
 
 grpc::Status ErpoServiceImpl::GetUpload(grpc::ServerContext* context, const v1::GetUploadRequest* request,
                                         v1::GetUploadResponse* response) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kGetUpload);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   absl::StatusOr<StoredUpload> upload = manager_->uploads().Get(request->digest());
   if (!upload.ok()) return ToGrpc(upload.status());
@@ -331,6 +341,7 @@ grpc::Status ErpoServiceImpl::GetUpload(grpc::ServerContext* context, const v1::
 
 grpc::Status WorkerServiceImpl::GetEnvironment(grpc::ServerContext* context, const v1::GetEnvironmentRequest* request,
                                                grpc::ServerWriter<v1::EnvironmentPiece>* writer) {
+  const RpcTimer timer(manager_->metrics(), Rpc::kGetEnvironment);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kWorker); !st.ok()) return st;
   absl::StatusOr<std::string> bytes = manager_->uploads().Bytes(request->digest());
   if (!bytes.ok()) return ToGrpc(bytes.status());

@@ -11,14 +11,23 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "proto/wire.h"
+#include "server/metrics.h"
 #include "server/rpc/conversions.h"
 #include "spdlog/spdlog.h"
 
 namespace erpo::server::rpc {
 namespace {
 
+// Writes a message and counts its bytes; false once the stream broke.
+bool WriteCounted(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& metrics,
+                  const v1::CoordinatorMessage& message) {
+  if (!stream.Write(message)) return false;
+  metrics.WireSent(message.ByteSizeLong());
+  return true;
+}
+
 // Writes a lease, after the policy rows the worker lacks for it; false once the stream broke.
-bool WriteOffer(CoordinatorWorkerStream::Stream& stream, const LeaseOffer& offer) {
+bool WriteOffer(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& metrics, const LeaseOffer& offer) {
   bool written = true;
   for (const PolicyRowsUpdate& update : offer.policy_updates) {
     const int per_chunk = RowsPerChunk(update.num_actions);
@@ -40,7 +49,7 @@ bool WriteOffer(CoordinatorWorkerStream::Stream& stream, const LeaseOffer& offer
       rows->mutable_probabilities()->Add(
           values, values + static_cast<ptrdiff_t>(end - begin) * update.num_actions);
       rows->set_last(end == total);
-      written = stream.Write(message);
+      written = WriteCounted(stream, metrics, message);
       if (total == 0) break;
     }
   }
@@ -63,7 +72,7 @@ bool WriteOffer(CoordinatorWorkerStream::Stream& stream, const LeaseOffer& offer
   lease->set_gamma(offer.gamma);
   lease->set_whole_episodes(offer.whole_episodes);
   lease->set_deadline_ms(offer.deadline_ms);
-  return written && stream.Write(message);
+  return written && WriteCounted(stream, metrics, message);
 }
 
 }  // namespace
@@ -97,6 +106,7 @@ absl::Status CoordinatorWorkerStream::AcceptHello() {
   if (!stream_.Read(&first) || !first.has_hello()) {
     return absl::InvalidArgumentError("the first message must be hello");
   }
+  manager_.metrics().WireReceived(first.ByteSizeLong());
   const v1::Hello& hello = first.hello();
   if (hello.slots() < 1 || hello.slots() > 256) {
     return absl::InvalidArgumentError("hello.slots: must be in [1, 256]");
@@ -131,6 +141,7 @@ void CoordinatorWorkerStream::ServeUntilClosed() {
 void CoordinatorWorkerStream::ReadUntilClosed() {
   v1::WorkerMessage message;
   while (stream_.Read(&message)) {
+    manager_.metrics().WireReceived(message.ByteSizeLong());
     manager_.Heard(worker_);
     switch (message.message_case()) {
       case v1::WorkerMessage::kResult:
@@ -184,7 +195,7 @@ uint64_t CoordinatorWorkerStream::SendLeases(bool wait) {
     while (!broken_ && !draining_) {
       std::optional<LeaseOffer> offer = manager_.TryLease(worker_, &generation);
       if (!offer) break;
-      broken_ = !WriteOffer(stream_, *offer);
+      broken_ = !WriteOffer(stream_, manager_.metrics(), *offer);
       last_write_ = absl::Now();
     }
     send_mu_.Unlock();
@@ -198,7 +209,7 @@ bool CoordinatorWorkerStream::HeartbeatIfSilent() {
   if (absl::Now() - last_write_ > absl::Seconds(5)) {
     v1::CoordinatorMessage beat;
     beat.mutable_heartbeat();
-    if (!stream_.Write(beat)) return false;
+    if (!WriteCounted(stream_, manager_.metrics(), beat)) return false;
     last_write_ = absl::Now();
   }
   return true;

@@ -2,3 +2,8 @@
 add_executable(base_tests command_line_test.cc npy_zip_test.cc)
 target_link_libraries(base_tests PRIVATE erpo::base ZLIB::ZLIB GTest::gtest_main GTest::gmock)
 gtest_discover_tests(base_tests DISCOVERY_TIMEOUT 60)
+# The --metrics-listen endpoint, over real HTTP (libcurl).
+add_executable(metrics_endpoint_tests metrics_endpoint_test.cc)
+target_link_libraries(metrics_endpoint_tests PRIVATE erpo::metrics_endpoint prometheus-cpp::core CURL::libcurl absl::time
+                      GTest::gtest_main)
+gtest_discover_tests(metrics_endpoint_tests DISCOVERY_TIMEOUT 60)

@@ -14,6 +14,9 @@ add_test(NAME BenchmarkSmoke.oracle COMMAND oracle_benchmark --benchmark_min_tim
 add_test(NAME BenchmarkSmoke.rollout COMMAND rollout_benchmark --benchmark_min_time=0.01)
 add_test(NAME BenchmarkSmoke.service COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/service_benchmark --quick)
 add_test(NAME BenchmarkSmoke.fresh_cluster COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fresh_cluster_iterations 1 400 200 3)
+add_test(NAME BenchmarkSmoke.cost_growth COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cost_growth.py --quick
+         --build ${CMAKE_BINARY_DIR})
+set_tests_properties(BenchmarkSmoke.cost_growth PROPERTIES TIMEOUT 120 LABELS benchmark)
 set_tests_properties(BenchmarkSmoke.service BenchmarkSmoke.fresh_cluster PROPERTIES
                      ENVIRONMENT "ERPO_BUILD_DIR=${CMAKE_BINARY_DIR}" TIMEOUT 300 LABELS benchmark)
 set_tests_properties(BenchmarkSmoke.oracle BenchmarkSmoke.rollout PROPERTIES TIMEOUT 120 LABELS benchmark)

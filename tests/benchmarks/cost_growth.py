@@ -4,7 +4,7 @@ adapted by a default job in process (`erpo run --threads 2`) and through a local
 coordinator, two one-thread workers: the same two cores), docs/BENCHMARKS.md "Cost growth".
 
   tests/benchmarks/cost_growth.py [--build DIR] [--sides 10,32,100,316,1000] [--iterations N]
-                                  [--repeats R] [--quick]
+                                  [--repeats R] [--quick] [--crossover]
 
 For each size: setup (process start to the first iteration, in process; submit to the first
 iteration, through the service), seconds per iteration and per million env steps (the
@@ -30,7 +30,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 def spec_text(side: int, variant: str) -> str:
     """A random GridWorld spec as the catalogue's gridworld/1000x1000 (10% walls, 20% more after
-    the shift), with starts and goals scaled down on small maps."""
+    the shift), with starts and goals scaled down on small maps and the step cap held at 16000
+    on the largest."""
     cells = side * side
     return "\n".join([
         "family: gridworld",
@@ -38,7 +39,10 @@ def spec_text(side: int, variant: str) -> str:
         f"width: {side}", f"height: {side}",
         "obstacle_density: 0.1", "shift_density: 0.2",
         f"starts: {max(1, min(200, cells // 50))}", f"goals: {max(1, min(10, cells // 1000))}",
-        "seed: 2024", f"variant: {variant}", ""])
+        "seed: 2024", f"variant: {variant}",
+        # The generated cap (20 x the side) times the goal reward (the cap) must stay within the
+        # exact return sums' 2^30: on 3162 x 3162 it would be 4e9.
+        *(["max_steps: 16000"] if side > 2000 else []), ""])
 
 
 def peak_mb(pid: int) -> float:
@@ -89,10 +93,10 @@ def last_json(out: str, kind=None):
 
 
 class Cluster:
-    def __init__(self, build: str, scratch: str):
+    def __init__(self, build: str, scratch: str, flags=()):
         self.state = tempfile.mkdtemp(prefix="state", dir=scratch)
         self.coordinator = subprocess.Popen(
-            [f"{build}/server/erpo-coordinator", "--listen", "127.0.0.1:0", "--state-dir", self.state],
+            [f"{build}/server/erpo-coordinator", "--listen", "127.0.0.1:0", "--state-dir", self.state, *flags],
             stdout=subprocess.PIPE, stderr=open(f"{self.state}/coordinator.log", "w"), text=True)
         self.address = re.search(r"listening on (\S+)", self.coordinator.stdout.readline()).group(1)
         self.workers = [subprocess.Popen([f"{build}/worker/erpo-worker", "--coordinator", self.address,
@@ -115,8 +119,7 @@ class Cluster:
                 p.wait()
 
 
-def measure(build, scratch, side, iterations):
-    erpo = f"{build}/client/erpo"
+def level_files(scratch, side):
     if side in (100, 1000):
         env, base = f"gridworld/{side}x{side}", f"gridworld/{side}x{side}-base"
     else:
@@ -125,6 +128,32 @@ def measure(build, scratch, side, iterations):
             f.write(spec_text(side, "shifted"))
         with open(base, "w") as f:
             f.write(spec_text(side, "base"))
+    return env, base
+
+
+def crossover(build, scratch, side, iterations):
+    """Seconds per iteration through the service with every iteration leased and with every
+    iteration sampled by the coordinator (--local-sampling-steps 0 and 10^9), and the steps an
+    iteration takes: where the two cross is the threshold's right value."""
+    env, base = level_files(scratch, side)
+    row = {"side": side}
+    for label, steps in (("leased", "0"), ("here", "1000000000")):
+        cluster = Cluster(build, scratch, ("--local-sampling-steps", steps))
+        try:
+            proc = subprocess.run([f"{build}/client/erpo", "--coordinator", cluster.address, "submit", "--env", env,
+                                   "--base", base, "--set", f"max_iterations={iterations}", "--no-eval", "--wait",
+                                   "--output", "json"], capture_output=True, text=True)
+            done = last_json(proc.stdout)
+            row[label] = done["wall_seconds"] / done["iteration"]
+            row["steps"] = done["env_steps"] / done["iteration"]
+        finally:
+            cluster.stop()
+    return row
+
+
+def measure(build, scratch, side, iterations):
+    erpo = f"{build}/client/erpo"
+    env, base = level_files(scratch, side)
     job = ["--env", env, "--base", base, "--set", f"max_iterations={iterations}"]
     row = {"side": side}
 
@@ -174,7 +203,21 @@ def main():
     parser.add_argument("--iterations", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="sides 10 and 32, 20 iterations, one run")
+    parser.add_argument("--crossover", action="store_true",
+                        help="instead: the service's s / iteration leasing every iteration against sampling them all "
+                             "in the coordinator")
     args = parser.parse_args()
+    if args.crossover:
+        print("| states | env steps / iteration | s / iteration, leased | s / iteration, coordinator | coordinator / leased |")
+        print("|---|---|---|---|---|")
+        with tempfile.TemporaryDirectory() as scratch:
+            for side in [int(s) for s in args.sides.split(",")]:
+                runs = [crossover(args.build, scratch, side, args.iterations) for _ in range(args.repeats)]
+                leased = statistics.median(r["leased"] for r in runs)
+                here = statistics.median(r["here"] for r in runs)
+                ratio = statistics.median(r["here"] / r["leased"] for r in runs)
+                print(f"| {side * side:.0e} | {runs[0]['steps']:.0f} | {leased:.2e} | {here:.2e} | {ratio:.2f} |")
+        return
     if args.quick:
         args.sides, args.iterations, args.repeats = "10,32", 20, 1
     sides = [int(s) for s in args.sides.split(",")]

@@ -16,12 +16,14 @@ add_executable(integration_tests
   bad_input_test.cc
   determinism_test.cc
   failure_test.cc
+  metrics_test.cc
   policy_test.cc
   random_kill_test.cc
   security_test.cc
   submit_test.cc
   upload_test.cc)
+# metrics_test.cc reads Prometheus' HTTP API and the processes' /metrics with libcurl.
 target_link_libraries(integration_tests PRIVATE erpo_integration_cluster nlohmann_json::nlohmann_json
-                      GTest::gtest_main)
+                      CURL::libcurl GTest::gtest_main)
 # Each test starts its own cluster; the slowest takes tens of seconds on two cores.
 gtest_discover_tests(integration_tests DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 120 LABELS integration)

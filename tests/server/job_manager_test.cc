@@ -21,17 +21,20 @@
 #include <thread>
 #include <vector>
 
+#include "base/metrics_endpoint.h"
 #include "core/adaptation_job.h"
 #include "core/job_setup.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "rollout/local_batch_source.h"
 #include "rollout/rollout_engine.h"
+#include "server/metrics.h"
 
 namespace erpo::server {
 namespace {
 
 using ::testing::HasSubstr;
+using base::SampleValue;
 
 std::string FreshDir(const std::string& name) {
   const std::string dir = ::testing::TempDir() + "/job_manager_test_" + name + "_" + std::to_string(getpid());
@@ -270,9 +273,12 @@ TEST(JobManagerTest, MalformedResultIsRejectedAndItsShardOfferedAgain) {
   const absl::Status st = manager->SubmitResult(liar, offer->lease_id, offer->policy_version, wrong);
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(manager->counters().results_rejected, 1);
+  EXPECT_EQ(SampleValue(manager->metrics().Collect(), "erpo_results_total", {{"outcome", "rejected"}}), 1);
   manager->UnregisterWorker(liar);
   ThreadWorker worker(manager.get());
   EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
+  EXPECT_EQ(SampleValue(manager->metrics().Collect(), "erpo_results_total", {{"outcome", "rejected"}}), 1);
+  EXPECT_GE(SampleValue(manager->metrics().Collect(), "erpo_leases_reoffered_total"), 1);
 }
 
 // Regression: a result for another policy version than its lease's (here one above it, from a
@@ -296,6 +302,79 @@ TEST(JobManagerTest, ResultForAnotherPolicyVersionIsStaleAndItsShardOfferedAgain
   EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone);
   auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
   ExpectBitIdentical(policy, InProcessPolicy(request));
+}
+
+// The metrics a known job must move (docs/METRICS.md): 12 iterations of 40 episodes in shards
+// of 7, that is 6 shards an iteration, through two workers of 1 and 2 slots.
+TEST(JobManagerTest, MetricsFollowAKnownJob) {
+  ManagerOptions options;
+  options.metrics = std::make_shared<CoordinatorMetrics>();
+  const std::string dir = FreshDir("metrics");
+  auto manager = *JobManager::Open(dir, options);
+  EXPECT_EQ(&manager->metrics(), options.metrics.get());
+  auto value = [&](const std::string& name, const prometheus::Labels& labels = {}) {
+    return SampleValue(options.metrics->Collect(), name, labels).value_or(-1);
+  };
+  const std::string id = *manager->Submit(FrozenLakeRequest(12));
+  EXPECT_EQ(value("erpo_jobs", {{"state", "queued"}}) + value("erpo_jobs", {{"state", "running"}}), 1);
+  // No worker yet: the first iteration's six shards wait.
+  const absl::Time deadline = absl::Now() + absl::Seconds(10);
+  while (value("erpo_shards_pending") != 6 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(5));
+  EXPECT_EQ(value("erpo_shards_pending"), 6);
+  EXPECT_EQ(value("erpo_jobs", {{"state", "running"}}), 1);
+  EXPECT_EQ(value("erpo_leases_offered_total"), 0);
+  JobView done;
+  {
+    ThreadWorker a(manager.get(), 1), b(manager.get(), 2);
+    EXPECT_EQ(value("erpo_workers_connected"), 2);
+    EXPECT_EQ(value("erpo_slots_connected"), 3);
+    done = WaitFinal(*manager, id);
+  }
+  ASSERT_EQ(done.state, JobState::kDone);
+  ASSERT_EQ(done.iterations, 12);
+  EXPECT_EQ(value("erpo_iterations_total"), 12);
+  EXPECT_EQ(value("erpo_episodes_total"), 12 * 40);
+  EXPECT_EQ(value("erpo_env_steps_total"), static_cast<double>(done.total_env_steps));
+  EXPECT_EQ(value("erpo_iteration_duration_seconds_count"), 12);
+  // One observation a transaction: the commits queued while one ran go in the next together.
+  EXPECT_GE(value("erpo_store_commit_duration_seconds_count"), 1);
+  EXPECT_LE(value("erpo_store_commit_duration_seconds_count"), 12);
+  EXPECT_EQ(value("erpo_results_total", {{"outcome", "accepted"}}), 12 * 6);
+  EXPECT_EQ(value("erpo_results_total", {{"outcome", "rejected"}}), 0);
+  EXPECT_EQ(value("erpo_leases_offered_total") - value("erpo_leases_duplicated_total"), 12 * 6);
+  EXPECT_EQ(value("erpo_leases_reoffered_total"), 0);
+  EXPECT_EQ(value("erpo_shards_pending"), 0);
+  EXPECT_EQ(value("erpo_workers_connected"), 0);
+  EXPECT_EQ(value("erpo_slots_connected"), 0);
+  EXPECT_EQ(value("erpo_jobs", {{"state", "done"}}), 1);
+  EXPECT_EQ(value("erpo_jobs", {{"state", "running"}}), 0);
+  EXPECT_EQ(value("erpo_jobs", {{"state", "queued"}}), 0);
+  EXPECT_EQ(value("erpo_iterations_sampled_here_total"), 0);
+
+  // A manager reopened on the store counts the ended job too, with metrics of its own; the old
+  // one is no longer read once its manager is gone.
+  manager.reset();
+  ManagerOptions reopened_options;
+  reopened_options.metrics = std::make_shared<CoordinatorMetrics>();
+  auto reopened = *JobManager::Open(dir, reopened_options);
+  const auto f = reopened_options.metrics->Collect();
+  EXPECT_EQ(SampleValue(f, "erpo_jobs", {{"state", "done"}}), 1);
+  EXPECT_EQ(SampleValue(f, "erpo_iterations_total"), 0);  // nothing committed by this one
+}
+
+// A job the coordinator samples itself (under --local-sampling-steps) moves the iteration
+// counters and erpo_iterations_sampled_here_total, and leases nothing.
+TEST(JobManagerTest, MetricsCountIterationsSampledHere) {
+  ManagerOptions options;
+  options.local_sampling_steps = 1000000;
+  auto manager = *JobManager::Open(FreshDir("metrics_here"), options);
+  const JobView done = WaitFinal(*manager, *manager->Submit(FrozenLakeRequest(5)));
+  ASSERT_EQ(done.state, JobState::kDone);
+  const auto f = manager->metrics().Collect();
+  EXPECT_EQ(SampleValue(f, "erpo_iterations_total"), 5);
+  EXPECT_EQ(SampleValue(f, "erpo_iterations_sampled_here_total"), 5);
+  EXPECT_EQ(SampleValue(f, "erpo_env_steps_total"), static_cast<double>(done.total_env_steps));
+  EXPECT_EQ(SampleValue(f, "erpo_leases_offered_total"), 0);
 }
 
 // The scheduler's own rules (round-robin, slots, back-off, expiry, copies) are unit-tested on a
@@ -519,7 +598,10 @@ TEST(JobManagerTest, EndedJobThreadsAreJoinedWhenTheNextJobStarts) {
 
 TEST(JobManagerTest, ReopenedManagerResumesTheJobAndEndsWithTheSamePolicy) {
   const std::string dir = FreshDir("resume");
-  const JobRequest request = FrozenLakeRequest(30);
+  // Long enough that it cannot end before the manager stops: a job runs up to 64 iterations
+  // ahead of its durable ones (the committer's queue), which a 30-iteration job sometimes did.
+  JobRequest request = FrozenLakeRequest(200);
+  request.params["patience"] = "10000";  // to max_iterations
   std::string id;
   {
     auto manager = *JobManager::Open(dir, {});
@@ -532,11 +614,11 @@ TEST(JobManagerTest, ReopenedManagerResumesTheJobAndEndsWithTheSamePolicy) {
   const JobView reopened = *manager->GetJob(id);
   EXPECT_EQ(reopened.state, JobState::kRunning);
   EXPECT_GE(reopened.iterations, 5);
-  EXPECT_LT(reopened.iterations, 30);
+  EXPECT_LT(reopened.iterations, 200);
   ThreadWorker worker(manager.get());
   const JobView done = WaitFinal(*manager, id);
   EXPECT_EQ(done.state, JobState::kDone);
-  EXPECT_EQ(done.iterations, 30);
+  EXPECT_EQ(done.iterations, 200);
   auto [policy, iterations] = *manager->GetPolicy(id, PolicyWhich::kTrain);
   ExpectBitIdentical(policy, InProcessPolicy(request));
 }

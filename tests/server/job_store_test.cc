@@ -723,5 +723,29 @@ TEST_F(JobStoreTest, ConcurrentUseFromFourThreadsOnDifferentJobs) {
   }
 }
 
+// Several iterations in one transaction: all written, the last snapshot given kept; a batch that
+// does not follow the committed ones, or skips, changes nothing.
+TEST_F(JobStoreTest, CommitIterationsWritesConsecutiveIterationsAllOrNothing) {
+  auto store = OpenStore();
+  ASSERT_TRUE(store->CreateJob(Job("a")).ok());
+  ASSERT_TRUE(store->CommitIteration("a", 0, Record(0), SnapshotFor(0)).ok());
+  const std::string r1 = Record(1), r2 = Record(2), r3 = Record(3), s2 = SnapshotFor(2);
+  ASSERT_TRUE(store->CommitIterations("a", {{1, r1, std::nullopt}, {2, r2, s2}, {3, r3, std::nullopt}}).ok());
+  EXPECT_EQ(store->GetJob("a")->iterations, 4);
+  EXPECT_THAT(IterationNumbers(*store->ListIterations("a", 0)), ElementsAre(0, 1, 2, 3));
+  EXPECT_EQ(**store->LatestSnapshot("a"), s2);  // the newest given, of iteration 2
+  EXPECT_EQ(store->GetJob("a")->last_record, r3);
+
+  const std::string r4 = Record(4), r6 = Record(6);
+  EXPECT_EQ(store->CommitIterations("a", {{4, r4, std::nullopt}, {6, r6, std::nullopt}}).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->CommitIterations("a", {{3, r3, std::nullopt}, {4, r4, std::nullopt}}).code(),
+            absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(store->CommitIterations("a", {{5, Record(5), std::nullopt}}).code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store->GetJob("a")->iterations, 4);
+  EXPECT_THAT(IterationNumbers(*store->ListIterations("a", 0)), ElementsAre(0, 1, 2, 3));
+}
+
 }  // namespace
 }  // namespace erpo::server

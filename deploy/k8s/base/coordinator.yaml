@@ -19,6 +19,13 @@ spec:
       targetPort: grpc
       protocol: TCP
       appProtocol: grpc
+    # Prometheus metrics (docs/METRICS.md): a ServiceMonitor or endpoints discovery on this port
+    # gives the series a `service` label, which the pending-shards HPA example needs.
+    - name: metrics
+      port: 9431
+      targetPort: metrics
+      protocol: TCP
+      appProtocol: http
 ---
 # The StatefulSet's governing Service (headless): gives the pod its stable DNS name
 # erpo-coordinator-0.erpo-coordinator-headless. Workers and clients use erpo-coordinator.
@@ -64,6 +71,11 @@ spec:
       labels:
         app.kubernetes.io/name: erpo
         app.kubernetes.io/component: coordinator
+      # For a Prometheus that discovers pods by these (the kubernetes_sd convention).
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9431"
+        prometheus.io/path: /metrics
     spec:
       # SIGTERM: the coordinator stops its jobs (they resume from their last committed
       # iteration at the next start) and gives open streams 5 s (server/coordinator_main.cc)
@@ -99,12 +111,19 @@ spec:
             - /etc/erpo/tokens/client-token
             - --worker-token-file
             - /etc/erpo/tokens/worker-token
+            # Prometheus text format at :9431/metrics, plaintext and without a token (the
+            # gRPC port's TLS and tokens do not cover it): docs/METRICS.md.
+            - --metrics-listen
+            - 0.0.0.0:9431
           env:
             - name: TMPDIR  # SQLite's temporary files; the root filesystem is read-only
               value: /tmp
           ports:
             - name: grpc
               containerPort: 7431
+              protocol: TCP
+            - name: metrics
+              containerPort: 9431
               protocol: TCP
           # Native gRPC probes (Kubernetes 1.24 or later; GA in 1.27) on grpc.health.v1: the
           # coordinator enables gRPC's default health service, which answers SERVING for the

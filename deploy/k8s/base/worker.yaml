@@ -24,6 +24,12 @@ spec:
       labels:
         app.kubernetes.io/name: erpo
         app.kubernetes.io/component: worker
+      # For a Prometheus that discovers pods by these (the kubernetes_sd convention): each
+      # worker is a target of its own (busy fraction, shards served: docs/METRICS.md).
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9432"
+        prometheus.io/path: /metrics
     spec:
       # SIGTERM: the worker sends Drain, stops taking leases, finishes the ones it holds (at
       # most four a slot) and exits. Measured shards take milliseconds to a few seconds; 60 s
@@ -52,6 +58,9 @@ spec:
             - $(ERPO_THREADS)
             - --token-file
             - /etc/erpo/tokens/worker-token
+            # Prometheus text format at :9432/metrics (plaintext, no token): docs/METRICS.md.
+            - --metrics-listen
+            - 0.0.0.0:9432
           env:
             # One sampling slot per CPU of the limit (rounded up). Without it the worker would
             # take the node's core count, whatever the pod's CPU limit.
@@ -61,10 +70,15 @@ spec:
                   containerName: erpo-worker
                   resource: limits.cpu
                   divisor: "1"
-          # No probes: the worker listens on no port and has no health command. A worker that
-          # cannot reach the coordinator retries with backoff (that is not a reason to restart
-          # it); one with an unreadable token or certificate file exits, and the pod restarts;
-          # a stuck one loses its leases to the coordinator's lease deadline. No Service routes
+          ports:
+            - name: metrics
+              containerPort: 9432
+              protocol: TCP
+          # No probes: the worker's only port is its metrics endpoint, whose HTTP threads answer
+          # whatever its sampling does, and it has no health command. A worker that cannot
+          # reach the coordinator retries with backoff (that is not a reason to restart it);
+          # one with an unreadable token or certificate file exits, and the pod restarts; a
+          # stuck one loses its leases to the coordinator's lease deadline. No Service routes
           # to workers, so readiness would gate nothing.
           # Memory from measurements (docs/KUBERNETES.md, "Resources"): peak 300 MB with two
           # threads on a 10^6-state job; the worker keeps up to about 2 GiB of job tables
