@@ -217,6 +217,11 @@ int main(int argc, char** argv) {
     std::cerr << "erpo-coordinator: cannot listen on " << listen << "\n";
     return 1;
   }
+  // The health service answers for the whole server ("") and, by name, for each API; all turn
+  // NOT_SERVING once a drain begins, so a load balancer or readiness probe stops sending.
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  health->SetServingStatus(erpo::v1::ErpoService::service_full_name(), true);
+  health->SetServingStatus(erpo::v1::WorkerService::service_full_name(), true);
   const std::string host = listen.substr(0, listen.rfind(':'));
   std::cout << "erpo-coordinator listening on " << host << ":" << port << std::endl;
   spdlog::info("state in {}; {}, {}", state_dir, auth->enabled() ? "bearer tokens required" : "no tokens",
@@ -241,6 +246,7 @@ int main(int argc, char** argv) {
     int signal = 0;
     sigwait(&signals, &signal);
     spdlog::info("signal {}: shutting down; running jobs resume at the next start", signal);
+    health->SetServingStatus(false);
     (*manager)->Shutdown();
     server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
   });

@@ -17,14 +17,28 @@
 namespace erpo::server::rpc {
 namespace {
 
+// A status message travels in a header, and gRPC drops an answer whose headers pass its
+// metadata limit (8 KiB by default): the client then waits for its deadline. A message that
+// echoes a client's value (a 200,000-character environment name, say) is cut in the middle to
+// this many characters, saying how many were left out.
+constexpr size_t kMaxStatusMessage = 1024;
+constexpr size_t kStatusHead = 700;
+constexpr size_t kStatusTail = 200;
+
+std::string Bounded(absl::string_view message) {
+  if (message.size() <= kMaxStatusMessage) return std::string(message);
+  return absl::StrCat(message.substr(0, kStatusHead), " ... (", message.size() - kStatusHead - kStatusTail,
+                      " characters left out) ... ", message.substr(message.size() - kStatusTail));
+}
+
 // absl and gRPC share the canonical status codes.
 grpc::Status ToGrpc(const absl::Status& status) {
   return status.ok() ? grpc::Status::OK
-                     : grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+                     : grpc::Status(static_cast<grpc::StatusCode>(status.code()), Bounded(status.message()));
 }
 
 grpc::Status Invalid(const std::string& message) {
-  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, message);
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, Bounded(message));
 }
 
 absl::StatusOr<core::EnvironmentSource> SourceFromProto(const v1::EnvironmentRef& ref, const char* field) {
@@ -314,9 +328,9 @@ grpc::Status ErpoServiceImpl::UploadEnvironment(grpc::ServerContext* context,
   if (!upload) return Invalid("an upload needs at least one chunk");
   if (!upload->complete) {
     return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
-                        absl::StrCat("upload ", upload->digest, " has ", upload->received_bytes, " of ",
+                        Bounded(absl::StrCat("upload ", upload->digest, " has ", upload->received_bytes, " of ",
                                      upload->total_bytes, " bytes; send the rest from offset ",
-                                     upload->received_bytes));
+                                     upload->received_bytes)));
   }
   response->set_digest(upload->digest);
   response->set_bytes(upload->total_bytes);

@@ -183,6 +183,124 @@ TEST(IntegrationBadInput, UnknownJobIsNotFoundEverywhere) {
   EXPECT_TRUE(absl::StrContains(status.err, unknown)) << status.err;
 }
 
+// Every RPC answers a request whose value is too long with a short error (the value cut in the
+// middle, saying how much was left out): a status that echoed it whole passed gRPC's metadata
+// limit, so the answer never came and the client waited for its deadline.
+TEST(IntegrationBadInput, LongValuesGetShortErrorsFromEveryRpc) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  const std::string huge(200000, 'x');
+  const std::string long_id(100000, 'j');
+  auto deadline = [](grpc::ClientContext& context) {
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+  };
+  auto expect_short = [](const std::string& rpc, const grpc::Status& st, grpc::StatusCode code) {
+    EXPECT_EQ(st.error_code(), code) << rpc << ": " << st.error_message().substr(0, 300);
+    EXPECT_LE(st.error_message().size(), 1100u) << rpc;
+  };
+  auto submit = [&](const v1::JobSpec& spec) {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::SubmitJobRequest request;
+    *request.mutable_spec() = spec;
+    v1::SubmitJobResponse response;
+    return cluster.stub().SubmitJob(&context, request, &response);
+  };
+  {
+    v1::JobSpec spec = GoodSpec();
+    spec.mutable_env()->set_catalogue_name(huge);
+    const grpc::Status st = submit(spec);
+    expect_short("SubmitJob env name", st, grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_TRUE(absl::StrContains(st.error_message(), "characters left out")) << st.error_message();
+    EXPECT_TRUE(absl::StrContains(st.error_message(), "spec.env")) << st.error_message();
+  }
+  {
+    v1::JobSpec spec = GoodSpec();
+    (*spec.mutable_params())[huge] = "1";
+    expect_short("SubmitJob param key", submit(spec), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  {
+    v1::JobSpec spec = GoodSpec();
+    (*spec.mutable_params())["alpha"] = huge;
+    expect_short("SubmitJob param value", submit(spec), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::GetJobRequest request;
+    request.set_job_id(long_id);
+    v1::Job job;
+    expect_short("GetJob", cluster.stub().GetJob(&context, request, &job), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::CancelJobRequest request;
+    request.set_job_id(long_id);
+    v1::CancelJobResponse response;
+    expect_short("CancelJob", cluster.stub().CancelJob(&context, request, &response), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::WatchJobRequest request;
+    request.set_job_id(long_id);
+    auto reader = cluster.stub().WatchJob(&context, request);
+    v1::JobEvent event;
+    while (reader->Read(&event)) {
+    }
+    expect_short("WatchJob", reader->Finish(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::GetPolicyRequest request;
+    request.set_job_id(long_id);
+    auto reader = cluster.stub().GetPolicy(&context, request);
+    v1::PolicyChunk chunk;
+    while (reader->Read(&chunk)) {
+    }
+    expect_short("GetPolicy", reader->Finish(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::ListJobsRequest request;
+    request.set_page_token(long_id);
+    v1::ListJobsResponse response;
+    expect_short("ListJobs", cluster.stub().ListJobs(&context, request, &response),
+                 grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::GetUploadRequest request;
+    request.set_digest(long_id);
+    v1::GetUploadResponse response;
+    expect_short("GetUpload", cluster.stub().GetUpload(&context, request, &response), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext context;
+    deadline(context);
+    v1::UploadEnvironmentResponse response;
+    auto writer = cluster.stub().UploadEnvironment(&context, &response);
+    v1::UploadEnvironmentChunk chunk;
+    chunk.set_digest(long_id);
+    chunk.set_total_bytes(4);
+    chunk.set_data("abcd");
+    writer->Write(chunk);
+    writer->WritesDone();
+    expect_short("UploadEnvironment", writer->Finish(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  // The CLI of a 9,000-character id: the coordinator's NOT_FOUND, not a metadata error.
+  const CommandResult status = RunCli({"--coordinator", cluster.coordinator().address(), "status",
+                                       std::string(9000, 'k')}, cluster.dir());
+  EXPECT_EQ(status.exit_code, 1) << status.err.substr(0, 300);
+  EXPECT_FALSE(absl::StrContains(status.err, "metadata")) << status.err.substr(0, 300);
+  EXPECT_TRUE(absl::StrContains(status.err, "characters left out")) << status.err.substr(0, 300);
+  EXPECT_TRUE(cluster.coordinator().process().Running());
+}
+
 // A loopback port nothing listens on: bound, then released.
 int UnusedPort() {
   const int fd = socket(AF_INET, SOCK_STREAM, 0);
