@@ -229,13 +229,12 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
                           {"wall_seconds", wall}};
       out << j.dump() << "\n";
     } else {  // the newest evaluation on every line
-      const std::optional<double> evaluated_iteration =
-          evaluated ? std::optional<double>(static_cast<double>(*evaluated->evaluated_iteration)) : std::nullopt;
       out << absl::StrFormat("%5d %6.3f %12.2f %9.2f %12s %10s %7s %10s %12d %9.3f\n", record->iteration,
                              record->w, record->mean_return, record->return_ci95,
                              OptionalText(evaluated ? evaluated->train_return : std::nullopt, "%.2f"),
                              OptionalText(evaluated ? evaluated->train_optimality : std::nullopt, "%.4f"),
-                             OptionalText(evaluated_iteration, "%.0f"), OptionalText(greedy_optimality, "%.4f"),
+                             evaluated ? absl::StrCat(*evaluated->evaluated_iteration) : std::string("-"),
+                             OptionalText(greedy_optimality, "%.4f"),
                              record->total_env_steps, wall);
     }
     last = *record;

@@ -84,7 +84,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Open(const std::string& 
       ERPO_ASSIGN_OR_RETURN(std::vector<StoredIteration> iterations, manager->store_->ListIterations(s.job_id, 0));
       for (const StoredIteration& it : iterations) {
         auto report = DecodeReport(it.record);
-        if (report.ok()) j->reports.push_back(*report);
+        if (report.ok()) j->AddReport(*std::move(report));
       }
       if (!restored.ok()) {
         ERPO_RETURN_IF_ERROR(manager->store_->SetState(s.job_id, JobState::kFailed,
@@ -317,17 +317,13 @@ JobView JobManager::ViewOf(const Job& job) const {
     view.last = job.reports.back();
     // The newest evaluation so far: with background evaluation most records carry none.
     core::IterationRecord& last = view.last->record;
-    if (!last.evaluated_iteration && job.optimal_return && job.request.evaluate) {
-      for (auto it = job.reports.rbegin(); it != job.reports.rend(); ++it) {
-        const core::IterationRecord& r = it->record;
-        if (!r.evaluated_iteration) continue;
-        last.evaluated_iteration = r.evaluated_iteration;
-        last.train_return = r.train_return;
-        last.train_optimality = r.train_optimality;
-        last.greedy_return = r.greedy_return;
-        last.greedy_optimality = r.greedy_optimality;
-        break;
-      }
+    if (!last.evaluated_iteration && job.last_evaluated) {
+      const core::IterationRecord& r = job.reports[*job.last_evaluated].record;
+      last.evaluated_iteration = r.evaluated_iteration;
+      last.train_return = r.train_return;
+      last.train_optimality = r.train_optimality;
+      last.greedy_return = r.greedy_return;
+      last.greedy_optimality = r.greedy_optimality;
     }
   }
   if (view.last) view.total_env_steps = view.last->record.total_env_steps;

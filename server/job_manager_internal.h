@@ -52,7 +52,14 @@ struct JobManager::Job {
   std::string message;
   int64_t created_unix_ms = 0;
   int64_t updated_unix_ms = 0;
-  std::vector<IterationReport> reports;  // committed, in order
+  std::vector<IterationReport> reports;  // committed, in order: append with AddReport
+  // The newest of them with an exact evaluation (views show it; with background evaluation
+  // most records carry none, and a scan back would cost a pass over them every GetJob).
+  std::optional<size_t> last_evaluated;
+  void AddReport(IterationReport report) {
+    if (report.record.evaluated_iteration) last_evaluated = reports.size();
+    reports.push_back(std::move(report));
+  }
   bool cancel_requested = false;
   absl::Time started = absl::Now();
 

@@ -241,7 +241,7 @@ class JobManager::Committer {
           job_->committed_iterations = commits.back().report.record.iteration + 1;
         }
         base::MutexLock lock(manager_->mu_);
-        for (const Commit& commit : commits) job_->reports.push_back(commit.report);
+        for (const Commit& commit : commits) job_->AddReport(commit.report);
         job_->snapshot_current = commits.back().snapshot.has_value();
         job_->updated_unix_ms = NowUnixMs();
         manager_->job_progress_.NotifyAll();
