@@ -14,3 +14,10 @@ add_library(erpo::metrics_endpoint ALIAS erpo_metrics_endpoint)
 target_include_directories(erpo_metrics_endpoint PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(erpo_metrics_endpoint PUBLIC prometheus-cpp::core absl::status absl::statusor absl::strings
                       PRIVATE prometheus-cpp::pull Threads::Threads)
+
+# `--log-format text|json` of erpo-coordinator and erpo-worker: spdlog's lines or one JSON
+# object per line.
+add_library(erpo_log_format log_format.cc)
+add_library(erpo::log_format ALIAS erpo_log_format)
+target_include_directories(erpo_log_format PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(erpo_log_format PUBLIC spdlog::spdlog absl::status absl::statusor absl::strings)

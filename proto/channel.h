@@ -30,6 +30,18 @@ struct CoordinatorChannel {
 // INVALID_ARGUMENT naming the unreadable file.
 absl::StatusOr<CoordinatorChannel> OpenChannel(const ChannelOptions& options);
 
+// Keepalive, on both ends of every connection: each side pings after kKeepaliveTimeMs without
+// traffic and closes the connection when no answer comes within kKeepaliveTimeoutMs. A peer that
+// vanished without a FIN or RST (a frozen host, a cut link) is so found within about 20 s:
+// the coordinator then re-offers its leases at once rather than at their deadline, and a worker
+// or `erpo watch` reconnects rather than waiting on a dead connection forever.
+inline constexpr int kKeepaliveTimeMs = 10'000;
+inline constexpr int kKeepaliveTimeoutMs = 10'000;
+
+// The coordinator's side of the keepalive, which also lets clients ping that often (gRPC's
+// default minimum interval is 5 minutes; a client pinging more often is sent away).
+void ConfigureServerKeepalive(grpc::ServerBuilder& builder);
+
 }  // namespace erpo::wire
 
 #endif  // ERPO_PROTO_CHANNEL_H_

@@ -17,7 +17,8 @@ namespace erpo::wire {
 // The worker protocol's revision (worker.proto Hello.protocol). Raised whenever a message
 // changes so that one side would misread the other: a coordinator and a worker of different
 // builds then refuse each other in so many words instead of rejecting every result.
-inline constexpr uint32_t kWorkerProtocol = 2;
+// 3: a lease carries the job's environment only the first time it goes to a worker.
+inline constexpr uint32_t kWorkerProtocol = 3;
 
 void ToProto(const rollout::BatchStatistics& stats, v1::BatchStatistics* out);
 // INVALID_ARGUMENT, naming the field, for a payload that is not whole values of its width or

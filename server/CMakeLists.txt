@@ -28,9 +28,9 @@ target_link_libraries(erpo_jobs PUBLIC erpo::core erpo::store erpo::coordinator_
 
 # The RPC layer and the coordinator executable.
 add_library(erpo_coordinator_rpc rpc/auth.cc rpc/conversions.cc rpc/coordinator_service.cc
-            rpc/coordinator_worker_stream.cc)
+            rpc/coordinator_worker_stream.cc rpc/stream_limits.cc)
 add_library(erpo::coordinator_rpc ALIAS erpo_coordinator_rpc)
 target_link_libraries(erpo_coordinator_rpc PUBLIC erpo::jobs erpo::wire gRPC::grpc++ spdlog::spdlog)
 add_executable(erpo-coordinator coordinator_main.cc)
-target_link_libraries(erpo-coordinator PRIVATE erpo::coordinator_rpc erpo::base erpo::metrics_endpoint
+target_link_libraries(erpo-coordinator PRIVATE erpo::coordinator_rpc erpo::channel erpo::base erpo::log_format erpo::metrics_endpoint
                       gRPC::grpc++_reflection)

@@ -22,6 +22,7 @@
 #include "absl/synchronization/mutex.h"
 #include "base/batch_memory.h"
 #include "base/command_line.h"
+#include "base/log_format.h"
 #include "base/metrics_endpoint.h"
 #include "base/mutex.h"
 #include "envs/oracle.h"
@@ -29,9 +30,9 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/job_manager.h"
+#include "proto/channel.h"
 #include "server/metrics.h"
 #include "server/rpc/coordinator_service.h"
-#include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 
 namespace {
@@ -53,6 +54,8 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"state-dir", "DIR", "state directory (default ./erpo-state)"},
       {"lease-timeout", "SECONDS",
        "a shard not returned within this is offered again (default 60)"},
+      {"hello-timeout", "SECONDS",
+       "a worker stream that has not said hello within this is ended (default 10)"},
       {"oracle-limit", "N", "skip exact evaluation above N outcome evaluations (default 2e9)"},
       {"upload-quota", "BYTES", "uploaded table files kept in all, complete or not (default 4 GiB)"},
       {"client-token-file", "F", "bearer token clients must send (first line of F)"},
@@ -68,6 +71,9 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"metrics-listen", "HOST:PORT",
        "serve Prometheus metrics at http://HOST:PORT/metrics (default: no\n"
        "endpoint; HOST an IPv4 address or localhost; docs/METRICS.md)"},
+      {"log-format", "text|json",
+       "standard error as spdlog's text lines (default) or one JSON object\n"
+       "per line: time, level, component, job, message (docs/OPERATIONS.md)"},
       {"help", "", "show this help"},
   };
   return *flags;
@@ -101,7 +107,6 @@ int main(int argc, char** argv) {
   std::signal(SIGXFSZ, SIG_IGN);
   // Abseil's lock-order checking costs a graph lookup per lock; the locking here is simple.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
-  spdlog::set_default_logger(spdlog::stderr_color_mt("coordinator"));  // stdout: the address
   auto line =
       erpo::base::CommandLine::ParseProgram("erpo-coordinator", argc, argv, CoordinatorFlags());
   if (!line.ok()) return UsageError(std::string(line.status().message()));
@@ -109,6 +114,9 @@ int main(int argc, char** argv) {
     std::cout << erpo::base::FormatHelp(kUsage, kSummary, CoordinatorFlags());
     return 0;
   }
+  auto log_format = erpo::base::ParseLogFormat(line->Get("log-format").value_or("text"));
+  if (!log_format.ok()) return UsageError(std::string(log_format.status().message()));
+  erpo::base::StartLogging("coordinator", *log_format);  // on standard error; stdout: the address
   const std::string listen = line->Get("listen").value_or("127.0.0.1:7431");
   const std::string state_dir = line->Get("state-dir").value_or("erpo-state");
   erpo::server::ManagerOptions options;
@@ -118,6 +126,14 @@ int main(int argc, char** argv) {
       return UsageError("--lease-timeout must be seconds in [0.1, 86400]");
     }
     options.lease_timeout = absl::Seconds(seconds);
+  }
+  erpo::server::rpc::StreamBounds stream_bounds;
+  if (auto text = line->Get("hello-timeout")) {
+    double seconds = 0;
+    if (!absl::SimpleAtod(*text, &seconds) || !(seconds >= 0.1 && seconds <= 3600)) {
+      return UsageError("--hello-timeout must be seconds in [0.1, 3600]");
+    }
+    stream_bounds.hello_timeout = absl::Seconds(seconds);
   }
   if (auto text = line->Get("oracle-limit")) {
     auto max_work = erpo::envs::ParseOracleLimit(*text);
@@ -202,14 +218,19 @@ int main(int argc, char** argv) {
     std::cerr << "erpo-coordinator: state directory '" << state_dir << "': " << manager.status().message() << "\n";
     return 1;
   }
-  erpo::server::rpc::ErpoServiceImpl client_api(manager->get(), &*auth);
-  erpo::server::rpc::WorkerServiceImpl worker_api(manager->get(), &*auth);
+  erpo::server::rpc::ErpoServiceImpl client_api(manager->get(), &*auth, stream_bounds);
+  erpo::server::rpc::WorkerServiceImpl worker_api(manager->get(), &*auth, stream_bounds);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(listen, credentials, &port);
   builder.SetMaxReceiveMessageSize(64 << 20);  // a submitted base policy may be large
+  erpo::wire::ConfigureServerKeepalive(builder);
+  // Headers of up to 64 KiB reach the handlers (gRPC's default is 8 KiB), so that an oversized
+  // credential is answered UNAUTHENTICATED like any other bad one, not RESOURCE_EXHAUSTED or
+  // UNAVAILABLE by the transport, depending on the RPC.
+  builder.AddChannelArgument(GRPC_ARG_MAX_METADATA_SIZE, 64 << 10);
   builder.RegisterService(&client_api);
   builder.RegisterService(&worker_api);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();

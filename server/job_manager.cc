@@ -352,6 +352,10 @@ absl::StatusOr<JobView> JobManager::StoredView(absl::string_view job_id) {
   return ViewOfStored(*stored);
 }
 
+std::string JobManager::PageTokenAfter(int64_t created_unix_ms, absl::string_view job_id) {
+  return absl::StrCat(created_unix_ms, ":", job_id);
+}
+
 absl::StatusOr<JobManager::JobPage> JobManager::ListJobs(int page_size, absl::string_view page_token) {
   if (page_size < 0) return absl::InvalidArgumentError(absl::StrCat("page_size must be >= 0; got ", page_size));
   std::optional<JobStore::ListAfter> after;
@@ -364,6 +368,12 @@ absl::StatusOr<JobManager::JobPage> JobManager::ListJobs(int page_size, absl::st
           absl::StrCat("page_token '", page_token, "' is not one this coordinator gave (use next_page_token)"));
     }
     key.job_id = std::string(page_token.substr(colon + 1));
+    // A well-formed token must still name a job, at its created time, that this store has.
+    absl::StatusOr<StoredJob> named = store_->GetJob(key.job_id, /*with_spec=*/false);
+    if (!named.ok() || named->created_unix_ms != key.created_unix_ms) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("page_token '", page_token, "' is not one this coordinator gave (use next_page_token)"));
+    }
     after = std::move(key);
   }
   ERPO_ASSIGN_OR_RETURN(std::vector<StoredJob> stored,
@@ -371,7 +381,7 @@ absl::StatusOr<JobManager::JobPage> JobManager::ListJobs(int page_size, absl::st
   JobPage page;
   if (page_size > 0 && static_cast<int>(stored.size()) > page_size) {
     stored.resize(static_cast<size_t>(page_size));
-    page.next_page_token = absl::StrCat(stored.back().created_unix_ms, ":", stored.back().job_id);
+    page.next_page_token = PageTokenAfter(stored.back().created_unix_ms, stored.back().job_id);
   }
   std::vector<JobView>& views = page.jobs;
   views.reserve(stored.size());
@@ -523,7 +533,7 @@ LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, const Job& 
   LeaseOffer offer;
   offer.lease_id = lease.id;
   offer.job_id = job.id;
-  offer.env = job.request.env;
+  if (policy_sync_.SendEnvironment(lease.worker, job.id)) offer.env = job.request.env;
   offer.iteration = lease.iteration;
   offer.first_episode = lease.first;
   offer.count = lease.count;

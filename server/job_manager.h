@@ -42,7 +42,7 @@ enum class PolicyWhich { kTrain, kNew, kGreedy };
 struct LeaseOffer {
   uint64_t lease_id = 0;
   std::string job_id;
-  core::EnvironmentSource env;
+  std::optional<core::EnvironmentSource> env;  // none: the worker was sent it with an earlier lease
   int64_t iteration = 0;
   int64_t first_episode = 0;
   int64_t count = 0;
@@ -131,6 +131,8 @@ class JobManager {
     std::string next_page_token;
   };
   absl::StatusOr<JobPage> ListJobs(int page_size = 0, absl::string_view page_token = {});
+  // The page token that lists the jobs after this one (for a page cut short by its caller).
+  static std::string PageTokenAfter(int64_t created_unix_ms, absl::string_view job_id);
   absl::StatusOr<JobView> Cancel(absl::string_view job_id);
   // Committed iterations from `from_iteration` on, waiting up to `timeout` for at least one
   // new one unless the job is final; `job` is its state after them.

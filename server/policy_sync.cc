@@ -54,6 +54,11 @@ std::vector<PolicyRowsUpdate> PolicySync::UpdatesFor(uint64_t worker, const std:
   return updates;
 }
 
+bool PolicySync::SendEnvironment(uint64_t worker, const std::string& job_id) {
+  Sent& sent = sent_[worker][job_id];
+  return !std::exchange(sent.has_env, true);
+}
+
 void PolicySync::Forget(uint64_t worker, const std::string& job_id) {
   if (auto w = sent_.find(worker); w != sent_.end()) w->second.erase(job_id);
 }

@@ -36,6 +36,9 @@ class PolicySync {
                                            const envs::PolicyTable& pi_old,
                                            const envs::PolicyTable& pi_new, int64_t version,
                                            absl::Span<const int32_t> changed_rows, bool all_changed);
+  // True the first time it is asked for a worker and job (and after Forget): the lease then
+  // carries the job's environment, which the worker keeps.
+  bool SendEnvironment(uint64_t worker, const std::string& job_id);
   // The worker may have lost what it was sent of the job (it failed a lease): resend in full.
   void Forget(uint64_t worker, const std::string& job_id);
   void ForgetJob(const std::string& job_id);
@@ -43,6 +46,7 @@ class PolicySync {
 
  private:
   struct Sent {
+    bool has_env = false;
     bool has_old = false;
     int64_t new_version = -1;
   };

@@ -20,4 +20,4 @@ add_library(erpo::worker_rpc ALIAS erpo_worker_rpc)
 target_link_libraries(erpo_worker_rpc PUBLIC erpo::job_table_cache erpo::worker_metrics erpo::rollout erpo::wire erpo::channel
                       gRPC::grpc++ spdlog::spdlog absl::time)
 add_executable(erpo-worker worker_main.cc)
-target_link_libraries(erpo-worker PRIVATE erpo::worker_rpc erpo::base erpo::metrics_endpoint)
+target_link_libraries(erpo-worker PRIVATE erpo::worker_rpc erpo::base erpo::log_format erpo::metrics_endpoint)

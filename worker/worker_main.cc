@@ -13,8 +13,8 @@
 #include "absl/synchronization/mutex.h"
 #include "base/batch_memory.h"
 #include "base/command_line.h"
+#include "base/log_format.h"
 #include "base/metrics_endpoint.h"
-#include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "worker/worker_client.h"
 #include "worker/worker_metrics.h"
@@ -42,6 +42,9 @@ const std::vector<erpo::base::FlagSpec>& WorkerFlags() {
       {"metrics-listen", "HOST:PORT",
        "serve Prometheus metrics at http://HOST:PORT/metrics (default: no\n"
        "endpoint; HOST an IPv4 address or localhost; docs/METRICS.md)"},
+      {"log-format", "text|json",
+       "standard error as spdlog's text lines (default) or one JSON object\n"
+       "per line: time, level, component, job, message (docs/OPERATIONS.md)"},
       {"help", "", "show this help"},
   };
   return *flags;
@@ -88,6 +91,8 @@ int main(int argc, char** argv) {
       return UsageError("--slow must be milliseconds in [0, 600000]");
     }
   }
+  auto log_format = erpo::base::ParseLogFormat(line->Get("log-format").value_or("text"));
+  if (!log_format.ok()) return UsageError(std::string(log_format.status().message()));
   std::optional<erpo::base::MetricsAddress> metrics_address;
   if (auto text = line->Get("metrics-listen")) {
     auto parsed = erpo::base::ParseMetricsAddress(*text);
@@ -96,7 +101,7 @@ int main(int argc, char** argv) {
   }
   erpo::base::WarmHeapForService();  // before any thread starts, so all share the one arena
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);  // see the coordinator
-  spdlog::set_default_logger(spdlog::stderr_color_mt("worker"));
+  erpo::base::StartLogging("worker", *log_format);
   options.metrics = std::make_shared<erpo::worker::WorkerMetrics>(options.threads);
   std::unique_ptr<erpo::base::MetricsEndpoint> metrics_endpoint;
   if (metrics_address) {

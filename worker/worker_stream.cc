@@ -38,6 +38,10 @@ absl::StatusOr<std::shared_ptr<const envs::Environment>> BuildFromRef(
     auto entry = envs::FindCatalogueEntry(ref.catalogue_name());
     if (!entry.ok()) return entry.status();
     spec = (*entry)->spec;
+  } else if (ref.source_case() == v1::EnvironmentRef::SOURCE_NOT_SET) {
+    // Sent with an earlier lease, and forgotten since: failing this lease makes the
+    // coordinator send it again.
+    return absl::FailedPreconditionError("the lease names no environment and this worker no longer holds the job's");
   } else {
     auto parsed = envs::ParseEnvironmentSpec(ref.spec_text());
     if (!parsed.ok()) return parsed.status();

@@ -74,7 +74,9 @@ def _environment_name(ref) -> str:
         return ref.catalogue_name
     if source == "upload_digest":
         return ref.upload_digest
-    return "spec" if source == "spec_text" else ""
+    # A spec text the coordinator left out of a Job (over 64 KiB, or any in a listing) leaves
+    # the reference empty.
+    return "spec"
 
 
 @dataclass(frozen=True)

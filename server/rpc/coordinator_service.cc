@@ -119,11 +119,22 @@ absl::StatusOr<JobRequest> JobRequestFromProto(const v1::JobSpec& spec) {
   return request;
 }
 
-void JobViewToProto(const JobView& view, v1::Job* out) {
+void JobViewToProto(const JobView& view, v1::Job* out, size_t max_spec_text) {
   out->set_job_id(view.job_id);
   v1::JobSpec* spec = out->mutable_spec();
-  SourceToProto(view.request.env, spec->mutable_env());
-  if (view.request.base_env) SourceToProto(*view.request.base_env, spec->mutable_base_env());
+  // An empty EnvironmentRef stands for a spec text left out.
+  if (view.request.env.spec_text.size() > max_spec_text) {
+    out->set_env_spec_text_bytes(static_cast<int64_t>(view.request.env.spec_text.size()));
+    spec->mutable_env();
+  } else {
+    SourceToProto(view.request.env, spec->mutable_env());
+  }
+  if (view.request.base_env && view.request.base_env->spec_text.size() > max_spec_text) {
+    out->set_base_spec_text_bytes(static_cast<int64_t>(view.request.base_env->spec_text.size()));
+    spec->mutable_base_env();
+  } else if (view.request.base_env) {
+    SourceToProto(*view.request.base_env, spec->mutable_base_env());
+  }
   if (view.base_policy_shape) {  // the shape only: a table can be large
     spec->mutable_base_policy()->set_states(view.base_policy_shape->first);
     spec->mutable_base_policy()->set_actions(view.base_policy_shape->second);
@@ -182,8 +193,20 @@ grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::L
   }
   auto page = manager_->ListJobs(request->page_size(), request->page_token());
   if (!page.ok()) return ToGrpc(page.status());
-  for (const JobView& view : page->jobs) JobViewToProto(view, response->add_jobs());
+  // Summaries: no spec text, and a page cut short once it holds kMaxListBytes.
+  constexpr size_t kMaxListBytes = 2 << 20;
+  size_t bytes = 0;
   response->set_next_page_token(page->next_page_token);
+  for (const JobView& view : page->jobs) {
+    if (bytes >= kMaxListBytes) {
+      const v1::Job& last = response->jobs(response->jobs_size() - 1);
+      response->set_next_page_token(JobManager::PageTokenAfter(last.created_unix_ms(), last.job_id()));
+      break;
+    }
+    v1::Job* job = response->add_jobs();
+    JobViewToProto(view, job, /*max_spec_text=*/0);
+    bytes += job->ByteSizeLong();
+  }
   const ManagerCounters counters = manager_->counters();
   v1::ServiceCounters* out = response->mutable_counters();
   out->set_leases_offered(counters.leases_offered);
@@ -213,6 +236,8 @@ grpc::Status ErpoServiceImpl::WatchJob(grpc::ServerContext* context, const v1::W
   const RpcTimer timer(manager_->metrics(), Rpc::kWatchJob);
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kClient); !st.ok()) return st;
   if (request->from_iteration() < 0) return Invalid("from_iteration: must be >= 0");
+  absl::StatusOr<StreamLimiter::Slot> slot = watch_streams_.Acquire(context->peer());
+  if (!slot.ok()) return ToGrpc(slot.status());
   int64_t next = request->from_iteration();
   while (!context->IsCancelled()) {
     auto watched = manager_->Watch(request->job_id(), next, absl::Seconds(1));
@@ -373,7 +398,16 @@ grpc::Status WorkerServiceImpl::GetEnvironment(grpc::ServerContext* context, con
 grpc::Status WorkerServiceImpl::Connect(
     grpc::ServerContext* context, grpc::ServerReaderWriter<v1::CoordinatorMessage, v1::WorkerMessage>* stream) {
   if (grpc::Status st = auth_->Check(*context, Authenticator::Role::kWorker); !st.ok()) return st;
-  CoordinatorWorkerStream worker_stream(*manager_, *context, *stream);
+  absl::StatusOr<StreamLimiter::Slot> slot = worker_streams_.Acquire(context->peer());
+  if (!slot.ok()) return ToGrpc(slot.status());
+  absl::StatusOr<StreamLimiter::Slot> awaiting = awaiting_hello_.Acquire(context->peer());
+  if (!awaiting.ok()) return ToGrpc(awaiting.status());
+  std::optional<StreamLimiter::Slot> awaiting_slot(*std::move(awaiting));
+  const uint64_t watch = hello_deadlines_.Watch(context);
+  CoordinatorWorkerStream worker_stream(*manager_, *context, *stream, [&] {
+    hello_deadlines_.Done(watch);
+    awaiting_slot.reset();
+  });
   return ToGrpc(worker_stream.Run());
 }
 

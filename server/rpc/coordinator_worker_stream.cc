@@ -57,7 +57,7 @@ bool WriteOffer(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& met
   v1::Lease* lease = message.mutable_lease();
   lease->set_lease_id(offer.lease_id);
   lease->set_job_id(offer.job_id);
-  SourceToProto(offer.env, lease->mutable_env());
+  if (offer.env) SourceToProto(*offer.env, lease->mutable_env());
   lease->set_iteration(offer.iteration);
   lease->set_first_episode(offer.first_episode);
   lease->set_count(offer.count);
@@ -78,8 +78,8 @@ bool WriteOffer(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& met
 }  // namespace
 
 CoordinatorWorkerStream::CoordinatorWorkerStream(JobManager& manager, grpc::ServerContext& context,
-                                                 Stream& stream)
-    : manager_(manager), context_(context), stream_(stream) {}
+                                                 Stream& stream, absl::AnyInvocable<void()> hello_read)
+    : manager_(manager), hello_read_(std::move(hello_read)), context_(context), stream_(stream) {}
 
 absl::Status CoordinatorWorkerStream::Run() {
   // 1. Hello.
@@ -103,7 +103,12 @@ absl::Status CoordinatorWorkerStream::Run() {
 
 absl::Status CoordinatorWorkerStream::AcceptHello() {
   v1::WorkerMessage first;
-  if (!stream_.Read(&first) || !first.has_hello()) {
+  const bool read = stream_.Read(&first);
+  hello_read_();
+  if (!read && context_.IsCancelled()) {
+    return absl::DeadlineExceededError("no hello in time: the stream was ended");
+  }
+  if (!read || !first.has_hello()) {
     return absl::InvalidArgumentError("the first message must be hello");
   }
   manager_.metrics().WireReceived(first.ByteSizeLong());

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <string>
 
+#include "absl/functional/any_invocable.h"
 #include "absl/status/status.h"
 #include "absl/time/time.h"
 #include "base/mutex.h"
@@ -42,8 +43,11 @@ class CoordinatorWorkerStream {
  public:
   using Stream = grpc::ServerReaderWriterInterface<v1::CoordinatorMessage, v1::WorkerMessage>;
 
-  // `manager`, `context` and `stream` must outlive the CoordinatorWorkerStream.
-  CoordinatorWorkerStream(JobManager& manager, grpc::ServerContext& context, Stream& stream);
+  // `manager`, `context` and `stream` must outlive the CoordinatorWorkerStream. `hello_read`
+  // runs once the first message has been read, or its read failed (the handler's bounds on
+  // streams that have not said hello).
+  CoordinatorWorkerStream(JobManager& manager, grpc::ServerContext& context, Stream& stream,
+                          absl::AnyInvocable<void()> hello_read = [] {});
   CoordinatorWorkerStream(const CoordinatorWorkerStream&) = delete;
   CoordinatorWorkerStream& operator=(const CoordinatorWorkerStream&) = delete;
 
@@ -71,6 +75,7 @@ class CoordinatorWorkerStream {
 
   // Constant after construction.
   JobManager& manager_;
+  absl::AnyInvocable<void()> hello_read_;
   grpc::ServerContext& context_;
   // Read by Run's thread in step 1, then by the reader alone; written under send_mu_.
   Stream& stream_;

@@ -15,6 +15,7 @@ add_dependencies(erpo_integration_cluster erpo-coordinator erpo-worker erpo)
 add_executable(integration_tests
   bad_input_test.cc
   determinism_test.cc
+  endpoint_limits_test.cc
   failure_test.cc
   metrics_test.cc
   policy_test.cc

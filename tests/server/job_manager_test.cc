@@ -96,7 +96,8 @@ class ThreadWorker {
       if (!offer) continue;
       Tables& t = tables_[offer->job_id];
       if (t.env == nullptr) {
-        t.env = *core::BuildEnvironmentFrom(offer->env);
+        ASSERT_TRUE(offer->env.has_value()) << "the first lease of a job carries its environment";
+        t.env = *core::BuildEnvironmentFrom(*offer->env);
         t.compiled = *rollout::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(t.env, &t.env->mdp));
       }
       for (const PolicyRowsUpdate& u : offer->policy_updates) {
