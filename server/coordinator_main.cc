@@ -30,6 +30,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/job_manager.h"
+#include "server/job_store.h"
 #include "proto/channel.h"
 #include "server/metrics.h"
 #include "server/rpc/coordinator_service.h"
@@ -74,6 +75,9 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"log-format", "text|json",
        "standard error as spdlog's text lines (default) or one JSON object\n"
        "per line: time, level, component, job, message (docs/OPERATIONS.md)"},
+      {"backup-to", "FILE",
+       "copy DIR's database to FILE (a new file) and exit, without serving;\n"
+       "online: the coordinator running on DIR goes on (docs/OPERATIONS.md)"},
       {"help", "", "show this help"},
   };
   return *flags;
@@ -119,6 +123,16 @@ int main(int argc, char** argv) {
   erpo::base::StartLogging("coordinator", *log_format);  // on standard error; stdout: the address
   const std::string listen = line->Get("listen").value_or("127.0.0.1:7431");
   const std::string state_dir = line->Get("state-dir").value_or("erpo-state");
+  if (auto to_file = line->Get("backup-to")) {
+    auto backup = erpo::server::BackupStateDatabase(state_dir, *to_file);
+    if (!backup.ok()) {
+      std::cerr << "erpo-coordinator: --backup-to: " << backup.status().message() << "\n";
+      return 1;
+    }
+    std::cout << "backed up " << state_dir << "/erpo.db to " << *to_file << ": " << backup->jobs << " jobs, "
+              << backup->iterations << " iterations, " << backup->bytes << " bytes\n";
+    return 0;
+  }
   erpo::server::ManagerOptions options;
   if (auto text = line->Get("lease-timeout")) {
     double seconds = 0;

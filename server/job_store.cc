@@ -829,4 +829,70 @@ absl::StatusOr<int64_t> JobStore::UploadedBytes() {
   return row ? stmt.ColumnInt64(0) : 0;
 }
 
+absl::StatusOr<BackupSummary> BackupStateDatabase(const std::string& state_dir, const std::string& to_file) {
+  const std::string from_path = state_dir + "/erpo.db";
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(from_path, ec)) {
+    return absl::NotFoundError(absl::StrCat("no state database at ", from_path));
+  }
+  if (std::filesystem::exists(to_file, ec)) {
+    return absl::AlreadyExistsError(absl::StrCat(to_file, " exists; a backup is written to a new file"));
+  }
+  const std::string partial = to_file + ".partial";
+  std::filesystem::remove(partial, ec);
+  sqlite3* from = nullptr;
+  sqlite3* to = nullptr;
+  // Both connections are closed on every path; the partial file is removed on failure.
+  absl::Status status = [&]() -> absl::Status {
+    int rc = sqlite3_open_v2(from_path.c_str(), &from, SQLITE_OPEN_READWRITE, nullptr);  // it only reads
+    if (rc != SQLITE_OK) return SqliteError(from, rc, "Backup: open the state database");
+    sqlite3_busy_timeout(from, 30'000);  // the running coordinator may hold the write lock
+    rc = sqlite3_open_v2(partial.c_str(), &to, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+    if (rc != SQLITE_OK) return SqliteError(to, rc, "Backup: create the backup file");
+    sqlite3_backup* backup = sqlite3_backup_init(to, "main", from, "main");
+    if (backup == nullptr) return SqliteError(to, sqlite3_errcode(to), "Backup: start");
+    // One step copies every page under one read transaction: a single consistent instant.
+    rc = sqlite3_backup_step(backup, -1);
+    const int finished = sqlite3_backup_finish(backup);
+    if (rc != SQLITE_DONE) return SqliteError(to, rc, "Backup: copy");
+    if (finished != SQLITE_OK) return SqliteError(to, finished, "Backup: finish");
+    ERPO_ASSIGN_OR_RETURN(Statement check, Statement::Prepare(to, "PRAGMA integrity_check", "Backup: check"));
+    ERPO_ASSIGN_OR_RETURN(const bool row, check.Step());
+    if (!row || check.ColumnText(0) != "ok") {
+      return absl::DataLossError(absl::StrCat("Backup: the copy fails PRAGMA integrity_check: ",
+                                              row ? check.ColumnText(0) : "no answer"));
+    }
+    return absl::OkStatus();
+  }();
+  BackupSummary summary;
+  if (status.ok()) {
+    for (const auto& [sql, out] : {std::pair{"SELECT COUNT(*) FROM jobs", &summary.jobs},
+                                   std::pair{"SELECT COUNT(*) FROM iterations", &summary.iterations}}) {
+      absl::StatusOr<Statement> count = Statement::Prepare(to, sql, "Backup: count");
+      if (!count.ok()) {
+        status = count.status();
+        break;
+      }
+      absl::StatusOr<bool> row = count->Step();
+      if (!row.ok()) {
+        status = row.status();
+        break;
+      }
+      *out = count->ColumnInt64(0);
+    }
+  }
+  sqlite3_close(from);  // null is a no-op
+  sqlite3_close(to);
+  if (status.ok()) {
+    std::filesystem::rename(partial, to_file, ec);
+    if (ec) status = absl::InternalError(absl::StrCat("Backup: rename ", partial, " to ", to_file, ": ", ec.message()));
+  }
+  if (!status.ok()) {
+    std::filesystem::remove(partial, ec);
+    return status;
+  }
+  summary.bytes = static_cast<int64_t>(std::filesystem::file_size(to_file, ec));
+  return summary;
+}
+
 }  // namespace erpo::server

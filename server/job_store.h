@@ -171,6 +171,18 @@ class JobStore {
   sqlite3* const db_ ABSL_PT_GUARDED_BY(mu_);
 };
 
+// Copies <state_dir>/erpo.db to `to_file` with SQLite's online backup: a consistent copy of
+// every committed transaction at one instant, taken while a coordinator runs on the directory
+// (its commits wait while the copy runs). `to_file` must not exist (ALREADY_EXISTS);
+// it is checked with PRAGMA integrity_check, and written whole or not at all. What it holds:
+// the number of jobs and of iterations in the copy.
+struct BackupSummary {
+  int64_t jobs = 0;
+  int64_t iterations = 0;
+  int64_t bytes = 0;
+};
+absl::StatusOr<BackupSummary> BackupStateDatabase(const std::string& state_dir, const std::string& to_file);
+
 }  // namespace erpo::server
 
 #endif  // ERPO_SERVER_JOB_STORE_H_

@@ -332,6 +332,59 @@ TEST(IntegrationRestart, CoordinatorTerminatedAndRestartedResumesJob) { RestartR
 
 TEST(IntegrationRestart, CoordinatorKilledAndRestartedResumesModelFitnessJob) { RestartResumes(SIGKILL, ModelJob()); }
 
+// An online backup (erpo-coordinator --backup-to) taken mid-job, while the coordinator commits,
+// restores: the coordinator started on it resumes the job from the backup's last iteration
+// and ends with the policy erpo run computes. The backed-up coordinator went on undisturbed.
+TEST(IntegrationRestart, OnlineBackupRestoresAJobThatResumesBitIdentical) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  const JobParams job = LongJob();
+  IT_ASSERT_OK_AND_ASSIGN(const Policy expected, RunInProcess(job, cluster.dir()));
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), job.ToSpec()));
+  IT_ASSERT_OK(WaitForIterations(cluster.stub(), id, 40, kJobTimeout).status());
+
+  const std::string backup = cluster.dir() + "/erpo-backup.db";
+  auto back_up = [&](const std::string& log) {
+    ChildProcess::Options options;
+    options.argv = {CoordinatorBinary(), "--state-dir", cluster.state_dir(), "--backup-to", backup};
+    options.log_path = log;
+    auto child = ChildProcess::Start(options);
+    EXPECT_TRUE(child.ok()) << child.status();
+    const std::optional<int> code = child.ok() ? (*child)->WaitForExit(absl::Seconds(30)) : std::nullopt;
+    std::ifstream in(log);
+    return std::pair{code.value_or(-1), std::string(std::istreambuf_iterator<char>(in), {})};
+  };
+  const auto [code, said] = back_up(cluster.dir() + "/backup.log");
+  ASSERT_EQ(code, 0) << said;
+  EXPECT_NE(said.find("1 jobs, "), std::string::npos) << said;
+  const auto [again, refused] = back_up(cluster.dir() + "/backup-again.log");
+  EXPECT_EQ(again, 1) << refused;
+  EXPECT_NE(refused.find("exists; a backup is written to a new file"), std::string::npos) << refused;
+
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job finished, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(finished.state(), v1::JOB_STATE_DONE) << finished.message();
+  IT_ASSERT_OK_AND_ASSIGN(const Policy live, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(live, expected), 0) << "the backup disturbed the running coordinator";
+
+  // Restore: the coordinator stopped, the backup in place of erpo.db (and no WAL beside it).
+  cluster.StopCoordinator(SIGKILL);
+  cluster.KillWorkers();
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(cluster.state_dir() + "/erpo.db" + suffix);
+  std::filesystem::copy_file(backup, cluster.state_dir() + "/erpo.db");
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job restored, GetJob(cluster.stub(), id));
+  EXPECT_EQ(restored.state(), v1::JOB_STATE_RUNNING);
+  EXPECT_GE(restored.iterations(), 40);
+  EXPECT_LT(restored.iterations(), finished.iterations()) << "the backup holds the job as it was mid-way";
+  IT_ASSERT_OK(cluster.AddWorkers(2));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job resumed, WaitForFinal(cluster.stub(), id, kJobTimeout));
+  EXPECT_EQ(resumed.state(), v1::JOB_STATE_DONE) << resumed.message();
+  EXPECT_EQ(resumed.iterations(), finished.iterations());
+  IT_ASSERT_OK_AND_ASSIGN(const Policy served, FetchPolicy(cluster.stub(), id));
+  EXPECT_EQ(DifferingEntries(served, expected), 0);
+}
+
 // `erpo watch` goes on across a coordinator restart on the same address: it says it lost the
 // coordinator, reconnects, and prints every iteration exactly once, in order, to the end.
 TEST(IntegrationRestart, WatchFollowsTheJobAcrossACoordinatorRestart) {
