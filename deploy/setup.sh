@@ -22,7 +22,8 @@ set -euo pipefail
 # promtool) for tests/integration/metrics_test.cc, which runs a real one against a local
 # cluster and lints /metrics with `promtool check metrics` (the test starts its own on a free
 # port; where systemd runs, Debian's package also enables a prometheus.service on :9090, which
-# nothing here needs); libcurl4-openssl-dev for that test's HTTP client.
+# nothing here needs); libcurl4-openssl-dev for that test's HTTP client; iproute2 for deploy/netns
+# (network namespaces joined by veth pairs: the multi-host test bed).
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
@@ -33,6 +34,7 @@ PACKAGES=(
   python3-grpcio python3-protobuf python3-numpy python3-pytest python3-tqdm
   kubernetes-client python3-yaml
   prometheus-cpp-dev prometheus libcurl4-openssl-dev
+  iproute2
 )
 
 missing=()
