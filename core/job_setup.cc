@@ -87,17 +87,10 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(AdaptationRequest request) {
   if ((request.base_env != nullptr) == request.base_policy.has_value()) {
     return absl::InvalidArgumentError("give exactly one base: an environment or a policy");
   }
-  if (request.base_env != nullptr) {
-    ERPO_ASSIGN_OR_RETURN(envs::OptimalSolution base_optimum,
-                          BaseOptimum(*request.base_env, request.base_name, *setup.mdp, request.oracle));
-    setup.pi_old = envs::PolicyTable::Deterministic(setup.mdp->num_actions(), base_optimum.greedy_actions);
-    setup.base_q_values = std::move(base_optimum.q_values);
-    setup.base_mdp = std::shared_ptr<const envs::TabularMdp>(request.base_env, &request.base_env->mdp);
-    setup.base_label = absl::StrCat("optimum of ", request.base_name);
-  } else {
-    setup.pi_old = *std::move(request.base_policy);
-    ERPO_RETURN_IF_ERROR(setup.pi_old.Validate(setup.mdp->num_states(), setup.mdp->num_actions()));
-    setup.base_label = request.base_policy_label;
+  // The cheap checks first (a base policy's shape, the parameters): the base's optimum can
+  // take seconds and hundreds of MB, and a request refused anyway should not pay for it.
+  if (request.base_policy) {
+    ERPO_RETURN_IF_ERROR(request.base_policy->Validate(setup.mdp->num_states(), setup.mdp->num_actions()));
   }
   const PresetContext preset_context{request.env_name, std::string(envs::FamilyName(request.env->spec.family)),
                                      setup.mdp->max_branching() > 1,
@@ -112,6 +105,17 @@ absl::StatusOr<AdaptationSetup> PrepareAdaptation(AdaptationRequest request) {
     ERPO_RETURN_IF_ERROR(SetErpoParam(setup.params, setting.substr(0, eq), setting.substr(eq + 1)));
   }
   ERPO_RETURN_IF_ERROR(ValidateErpoParams(setup.params, setup.mdp->num_actions()));
+  if (request.base_env != nullptr) {
+    ERPO_ASSIGN_OR_RETURN(envs::OptimalSolution base_optimum,
+                          BaseOptimum(*request.base_env, request.base_name, *setup.mdp, request.oracle));
+    setup.pi_old = envs::PolicyTable::Deterministic(setup.mdp->num_actions(), base_optimum.greedy_actions);
+    setup.base_q_values = std::move(base_optimum.q_values);
+    setup.base_mdp = std::shared_ptr<const envs::TabularMdp>(request.base_env, &request.base_env->mdp);
+    setup.base_label = absl::StrCat("optimum of ", request.base_name);
+  } else {
+    setup.pi_old = *std::move(request.base_policy);
+    setup.base_label = request.base_policy_label;
+  }
   auto solution = envs::SolveOptimal(*setup.mdp, request.oracle);
   if (solution.ok()) {
     setup.optimal_return = solution->optimal_return;

@@ -201,6 +201,19 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   return job;
 }
 
+namespace {
+
+bool IsLargeRequest(const JobRequest& request) {
+  constexpr size_t kLargeSpecText = 64 << 10;
+  constexpr int kLargeBasePolicy = 100'000;
+  for (const core::EnvironmentSource* source : {&request.env, request.base_env ? &*request.base_env : nullptr}) {
+    if (source != nullptr && (source->spec_text.size() > kLargeSpecText || !source->upload_digest.empty())) return true;
+  }
+  return request.base_policy && request.base_policy->num_states() > kLargeBasePolicy;
+}
+
+}  // namespace
+
 absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_view request_id) {
   std::string id;
   if (request_id.empty()) {
@@ -211,21 +224,33 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
     // The first 16 hex digits of the request id's SHA-256: the same id for every retry.
     id = absl::StrCat("job-", base::Sha256Digest(request_id).substr(7, 16));
   }
-  const std::string spec = EncodeJobRequest(request);
   // A retry of a stored submission: the same job, nothing started.
   auto same_request = [&]() -> absl::StatusOr<std::string> {
     ERPO_ASSIGN_OR_RETURN(const StoredJob earlier, store_->GetJob(id));
-    if (earlier.spec != spec) {
+    if (earlier.spec != EncodeJobRequest(request)) {
       return absl::InvalidArgumentError(absl::StrCat("request_id '", request_id, "' was used for job ", id,
                                                      " with another spec; choose a new request_id"));
     }
     return id;
   };
   if (!request_id.empty() && store_->GetJob(id, /*with_spec=*/false).ok()) return same_request();
-  ERPO_ASSIGN_OR_RETURN(std::shared_ptr<Job> job, CreateJob(id, std::move(request)));
+  const bool large = IsLargeRequest(request);
+  if (large && large_preparing_.fetch_add(1) >= options_.max_large_preparing) {
+    large_preparing_.fetch_sub(1);
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "the coordinator is preparing ", options_.max_large_preparing,
+        " large submissions (a spec text over 64 KiB, an uploaded table or a base policy of over 1e5 states), "
+        "its limit; retry in a few seconds"));
+  }
+  absl::StatusOr<std::shared_ptr<Job>> created_job = CreateJob(id, request);
+  if (large) large_preparing_.fetch_sub(1);
+  if (!created_job.ok()) return created_job.status();
+  std::shared_ptr<Job> job = *std::move(created_job);
   StoredJob stored;
   stored.job_id = id;
-  stored.spec = spec;
+  // Encoded once the request is known good: a base policy of 60 MB of the wrong shape was
+  // turned into text before it was refused.
+  stored.spec = EncodeJobRequest(request);
   stored.state = JobState::kQueued;
   {
     base::MutexLock lock(mu_);  // the job is not shared yet; ViewOf's contract all the same

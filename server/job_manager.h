@@ -84,6 +84,11 @@ struct ManagerOptions {
   // sampled by the coordinator itself, on small tables, rather than leased: under it a lease
   // round trip costs more than the sampling (docs/BENCHMARKS.md, "Small jobs"). 0: always lease.
   int64_t local_sampling_steps = 0;
+  // Large submissions (a spec text over 64 KiB, an uploaded table, a base policy of over 10^5
+  // states) prepared at once; another is refused with RESOURCE_EXHAUSTED until one is done.
+  // Each can take seconds and hundreds of MB (a 2040x2040 map with itself as base: 5-9 s and
+  // 573 MiB; four at once 1.9 GiB). Small ones are never held back.
+  int max_large_preparing = 2;
   // Where the manager's metrics go (the --metrics-listen endpoint serves them); null: a set of
   // its own, which nothing reads. The manager is their state source while it lives.
   std::shared_ptr<CoordinatorMetrics> metrics;
@@ -208,6 +213,7 @@ class JobManager {
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<TableUploads> uploads_;  // on store_
   ManagerOptions options_;
+  std::atomic<int> large_preparing_{0};  // Submit calls in CreateJob with a large request
   const std::shared_ptr<CoordinatorMetrics> metrics_;  // never null
 
   // Lock order: mu_ (jobs, workers, leases, the scheduler), then a job's merge_mu (its running

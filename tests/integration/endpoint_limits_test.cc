@@ -6,6 +6,7 @@
 #include <fstream>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/ascii.h"
@@ -268,6 +269,49 @@ TEST(IntegrationEndpointLimits, LargeSpecsStayOutOfJobsListingsAndLaterLeases) {
   EXPECT_LT(message.ByteSizeLong(), size_t{1} << 10);
   worker.context.TryCancel();
   worker.stream->Finish();
+}
+
+// Large submissions are prepared two at a time: of four 700x700 maps (490,000 states, each
+// its own base) sent at once, those beyond two preparing are refused at once with
+// RESOURCE_EXHAUSTED, saying to retry; a small submission meanwhile is not held back.
+TEST(IntegrationEndpointLimits, LargeSubmissionsArePreparedTwoAtATime) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator());
+  constexpr int kSide = 700;
+  std::string map = "family: gridworld\nmap:\nS" + std::string(kSide - 1, '.') + "\n";
+  for (int row = 1; row < kSide - 1; ++row) map += std::string(kSide, '.') + "\n";
+  map += std::string(kSide - 1, '.') + "G\n";
+  std::vector<grpc::Status> answers(4);
+  std::vector<std::thread> submitters;
+  for (size_t i = 0; i < answers.size(); ++i) {
+    submitters.emplace_back([&, i] {
+      v1::SubmitJobRequest request;
+      request.mutable_spec()->mutable_env()->set_spec_text(map);
+      request.mutable_spec()->mutable_base_env()->set_spec_text(map);
+      (*request.mutable_spec()->mutable_params())["max_iterations"] = "1";
+      request.mutable_spec()->set_seed(i + 1);
+      grpc::ClientContext context;
+      context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
+      v1::SubmitJobResponse response;
+      answers[i] = cluster.stub().SubmitJob(&context, request, &response);
+    });
+  }
+  absl::SleepFor(absl::Milliseconds(200));
+  IT_ASSERT_OK(SubmitJob(cluster.stub(), SmallJob(2).ToSpec()).status());  // small: never held back
+  for (std::thread& t : submitters) t.join();
+  int accepted = 0, refused = 0;
+  for (const grpc::Status& answer : answers) {
+    if (answer.ok()) {
+      ++accepted;
+    } else {
+      ++refused;
+      EXPECT_EQ(answer.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << answer.error_message();
+      EXPECT_TRUE(absl::StrContains(answer.error_message(), "is preparing 2 large submissions"))
+          << answer.error_message();
+    }
+  }
+  EXPECT_GE(accepted, 2);
+  EXPECT_GE(refused, 1) << "four large submissions at once were all prepared together";
 }
 
 // A page token must be one the coordinator gave: well-formed ones naming no job, or a job at
