@@ -13,6 +13,7 @@
 #include "base/mutex.h"
 #include "base/sha256.h"
 #include "base/status_macros.h"
+#include "envs/environment_spec.h"
 #include "rollout/parallel_sampler.h"
 #include "server/job_codec.h"
 #include "server/job_manager_internal.h"
@@ -203,13 +204,14 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
 
 namespace {
 
+// Environments whose tables and optimum can take seconds and hundreds of MB to build. (A base
+// policy is not: its shape is checked against the environment at once, in SubmitJob.)
 bool IsLargeRequest(const JobRequest& request) {
   constexpr size_t kLargeSpecText = 64 << 10;
-  constexpr int kLargeBasePolicy = 100'000;
   for (const core::EnvironmentSource* source : {&request.env, request.base_env ? &*request.base_env : nullptr}) {
     if (source != nullptr && (source->spec_text.size() > kLargeSpecText || !source->upload_digest.empty())) return true;
   }
-  return request.base_policy && request.base_policy->num_states() > kLargeBasePolicy;
+  return false;
 }
 
 }  // namespace
@@ -234,18 +236,53 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
     return id;
   };
   if (!request_id.empty() && store_->GetJob(id, /*with_spec=*/false).ok()) return same_request();
+  std::shared_ptr<Job> job;
   const bool large = IsLargeRequest(request);
-  if (large && large_preparing_.fetch_add(1) >= options_.max_large_preparing) {
-    large_preparing_.fetch_sub(1);
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "the coordinator is preparing ", options_.max_large_preparing,
-        " large submissions (a spec text over 64 KiB, an uploaded table or a base policy of over 1e5 states), "
-        "its limit; retry in a few seconds"));
+  if (large) {
+    // Acknowledged once stored, prepared on its thread: a placeholder until then.
+    // The cheap part of the checks stays here: a spec that does not parse, or an upload that
+    // is not there, is a bad request.
+    for (const core::EnvironmentSource* source : {&request.env, request.base_env ? &*request.base_env : nullptr}) {
+      if (source == nullptr) continue;
+      const char* field = source == &request.env ? "spec.env" : "spec.base_env";
+      if (!source->spec_text.empty()) {
+        if (auto parsed = envs::ParseEnvironmentSpec(source->spec_text); !parsed.ok()) {
+          return absl::InvalidArgumentError(absl::StrCat(field, ": ", parsed.status().message()));
+        }
+      } else if (!source->upload_digest.empty()) {
+        absl::StatusOr<StoredUpload> upload = uploads_->Get(source->upload_digest);
+        if (!upload.ok() || !upload->complete) {
+          return absl::InvalidArgumentError(absl::StrCat(field, ".upload_digest: ",
+                                                         upload.ok() ? "the upload is not complete" : upload.status().message()));
+        }
+      }
+    }
+    {
+      base::MutexLock lock(mu_);
+      if (large_pending_ >= options_.max_large_pending) {
+        return absl::ResourceExhaustedError(absl::StrCat(
+            "the coordinator has ", options_.max_large_pending,
+            " large submissions (a spec text over 64 KiB or an uploaded table) waiting to be prepared, its limit; "
+            "retry in a few seconds"));
+      }
+      ++large_pending_;
+    }
+    job = std::make_shared<Job>();
+    job->id = id;
+    job->request = request;
+    if (request.base_policy) {
+      job->base_policy_shape.emplace(request.base_policy->num_states(), request.base_policy->num_actions());
+    }
+    job->message = "preparing: building the environments and the base's optimum";
+    job->snapshot_current = true;  // nothing to snapshot before it has an adaptation
+  } else {
+    ERPO_ASSIGN_OR_RETURN(job, CreateJob(id, request));
   }
-  absl::StatusOr<std::shared_ptr<Job>> created_job = CreateJob(id, request);
-  if (large) large_preparing_.fetch_sub(1);
-  if (!created_job.ok()) return created_job.status();
-  std::shared_ptr<Job> job = *std::move(created_job);
+  auto unpend = [&] {
+    if (!large) return;
+    base::MutexLock lock(mu_);
+    --large_pending_;
+  };
   StoredJob stored;
   stored.job_id = id;
   // Encoded once the request is known good: a base policy of 60 MB of the wrong shape was
@@ -257,6 +294,7 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
     stored.summary = EncodeSummary(ViewOf(*job));
   }
   if (absl::Status created = store_->CreateJob(stored); !created.ok()) {  // acknowledged only once durable
+    unpend();
     // Two submissions with one request id at once: the first stored wins, both get its job.
     if (absl::IsAlreadyExists(created) && !request_id.empty()) return same_request();
     return created;
@@ -266,13 +304,71 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
   job->created_unix_ms = job->updated_unix_ms = created.ok() ? created->created_unix_ms : NowUnixMs();
   {
     base::MutexLock lock(mu_);
-    if (shutdown_) return absl::UnavailableError("the coordinator is shutting down");
+    if (shutdown_) {
+      if (large) --large_pending_;
+      return absl::UnavailableError("the coordinator is shutting down");
+    }
     jobs_[id] = job;
     ++jobs_by_state_[static_cast<size_t>(job->state)];  // queued
-    scheduler_.AddJob(id);
+    if (!large) scheduler_.AddJob(id);  // a placeholder's is added once it is prepared
   }
   StartJob(job);
   return id;
+}
+
+void JobManager::PrepareAndRun(std::shared_ptr<Job> placeholder) {
+  {
+    base::MutexLock lock(mu_);
+    preparation_slot_.Wait(lock, [&] {
+      mu_.AssertHeld();
+      return large_preparing_ < options_.max_large_preparing || shutdown_;
+    });
+    if (shutdown_ || placeholder->cancel_requested) {  // shut down: stored as queued, the next start prepares it
+      --large_pending_;
+      if (shutdown_) return;
+    } else {
+      ++large_preparing_;
+    }
+  }
+  if (placeholder->cancel_requested) {  // read under mu_ above; only Cancel sets it, never back
+    FinishJob(placeholder, JobState::kCancelled, "cancelled while preparing");
+    return;
+  }
+  absl::StatusOr<std::shared_ptr<Job>> prepared = CreateJob(placeholder->id, placeholder->request);
+  bool cancelled = false;
+  {
+    base::MutexLock lock(mu_);
+    --large_preparing_;
+    --large_pending_;
+    preparation_slot_.NotifyOne();
+    if (shutdown_) return;
+    cancelled = placeholder->cancel_requested;
+    if (prepared.ok() && !cancelled) {
+      std::shared_ptr<Job>& job = *prepared;
+      job->created_unix_ms = placeholder->created_unix_ms;
+      job->updated_unix_ms = NowUnixMs();
+      jobs_[job->id] = job;  // queued, like the placeholder: the counts stay
+      scheduler_.AddJob(job->id);
+      job_progress_.NotifyAll();
+    }
+  }
+  if (cancelled) {
+    FinishJob(placeholder, JobState::kCancelled, "cancelled while preparing");
+    return;
+  }
+  if (!prepared.ok()) {
+    FinishJob(placeholder, JobState::kFailed, absl::StrCat("preparing: ", prepared.status().message()));
+    return;
+  }
+  std::string summary;
+  {
+    base::MutexLock lock(mu_);
+    summary = EncodeSummary(ViewOf(**prepared));
+  }
+  // The listing's summary gains what preparing found (max_iterations, parameters, optimum).
+  // Should the store fail here, the job's first commit fails it and says why.
+  store_->SetSummary((*prepared)->id, summary).IgnoreError();
+  RunJob(*std::move(prepared));
 }
 
 void JobManager::StartJob(const std::shared_ptr<Job>& job) {
@@ -286,7 +382,11 @@ void JobManager::StartJob(const std::shared_ptr<Job>& job) {
   });
   auto ended = std::make_shared<std::atomic<bool>>(false);
   threads_.push_back({std::thread([this, job, ended] {
-                        RunJob(job);
+                        if (job->adaptation == nullptr) {
+                          PrepareAndRun(job);
+                        } else {
+                          RunJob(job);
+                        }
                         ended->store(true);
                       }),
                       ended});
@@ -697,6 +797,7 @@ void JobManager::Shutdown() {
   shutdown_ = true;
   work_available_.NotifyAll();
   job_progress_.NotifyAll();
+  preparation_slot_.NotifyAll();
 }
 
 ManagerCounters JobManager::counters() {

@@ -84,11 +84,14 @@ struct ManagerOptions {
   // sampled by the coordinator itself, on small tables, rather than leased: under it a lease
   // round trip costs more than the sampling (docs/BENCHMARKS.md, "Small jobs"). 0: always lease.
   int64_t local_sampling_steps = 0;
-  // Large submissions (a spec text over 64 KiB, an uploaded table, a base policy of over 10^5
-  // states) prepared at once; another is refused with RESOURCE_EXHAUSTED until one is done.
-  // Each can take seconds and hundreds of MB (a 2040x2040 map with itself as base: 5-9 s and
-  // 573 MiB; four at once 1.9 GiB). Small ones are never held back.
+  // Large submissions (a spec text over 64 KiB or an uploaded table) are acknowledged once
+  // stored, as queued jobs "preparing", and prepared (tables, optima) on their job's thread, at
+  // most max_large_preparing at once: each can take seconds and hundreds of MB (a 2040x2040 map
+  // with itself as base: 5-9 s and 573 MiB; four at once 1.9 GiB). Beyond max_large_pending
+  // acknowledged and not yet prepared, another is refused with RESOURCE_EXHAUSTED. Small ones
+  // are prepared in SubmitJob, as before.
   int max_large_preparing = 2;
+  int max_large_pending = 8;
   // Where the manager's metrics go (the --metrics-listen endpoint serves them); null: a set of
   // its own, which nothing reads. The manager is their state source while it lives.
   std::shared_ptr<CoordinatorMetrics> metrics;
@@ -189,8 +192,14 @@ class JobManager {
   JobManager(std::unique_ptr<JobStore> store, ManagerOptions options);
 
   absl::StatusOr<std::shared_ptr<Job>> CreateJob(std::string job_id, JobRequest request);
+  // Runs the job on a thread of its own; a job acknowledged before it was prepared (its
+  // adaptation null) is prepared there first (PrepareAndRun).
   void StartJob(const std::shared_ptr<Job>& job);
   void RunJob(std::shared_ptr<Job> job);
+  // CreateJob for `placeholder`'s request, within the bound on preparations at once; then the
+  // prepared job takes the placeholder's place and runs, or the placeholder fails (or ends
+  // cancelled) with the reason.
+  void PrepareAndRun(std::shared_ptr<Job> placeholder);
   void FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message);
   // Puts an ended job in the queue of those kept in memory and evicts the oldest beyond
   // options_.ended_jobs_in_memory or options_.ended_jobs_memory_bytes.
@@ -213,7 +222,7 @@ class JobManager {
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<TableUploads> uploads_;  // on store_
   ManagerOptions options_;
-  std::atomic<int> large_preparing_{0};  // Submit calls in CreateJob with a large request
+
   const std::shared_ptr<CoordinatorMetrics> metrics_;  // never null
 
   // Lock order: mu_ (jobs, workers, leases, the scheduler), then a job's merge_mu (its running
@@ -240,6 +249,10 @@ class JobManager {
   // Every job the store holds by state (JobState), the ended ones dropped from memory too.
   std::array<int64_t, 5> jobs_by_state_ ABSL_GUARDED_BY(mu_){};
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;
+  // Large submissions acknowledged and not yet prepared, and those being prepared now.
+  int large_pending_ ABSL_GUARDED_BY(mu_) = 0;
+  int large_preparing_ ABSL_GUARDED_BY(mu_) = 0;
+  base::CondVar preparation_slot_;  // large_preparing_ went down, or shutdown
   // Job threads; those whose job has ended are joined when the next job starts (an exited
   // thread keeps its stack mapped until joined), the rest on destruction.
   struct JobThread {

@@ -26,7 +26,9 @@ inline int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
 // manager's mu_.
 struct JobManager::Job {
   std::string id;
-  JobRequest request;  // without base_policy, which only CreateJob needs (the store keeps it)
+  // Without base_policy, which only CreateJob needs (the store keeps it); a placeholder for a
+  // large submission not yet prepared (adaptation null) keeps it for PrepareAndRun.
+  JobRequest request;
   core::AdaptationSetup setup;
   std::shared_ptr<core::AdaptationJob> adaptation;
   base::SharedMutex policy_mu;

@@ -271,47 +271,117 @@ TEST(IntegrationEndpointLimits, LargeSpecsStayOutOfJobsListingsAndLaterLeases) {
   worker.stream->Finish();
 }
 
-// Large submissions are prepared two at a time: of four 700x700 maps (490,000 states, each
-// its own base) sent at once, those beyond two preparing are refused at once with
-// RESOURCE_EXHAUSTED, saying to retry; a small submission meanwhile is not held back.
-TEST(IntegrationEndpointLimits, LargeSubmissionsArePreparedTwoAtATime) {
+std::string OpenMap(int rows, int columns) {
+  std::string map = "family: gridworld\nmap:\nS" + std::string(static_cast<size_t>(columns - 1), '.') + "\n";
+  for (int row = 1; row < rows - 1; ++row) map += std::string(static_cast<size_t>(columns), '.') + "\n";
+  return map + std::string(static_cast<size_t>(columns - 1), '.') + "G\n";
+}
+
+v1::JobSpec LargeSpec(const std::string& env, const std::string& base, uint64_t seed) {
+  v1::JobSpec spec;
+  spec.mutable_env()->set_spec_text(env);
+  spec.mutable_base_env()->set_spec_text(base);
+  (*spec.mutable_params())["max_iterations"] = "1";
+  spec.set_seed(seed);
+  return spec;
+}
+
+// Large submissions (here 700x700 maps, 490,000 states, each its own base) are acknowledged
+// once stored, as queued jobs "preparing", and prepared off the RPC thread two at a time; past
+// eight waiting, another is refused at once with RESOURCE_EXHAUSTED. Prepared, a job runs; one
+// whose preparation fails ends failed saying why; one cancelled while waiting ends cancelled; a
+// spec that does not parse is still refused by SubmitJob itself.
+TEST(IntegrationEndpointLimits, LargeSubmissionsArePreparedOffTheRpcThreadAndBounded) {
   Cluster cluster;
-  IT_ASSERT_OK(cluster.StartCoordinator());
-  constexpr int kSide = 700;
-  std::string map = "family: gridworld\nmap:\nS" + std::string(kSide - 1, '.') + "\n";
-  for (int row = 1; row < kSide - 1; ++row) map += std::string(kSide, '.') + "\n";
-  map += std::string(kSide - 1, '.') + "G\n";
-  std::vector<grpc::Status> answers(4);
+  IT_ASSERT_OK(cluster.StartCoordinator());  // no worker: prepared jobs wait, running
+  const std::string map = OpenMap(700, 700);
+  std::vector<grpc::Status> answers(12);
+  std::vector<std::string> ids(answers.size());
   std::vector<std::thread> submitters;
   for (size_t i = 0; i < answers.size(); ++i) {
     submitters.emplace_back([&, i] {
       v1::SubmitJobRequest request;
-      request.mutable_spec()->mutable_env()->set_spec_text(map);
-      request.mutable_spec()->mutable_base_env()->set_spec_text(map);
-      (*request.mutable_spec()->mutable_params())["max_iterations"] = "1";
-      request.mutable_spec()->set_seed(i + 1);
+      *request.mutable_spec() = LargeSpec(map, map, i + 1);
       grpc::ClientContext context;
       context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(60)));
       v1::SubmitJobResponse response;
       answers[i] = cluster.stub().SubmitJob(&context, request, &response);
+      ids[i] = response.job_id();
     });
   }
-  absl::SleepFor(absl::Milliseconds(200));
-  IT_ASSERT_OK(SubmitJob(cluster.stub(), SmallJob(2).ToSpec()).status());  // small: never held back
   for (std::thread& t : submitters) t.join();
-  int accepted = 0, refused = 0;
-  for (const grpc::Status& answer : answers) {
-    if (answer.ok()) {
-      ++accepted;
+  std::vector<std::string> accepted;
+  int refused = 0;
+  for (size_t i = 0; i < answers.size(); ++i) {
+    if (answers[i].ok()) {
+      accepted.push_back(ids[i]);
+      continue;
+    }
+    ++refused;
+    EXPECT_EQ(answers[i].error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << answers[i].error_message();
+    EXPECT_TRUE(absl::StrContains(answers[i].error_message(), "waiting to be prepared, its limit; retry"))
+        << answers[i].error_message();
+  }
+  EXPECT_GE(accepted.size(), 8u);
+  EXPECT_GE(refused, 1) << "twelve large submissions at once were all taken";
+  ASSERT_FALSE(accepted.empty());
+  // Most wait for a preparation slot, queued and saying so: one is cancelled.
+  std::string cancelled;
+  for (const std::string& id : accepted) {
+    IT_ASSERT_OK_AND_ASSIGN(const v1::Job waiting, GetJob(cluster.stub(), id));
+    if (absl::StartsWith(waiting.message(), "preparing: ")) cancelled = id;
+  }
+  ASSERT_FALSE(cancelled.empty()) << "no job was preparing";
+  {
+    grpc::ClientContext context;
+    v1::CancelJobRequest request;
+    request.set_job_id(cancelled);
+    v1::CancelJobResponse response;
+    ASSERT_TRUE(cluster.stub().CancelJob(&context, request, &response).ok());
+  }
+  // A small submission is not held back by the large ones.
+  IT_ASSERT_OK(SubmitJob(cluster.stub(), SmallJob(2).ToSpec()).status());
+  // A base of another shape fails in preparation, and the job says why. (Sent as the refusal
+  // says: again until there is room.)
+  absl::StatusOr<std::string> submitted;
+  for (const absl::Time until = absl::Now() + absl::Seconds(60); absl::Now() < until;) {
+    submitted = SubmitJob(cluster.stub(), LargeSpec(map, OpenMap(699, 700), 99));
+    if (!absl::IsResourceExhausted(submitted.status())) break;
+    absl::SleepFor(absl::Milliseconds(200));
+  }
+  IT_ASSERT_OK_AND_ASSIGN(const std::string mismatched, submitted);
+  // Syntax is checked before the job is acknowledged.
+  {
+    grpc::ClientContext context;
+    v1::SubmitJobRequest request;
+    *request.mutable_spec() = LargeSpec("colour: blue\n" + map, map, 98);
+    v1::SubmitJobResponse response;
+    const grpc::Status status = cluster.stub().SubmitJob(&context, request, &response);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+    EXPECT_TRUE(absl::StartsWith(status.error_message(), "spec.env: line 1: unknown key 'colour'"))
+        << status.error_message();
+  }
+
+  for (const std::string& id : accepted) {
+    const absl::Time until = absl::Now() + absl::Seconds(90);
+    v1::Job job;
+    while (absl::Now() < until) {
+      IT_ASSERT_OK_AND_ASSIGN(job, GetJob(cluster.stub(), id));
+      if (job.state() != v1::JOB_STATE_QUEUED) break;
+      absl::SleepFor(absl::Milliseconds(100));
+    }
+    if (id == cancelled) {
+      EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED) << job.message();
     } else {
-      ++refused;
-      EXPECT_EQ(answer.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << answer.error_message();
-      EXPECT_TRUE(absl::StrContains(answer.error_message(), "is preparing 2 large submissions"))
-          << answer.error_message();
+      EXPECT_EQ(job.state(), v1::JOB_STATE_RUNNING) << job.message();
+      EXPECT_EQ(job.message(), "");
+      EXPECT_EQ(job.max_iterations(), 1) << "the prepared job's parameters";
+      EXPECT_TRUE(job.has_optimal_return());
     }
   }
-  EXPECT_GE(accepted, 2);
-  EXPECT_GE(refused, 1) << "four large submissions at once were all prepared together";
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job failed, WaitForFinal(cluster.stub(), mismatched, absl::Seconds(60)));
+  EXPECT_EQ(failed.state(), v1::JOB_STATE_FAILED);
+  EXPECT_TRUE(absl::StartsWith(failed.message(), "preparing: ")) << failed.message();
 }
 
 // A page token must be one the coordinator gave: well-formed ones naming no job, or a job at
