@@ -65,7 +65,7 @@ void JsonLogFormatter::format(const spdlog::details::log_msg& msg, spdlog::memor
   const auto millis = std::chrono::duration_cast<std::chrono::milliseconds>(since_epoch).count() % 1000;
   std::tm utc{};
   gmtime_r(&seconds, &utc);
-  char time[40];
+  char time[80];  // room for any int fields, so no truncation is possible
   std::snprintf(time, sizeof time, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", utc.tm_year + 1900, utc.tm_mon + 1,
                 utc.tm_mday, utc.tm_hour, utc.tm_min, utc.tm_sec, static_cast<int>(millis));
   const absl::string_view message(msg.payload.data(), msg.payload.size());

@@ -8,6 +8,7 @@
 
 #include "base/batch_memory.h"
 #include "client/compare_command.h"
+#include "client/dashboard/dashboard_command.h"
 #include "client/envs_command.h"
 #include "client/exit_codes.h"
 #include "client/maps_command.h"
@@ -39,6 +40,7 @@ constexpr char kHelp[] =
     "  watch    follow a job's progress until it ends\n"
     "  cancel   cancel a job\n"
     "  policy   policy get JOB_ID: fetch a job's policy as json, csv or npy\n"
+    "  dashboard  serve a web page to submit, follow, inspect and download jobs (--listen HOST:PORT)\n"
     "\n"
     "Run 'erpo <command> --help' for a command's flags.\n";
 
@@ -104,6 +106,7 @@ int main(int argc, char** argv) {
     return erpo::client::RunServiceCommand(command, coordinator, args, std::cout, std::cerr,
                                            isatty(STDOUT_FILENO) != 0);
   }
+  if (command == "dashboard") return erpo::client::RunDashboardCommand(coordinator, args, std::cout, std::cerr);
   if (command == "envs") return erpo::client::RunEnvsCommand(args, std::cout, std::cerr);
   if (command == "run") return erpo::client::RunRunCommand(args, std::cout, std::cerr);
   if (command == "compare") return erpo::client::RunCompareCommand(args, std::cout, std::cerr, isatty(STDERR_FILENO) != 0);
@@ -111,6 +114,6 @@ int main(int argc, char** argv) {
   if (command == "render") {
     return erpo::client::RunRenderCommand(args, std::cout, std::cerr, isatty(STDOUT_FILENO) != 0);
   }
-  std::cerr << "erpo: unknown command '" << command << "'; commands: envs, run, compare, render, maps, submit, status, list, watch, cancel, policy (see erpo --help)\n";
+  std::cerr << "erpo: unknown command '" << command << "'; commands: envs, run, compare, render, maps, submit, status, list, watch, cancel, policy, dashboard (see erpo --help)\n";
   return erpo::client::kExitUsage;
 }

@@ -18,6 +18,7 @@
 #include "base/sha256.h"
 #include "envs/table_environment.h"
 #include "client/exit_codes.h"
+#include "client/job_labels.h"
 #include "client/policy_files.h"
 #include "envs/environment_loader.h"
 #include "erpo/v1/jobs.grpc.pb.h"
@@ -71,14 +72,6 @@ struct Connection {
   }
 };
 
-// What a job's environment is called in listings: its catalogue name, its upload's digest, or
-// "spec" for a spec text.
-std::string EnvLabel(const v1::EnvironmentRef& ref) {
-  if (ref.has_catalogue_name()) return ref.catalogue_name();
-  if (ref.has_upload_digest()) return ref.upload_digest();
-  return "spec";
-}
-
 // One clear line for the usual failures instead of gRPC's text.
 std::string Describe(const grpc::Status& status, const std::string& address) {
   switch (status.error_code()) {
@@ -109,17 +102,6 @@ absl::StatusOr<Connection> Connect(const wire::ChannelOptions& options) {
   c.channel = *std::move(channel);
   c.stub = v1::ErpoService::NewStub(c.channel.channel);
   return c;
-}
-
-std::string StateName(v1::JobState state) {
-  switch (state) {
-    case v1::JOB_STATE_QUEUED: return "queued";
-    case v1::JOB_STATE_RUNNING: return "running";
-    case v1::JOB_STATE_DONE: return "done";
-    case v1::JOB_STATE_FAILED: return "failed";
-    case v1::JOB_STATE_CANCELLED: return "cancelled";
-    default: return "unknown";
-  }
 }
 
 // submit --wait and watch: 0 when the job is done and learnt something, 5 when it learnt

@@ -23,7 +23,9 @@ set -euo pipefail
 # cluster and lints /metrics with `promtool check metrics` (the test starts its own on a free
 # port; where systemd runs, Debian's package also enables a prometheus.service on :9090, which
 # nothing here needs); libcurl4-openssl-dev for that test's HTTP client; iproute2 for deploy/netns
-# (network namespaces joined by veth pairs: the multi-host test bed).
+# (network namespaces joined by veth pairs: the multi-host test bed); libcpp-httplib-dev for
+# `erpo dashboard`'s HTTP server, and chromium, chromium-driver and python3-selenium for its
+# tests in a headless browser.
 PACKAGES=(
   g++ cmake ninja-build pkg-config
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
@@ -34,7 +36,7 @@ PACKAGES=(
   python3-grpcio python3-protobuf python3-numpy python3-pytest python3-tqdm
   kubernetes-client python3-yaml
   prometheus-cpp-dev prometheus libcurl4-openssl-dev
-  iproute2
+  iproute2 libcpp-httplib-dev chromium chromium-driver python3-selenium
 )
 
 missing=()

@@ -20,6 +20,7 @@ add_subdirectory(python)
 add_subdirectory(soak)
 add_subdirectory(fuzz)
 add_subdirectory(netns)
+add_subdirectory(dashboard)
 
 # The lock discipline under clang's thread-safety analysis: GCC ignores ABSL_GUARDED_BY and the
 # other annotations (base/mutex.h), so this is what checks them, on this build's own flags.
