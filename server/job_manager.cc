@@ -641,6 +641,7 @@ uint64_t JobManager::RegisterWorker(absl::string_view name, int slots) {
   workers_[id] = std::move(worker);
   scheduler_.AddWorker(id, slots);
   counters_.workers = static_cast<int>(workers_.size());
+  counters_.slots += slots;
   WorkChanged();
   return id;
 }
@@ -649,6 +650,7 @@ void JobManager::UnregisterWorker(uint64_t worker) {
   base::MutexLock lock(mu_);
   scheduler_.RemoveWorker(worker);  // its leases are offered again
   policy_sync_.ForgetWorker(worker);
+  if (auto it = workers_.find(worker); it != workers_.end()) counters_.slots -= it->second->slots;
   workers_.erase(worker);
   counters_.workers = static_cast<int>(workers_.size());
   WorkChanged();

@@ -108,6 +108,7 @@ struct ManagerCounters {
   int64_t jobs_evicted = 0;       // ended jobs dropped from memory (the store answers for them)
   int64_t iterations_sampled_here = 0;  // by the coordinator (local_sampling_steps), not leased
   int workers = 0;
+  int slots = 0;  // of the connected workers, in all
 };
 
 // The coordinator's domain core: jobs from submission to a final state, each running the ERPO

@@ -16,6 +16,7 @@ json ClusterJson(const JobBoard::ClusterView& view, const std::string& address) 
   if (view.counters) {
     const v1::ServiceCounters& c = *view.counters;
     counters = json{{"workers", c.workers()},
+                    {"slots", c.slots()},
                     {"leases_offered", c.leases_offered()},
                     {"leases_reoffered", c.leases_reoffered()},
                     {"leases_duplicated", c.leases_duplicated()},

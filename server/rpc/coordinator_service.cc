@@ -216,6 +216,7 @@ grpc::Status ErpoServiceImpl::ListJobs(grpc::ServerContext* context, const v1::L
   out->set_results_stale(counters.results_stale);
   out->set_results_rejected(counters.results_rejected);
   out->set_workers(counters.workers);
+  out->set_slots(counters.slots);
   out->set_jobs_evicted(counters.jobs_evicted);
   out->set_iterations_sampled_here(counters.iterations_sampled_here);
   return grpc::Status::OK;

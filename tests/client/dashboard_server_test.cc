@@ -173,6 +173,7 @@ TEST(DashboardServerTest, SubmitFollowInspectDownload) {
   auto cluster_view = Body(dashboard.http().Get("/api/cluster"));
   EXPECT_EQ(cluster_view["reachable"], true);
   EXPECT_EQ(cluster_view["counters"]["workers"], 1);
+  EXPECT_EQ(cluster_view["counters"]["slots"], 1);
   auto environments = Body(dashboard.http().Get("/api/environments"));
   EXPECT_GT(environments["environments"].size(), 10u);
 }

@@ -12,7 +12,7 @@ What it checks, in one browser and one cluster so the whole run stays well under
   5. the .npy download is the same bytes as `erpo policy get --format npy`;
   6. a job submitted from the form runs to the end;
   7. a bad parameter shows the coordinator's own message;
-  8. the cluster view counts the two workers;
+  8. the cluster view counts the two workers and their two slots;
   9. the HTTP guard: foreign Host, cross-site or unlabelled POST, non-JSON body, and a token
      the coordinator does not take for a client (a worker's) are each refused with a message.
 A screenshot of each view goes to $ERPO_DASHBOARD_TEST_OUT (default ./dashboard-test-output).
@@ -280,6 +280,8 @@ def main() -> int:
         # 8. The cluster view.
         browser.get(dashboard + "/#/cluster")
         wait_for(browser, lambda: "workers connected 2" in text(browser, "cluster-table"), 10, "2 workers")
+        wait_for(browser, lambda: "slots (leases sampled at once) 2" in text(browser, "cluster-table"), 10,
+                 "their 2 slots")
         screenshot(browser, "cluster")
 
         # 9. What the guard refuses, each with a message saying what is allowed.

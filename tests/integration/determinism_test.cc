@@ -156,6 +156,13 @@ void StartLayout(Cluster& cluster, const SlotLayout& layout) {
   IT_ASSERT_OK(WaitForExactlyWorkers(cluster, 0, absl::Seconds(10)));
   for (const int slots : layout) IT_ASSERT_OK(cluster.AddWorkers(1, /*threads=*/slots));
   IT_ASSERT_OK(WaitForExactlyWorkers(cluster, static_cast<int>(layout.size()), absl::Seconds(20)));
+  // The counters' slots are the connected workers' (the dead ones' taken off).
+  grpc::ClientContext context;
+  v1::ListJobsResponse list;
+  ASSERT_TRUE(cluster.stub().ListJobs(&context, v1::ListJobsRequest(), &list).ok());
+  int slots = 0;
+  for (const int s : layout) slots += s;
+  EXPECT_EQ(list.counters().slots(), slots);
 }
 
 // Serves `job` on each of MultiSlotLayouts() in turn and expects every final policy to be

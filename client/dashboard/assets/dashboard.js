@@ -196,6 +196,7 @@ function showCluster(cluster) {
     ["coordinator", cluster.coordinator],
     ["reachable", cluster.reachable ? "yes" : "no: " + (cluster.error || "not polled yet")],
     ["workers connected", c.workers],
+    ["slots (leases sampled at once)", c.slots],
     ["jobs", jobs],
     ["jobs followed live", cluster.watched_jobs],
     ["leases offered", fmtInt(c.leases_offered)],
