@@ -13,6 +13,7 @@
 #include "base/mutex.h"
 #include "base/sha256.h"
 #include "base/status_macros.h"
+#include "envs/catalogue.h"
 #include "envs/environment_spec.h"
 #include "rollout/parallel_sampler.h"
 #include "server/job_codec.h"
@@ -204,14 +205,36 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
 
 namespace {
 
-// Environments whose tables and optimum can take seconds and hundreds of MB to build. (A base
-// policy is not: its shape is checked against the environment at once, in SubmitJob.)
-bool IsLargeRequest(const JobRequest& request) {
+// Whether the request names an environment whose tables and optimum can take seconds and
+// hundreds of MB to build: a map or a generated GridWorld of over 2^16 cells (a catalogue level
+// or a spec text), a spec text over 64 KiB, or an uploaded table. (A base policy is not: its
+// shape is checked against the environment at once, in SubmitJob.) INVALID_ARGUMENT, naming
+// the field, for a spec text that does not parse.
+absl::StatusOr<bool> IsLargeRequest(const JobRequest& request) {
   constexpr size_t kLargeSpecText = 64 << 10;
+  constexpr int64_t kLargeCells = int64_t{1} << 16;
+  bool large = false;
   for (const core::EnvironmentSource* source : {&request.env, request.base_env ? &*request.base_env : nullptr}) {
-    if (source != nullptr && (source->spec_text.size() > kLargeSpecText || !source->upload_digest.empty())) return true;
+    if (source == nullptr) continue;
+    const char* field = source == &request.env ? "spec.env" : "spec.base_env";
+    std::optional<envs::EnvironmentSpec> spec;
+    if (!source->upload_digest.empty()) {
+      large = true;
+    } else if (!source->spec_text.empty()) {
+      large |= source->spec_text.size() > kLargeSpecText;
+      absl::StatusOr<envs::EnvironmentSpec> parsed = envs::ParseEnvironmentSpec(source->spec_text);
+      if (!parsed.ok()) return absl::InvalidArgumentError(absl::StrCat(field, ": ", parsed.status().message()));
+      spec = *std::move(parsed);
+    } else if (auto entry = envs::FindCatalogueEntry(source->catalogue_name); entry.ok()) {
+      spec = (*entry)->spec;  // an unknown name is refused by CreateJob, in SubmitJob
+    }
+    if (spec && spec->generator) {
+      large |= int64_t{spec->generator->width} * spec->generator->height > kLargeCells;
+    } else if (spec) {
+      large |= static_cast<int64_t>(spec->map_text.size()) > kLargeCells;  // about a character a cell
+    }
   }
-  return false;
+  return large;
 }
 
 }  // namespace
@@ -237,19 +260,14 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
   };
   if (!request_id.empty() && store_->GetJob(id, /*with_spec=*/false).ok()) return same_request();
   std::shared_ptr<Job> job;
-  const bool large = IsLargeRequest(request);
+  ERPO_ASSIGN_OR_RETURN(const bool large, IsLargeRequest(request));  // its spec texts parse
   if (large) {
-    // Acknowledged once stored, prepared on its thread: a placeholder until then.
-    // The cheap part of the checks stays here: a spec that does not parse, or an upload that
-    // is not there, is a bad request.
+    // Acknowledged once stored, prepared on its thread: a placeholder until then. The cheap
+    // checks stay here: an upload that is not there is a bad request.
     for (const core::EnvironmentSource* source : {&request.env, request.base_env ? &*request.base_env : nullptr}) {
       if (source == nullptr) continue;
       const char* field = source == &request.env ? "spec.env" : "spec.base_env";
-      if (!source->spec_text.empty()) {
-        if (auto parsed = envs::ParseEnvironmentSpec(source->spec_text); !parsed.ok()) {
-          return absl::InvalidArgumentError(absl::StrCat(field, ": ", parsed.status().message()));
-        }
-      } else if (!source->upload_digest.empty()) {
+      if (!source->upload_digest.empty()) {
         absl::StatusOr<StoredUpload> upload = uploads_->Get(source->upload_digest);
         if (!upload.ok() || !upload->complete) {
           return absl::InvalidArgumentError(absl::StrCat(field, ".upload_digest: ",
@@ -262,8 +280,8 @@ absl::StatusOr<std::string> JobManager::Submit(JobRequest request, absl::string_
       if (large_pending_ >= options_.max_large_pending) {
         return absl::ResourceExhaustedError(absl::StrCat(
             "the coordinator has ", options_.max_large_pending,
-            " large submissions (a spec text over 64 KiB or an uploaded table) waiting to be prepared, its limit; "
-            "retry in a few seconds"));
+            " large submissions (an environment of over 2^16 cells, a spec text over 64 KiB or an uploaded table) "
+            "waiting to be prepared, its limit; retry in a few seconds"));
       }
       ++large_pending_;
     }

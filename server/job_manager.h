@@ -84,8 +84,8 @@ struct ManagerOptions {
   // sampled by the coordinator itself, on small tables, rather than leased: under it a lease
   // round trip costs more than the sampling (docs/BENCHMARKS.md, "Small jobs"). 0: always lease.
   int64_t local_sampling_steps = 0;
-  // Large submissions (a spec text over 64 KiB or an uploaded table) are acknowledged once
-  // stored, as queued jobs "preparing", and prepared (tables, optima) on their job's thread, at
+  // Large submissions (IsLargeRequest: an environment of over 2^16 cells, a spec text over
+  // 64 KiB, an uploaded table) are acknowledged once stored, as queued jobs "preparing", and prepared (tables, optima) on their job's thread, at
   // most max_large_preparing at once: each can take seconds and hundreds of MB (a 2040x2040 map
   // with itself as base: 5-9 s and 573 MiB; four at once 1.9 GiB). Beyond max_large_pending
   // acknowledged and not yet prepared, another is refused with RESOURCE_EXHAUSTED. Small ones
