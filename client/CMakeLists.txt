@@ -40,8 +40,9 @@ set(dashboard_assets_cc ${CMAKE_CURRENT_BINARY_DIR}/dashboard_assets.cc)
 add_custom_command(
   OUTPUT ${dashboard_assets_cc}
   COMMAND ${CMAKE_COMMAND} -DOUTPUT=${dashboard_assets_cc} -DBASE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/dashboard/assets
-          "-DFILES=${dashboard_asset_files}" -P ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed_assets.cmake
-  DEPENDS ${dashboard_asset_paths} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed_assets.cmake
+          "-DFILES=${dashboard_asset_files}" -DNAMESPACE=erpo::client::dashboard::internal -DTABLE=kAssets -DCOUNT=kNumAssets
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${dashboard_asset_paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
   COMMENT "Embedding the dashboard's page"
   VERBATIM)
 

@@ -12,8 +12,9 @@ set(catalogue_cc ${CMAKE_CURRENT_BINARY_DIR}/catalogue_data.cc)
 add_custom_command(
   OUTPUT ${catalogue_cc}
   COMMAND ${CMAKE_COMMAND} -DOUTPUT=${catalogue_cc} -DBASE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/catalogue
-          "-DFILES=${catalogue_files}" -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_files.cmake
-  DEPENDS ${catalogue_paths} ${CMAKE_CURRENT_SOURCE_DIR}/embed_files.cmake
+          "-DFILES=${catalogue_files}" -DNAMESPACE=erpo::envs::internal -DTABLE=kCatalogueFiles -DCOUNT=kNumCatalogueFiles
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${catalogue_paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
   COMMENT "Embedding the environment catalogue"
   VERBATIM)
 

@@ -16,7 +16,7 @@
 namespace erpo::envs {
 
 namespace internal {
-// Generated at build time from envs/catalogue/ (see envs/CMakeLists.txt).
+// Generated at build time from envs/catalogue/ by cmake/embed_files.cmake.
 struct EmbeddedFile {
   const char* path;
   const unsigned char* data;

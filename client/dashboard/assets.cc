@@ -22,7 +22,7 @@ const Asset* FindAsset(std::string_view path) {
   static const auto* assets = [] {
     auto* table = new std::map<std::string, Asset, std::less<>>();
     for (unsigned long i = 0; i < internal::kNumAssets; ++i) {
-      const internal::EmbeddedAsset& file = internal::kAssets[i];
+      const internal::EmbeddedFile& file = internal::kAssets[i];
       const std::string_view bytes(reinterpret_cast<const char*>(file.data), file.size);
       (*table)[file.path] = Asset{bytes, ContentTypeOf(file.path)};
     }

@@ -15,13 +15,13 @@ struct Asset {
 const Asset* FindAsset(std::string_view path);
 
 namespace internal {
-// The generated table (dashboard_assets.cc).
-struct EmbeddedAsset {
+// The generated table (dashboard_assets.cc, by cmake/embed_files.cmake).
+struct EmbeddedFile {
   const char* path;
   const unsigned char* data;
   unsigned long size;
 };
-extern const EmbeddedAsset kAssets[];
+extern const EmbeddedFile kAssets[];
 extern const unsigned long kNumAssets;
 }  // namespace internal
 
