@@ -48,6 +48,9 @@ const std::vector<base::FlagSpec>& SubmitFlags() {
       {"seed", "N", "job seed (default 1): same spec and seed, same policy bit for bit"},
       {"set", "KEY=VALUE", "override a parameter, e.g. --set alpha=2", true},
       {"no-eval", "", "skip the per-iteration exact evaluation"},
+      {"eval-every", "N|auto",
+       "evaluate pi_train exactly every N-th iteration, or auto: within a budget of 10% of the sampling "
+       "(default auto; the first and last always)"},
       {"wait", "", "wait for the job to end, showing progress, then print its result"},
       {"request-id", "ID",
        "name the submission (1-128 of A-Za-z0-9._:-): submitting again with it returns the same job "
@@ -217,7 +220,7 @@ grpc::Status Upload(const Connection& c, const std::string& digest, const std::s
 absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line, TableUploads* uploads) {
   std::optional<std::string> env = line.Get("env"), base = line.Get("base"),
                              base_policy = line.Get("base-policy"), preset = line.Get("preset"),
-                             seed = line.Get("seed");
+                             seed = line.Get("seed"), eval_every = line.Get("eval-every");
   std::vector<std::string> settings = line.GetAll("set");
   if (auto file = line.Get("job")) {
     std::ifstream in(*file);
@@ -230,14 +233,17 @@ absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line, TableUploads
       else if (key == "base_policy" && value.is_string()) base_policy = base_policy.value_or(value.get<std::string>());
       else if (key == "preset" && value.is_string()) preset = preset.value_or(value.get<std::string>());
       else if (key == "seed" && value.is_number_unsigned()) seed = seed.value_or(absl::StrCat(value.get<uint64_t>()));
-      else if (key == "set" && value.is_object()) {
+      else if (key == "eval_every" && (value.is_number_unsigned() || value == "auto")) {
+        eval_every = eval_every.value_or(value.is_string() ? value.get<std::string>() : value.dump());
+      } else if (key == "set" && value.is_object()) {
         for (const auto& [k, v] : value.items()) {
           settings.insert(settings.begin(), absl::StrCat(k, "=", v.is_string() ? v.get<std::string>() : v.dump()));
         }
       } else {
         return absl::InvalidArgumentError(absl::StrCat(
             "--job: unknown or mistyped key '", key,
-            "'; keys: env, base, base_policy (strings), preset (string), seed (integer), set (object)"));
+            "'; keys: env, base, base_policy (strings), preset (string), seed (integer), eval_every (integer or "
+            "\"auto\"), set (object)"));
       }
     }
   }
@@ -268,6 +274,14 @@ absl::StatusOr<v1::JobSpec> SpecFrom(const base::CommandLine& line, TableUploads
     (*spec.mutable_params())[s.substr(0, eq)] = s.substr(eq + 1);
   }
   spec.set_evaluate(!line.Has("no-eval"));
+  if (eval_every && *eval_every != "auto") {
+    int64_t every = 0;
+    if (!absl::SimpleAtoi(*eval_every, &every) || every < 1 || every > 1'000'000'000) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--eval-every must be auto or an iteration count in [1, 1e9]; got '", *eval_every, "'"));
+    }
+    spec.set_eval_every(every);
+  }
   return spec;
 }
 

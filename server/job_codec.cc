@@ -33,7 +33,8 @@ std::string EncodeJobRequest(const JobRequest& request) {
             {"preset", request.preset},
             {"params", request.params},
             {"seed", request.seed},
-            {"evaluate", request.evaluate}};
+            {"evaluate", request.evaluate},
+            {"eval_every", request.eval_every}};
   if (request.base_env) j["base_env"] = SourceJson(*request.base_env);
   if (request.base_policy) {
     const envs::PolicyTable& p = *request.base_policy;
@@ -73,6 +74,7 @@ absl::StatusOr<JobRequest> DecodeJobRequest(absl::string_view text) {
     request.params = j.value("params", std::map<std::string, std::string>());
     request.seed = j.value("seed", uint64_t{0});
     request.evaluate = j.value("evaluate", false);
+    request.eval_every = j.value("eval_every", int64_t{0});  // absent before it was on the wire
     return request;
   } catch (const json::exception& e) {
     return absl::DataLossError(absl::StrCat("a stored job spec is not a job request: ", e.what()));

@@ -188,7 +188,8 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   options.pi_old = setup.pi_old;
   options.base_mdp = setup.base_mdp;
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
-  options.eval_every = 0;  // within 10% of the sampling (AdaptationJob::Options::eval_every)
+  // 0: within 10% of the sampling (AdaptationJob::Options::eval_every).
+  options.eval_every = job->request.eval_every;
   options.background_evaluation = true;  // iterations never wait for the oracle
   options.oracle = options_.oracle;
   ERPO_ASSIGN_OR_RETURN(job->adaptation, core::AdaptationJob::Create(std::move(options)));

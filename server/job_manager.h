@@ -81,8 +81,9 @@ struct ManagerOptions {
   int64_t ended_jobs_memory_bytes = int64_t{512} << 20;
   UploadLimits uploads;
   // An iteration estimated at this many env steps or fewer (the last iteration's count) is
-  // sampled by the coordinator itself, on small tables, rather than leased: under it a lease
-  // round trip costs more than the sampling (docs/BENCHMARKS.md, "Small jobs"). 0: always lease.
+  // sampled by the coordinator itself, on tables of up to 2^24 pairs, rather than leased: under
+  // it a lease's round trip and messages cost more than the sampling (docs/SERVICE.md, "Small
+  // iterations sampled by the coordinator"). 0: always lease.
   int64_t local_sampling_steps = 0;
   // Large submissions (IsLargeRequest: an environment of over 2^16 cells, a spec text over
   // 64 KiB, an uploaded table) are acknowledged once stored, as queued jobs "preparing", and prepared (tables, optima) on their job's thread, at

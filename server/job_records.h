@@ -28,6 +28,7 @@ struct JobRequest {
   std::map<std::string, std::string> params;  // overrides, applied in key order
   uint64_t seed = 0;                          // 0: the preset's
   bool evaluate = false;                      // exact evaluation after every iteration
+  int64_t eval_every = 0;                     // of them, every N-th; 0: within the budget
 };
 
 // One committed iteration as the manager reports it.

@@ -134,8 +134,10 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   }
 
   // Tables of this many (state, action) pairs or fewer: the coordinator's copy of the sampling
-  // tables stays small (a few MB).
-  static constexpr int64_t kLocalSamplingMaxPairs = int64_t{1} << 18;
+  // tables (16 bytes a pair, made on first use) stays within what it holds of the job anyway
+  // (pi_old, pi_new, GetPolicy's copy, the best: 32 bytes a pair). Up to 2^18 before: a 10^5-
+  // state GridWorld's iterations of 45000 steps were then leased at 1.7 times the time.
+  static constexpr int64_t kLocalSamplingMaxPairs = int64_t{1} << 24;
 
   JobManager* manager_;
   std::shared_ptr<Job> job_;

@@ -83,20 +83,37 @@ std::optional<LeaseScheduler::Lease> LeaseScheduler::Take(uint64_t worker_id, ab
   if (w == workers_.end()) return std::nullopt;
   Worker& worker = w->second;
   if (worker.silent || worker.outstanding >= 4 * worker.slots || order_.empty()) return std::nullopt;
+  const bool slots_full = worker.outstanding >= worker.slots;
   const size_t n = order_.size();
   for (size_t k = 0; k < n; ++k) {
     const size_t index = (next_job_ + k) % n;
     const std::string& job_id = order_[index];
     Job& job = jobs_.at(job_id);
     if (!job.sampling || job.pending.empty() || BackingOff(worker, job_id, now)) continue;
+    if (slots_full && AnotherHasAFreeSlot(worker_id, job_id, now)) continue;
     next_job_ = index + 1;  // round-robin: the next lease starts with the next job
     const int shard = job.pending.front();
     job.pending.pop_front();
     job.shards[shard].pending = false;
-    return Grant(worker_id, worker, job_id, job, shard, now);
+    Lease lease = Grant(worker_id, worker, job_id, job, shard, now);
+    // The last free slot is taken: workers that held back for it may queue ahead now.
+    if (worker.outstanding == worker.slots && !job.pending.empty() && workers_.size() > 1 &&
+        !AnotherHasAFreeSlot(worker_id, job_id, now)) {
+      WorkChanged();
+    }
+    return lease;
   }
   if (worker.outstanding > 0) return std::nullopt;  // only an idle worker takes copies
   return StragglerCopy(worker_id, now);
+}
+
+bool LeaseScheduler::AnotherHasAFreeSlot(uint64_t worker_id, const std::string& job_id, absl::Time now) const {
+  for (const auto& [id, other] : workers_) {
+    if (id != worker_id && !other.silent && other.outstanding < other.slots && !BackingOff(other, job_id, now)) {
+      return true;
+    }
+  }
+  return false;
 }
 
 std::optional<LeaseScheduler::Lease> LeaseScheduler::StragglerCopy(uint64_t worker_id, absl::Time now) {

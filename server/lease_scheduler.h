@@ -18,7 +18,10 @@ namespace erpo::server {
 //
 // A job puts an iteration's shards up for lease (BeginIteration). A worker takes leases
 // (Take): round-robin over the jobs with pending shards, at most four a slot (the others
-// queue at the worker, so it never waits a round trip for work), none while it is silent (a
+// queue at the worker, so it never waits a round trip for work), but more than one a slot
+// only while no other worker that could take the shard has a free slot (an iteration's
+// shards spread over the idle workers first, so every worker has work and one frozen worker
+// holds few of them), none while it is silent (a
 // lease of it expired and it has not been heard from since), none of a job it is backing off
 // from (it failed a lease of it: 10 ms, doubling to 5 s, until a result of it is accepted).
 // Once nothing is pending, an idle worker takes a second copy of a shard that another worker
@@ -128,6 +131,9 @@ class LeaseScheduler {
   };
 
   bool BackingOff(const Worker& worker, const std::string& job_id, absl::Time now) const;
+  // Some worker other than `worker_id`, not silent nor backing off from the job, has a slot
+  // with no lease.
+  bool AnotherHasAFreeSlot(uint64_t worker_id, const std::string& job_id, absl::Time now) const;
   std::optional<Lease> StragglerCopy(uint64_t worker_id, absl::Time now);
   Lease Grant(uint64_t worker_id, Worker& worker, const std::string& job_id, Job& job, int shard,
               absl::Time now);

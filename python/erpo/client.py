@@ -155,7 +155,7 @@ class Client:
 
     def submit(self, env, base=None, base_policy=None, preset: str = "default",
                params: Optional[Mapping[str, object]] = None, seed: int = 0, evaluate: bool = True,
-               request_id: str = "") -> "Job":
+               eval_every: int = 0, request_id: str = "") -> "Job":
         """Submits an adaptation job (SubmitJob) and returns it.
 
         env, base: a catalogue name; a spec file (.env text, sent as its text); a table file
@@ -165,6 +165,8 @@ class Client:
         base_policy: pi_old as a [states, actions] array instead of a base environment.
         preset, params (key -> value, as `--set`), seed (0: the preset's) and evaluate (exact
             evaluation of every iteration) as in `erpo submit`.
+        eval_every: which iterations evaluate exactly: 0 (auto) within a budget of 10% of the
+            sampling, N every N-th; the first and the last always (`erpo submit --eval-every`).
         request_id: optional name of the submission (1-128 of A-Za-z0-9._:-); submitting again
             with it returns the same job, so a retry after a timeout is safe.
         """
@@ -172,7 +174,9 @@ class Client:
             raise ValueError("give exactly one of base (an environment) and base_policy (a [states, actions] array)")
         if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 1 << 64:
             raise ValueError(f"seed must be an integer in [0, 2^64); got {seed!r}")
-        spec = jobs_pb2.JobSpec(preset=preset, seed=seed, evaluate=evaluate)
+        if not isinstance(eval_every, int) or isinstance(eval_every, bool) or not 0 <= eval_every <= 10**9:
+            raise ValueError(f"eval_every must be 0 (auto) or an iteration count in [1, 1e9]; got {eval_every!r}")
+        spec = jobs_pb2.JobSpec(preset=preset, seed=seed, evaluate=evaluate, eval_every=eval_every)
         self._environment_ref(env, "env", spec.env)
         if base is not None:
             self._environment_ref(base, "base", spec.base_env)

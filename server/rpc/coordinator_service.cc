@@ -116,6 +116,12 @@ absl::StatusOr<JobRequest> JobRequestFromProto(const v1::JobSpec& spec) {
   request.params.insert(spec.params().begin(), spec.params().end());
   request.seed = spec.seed();
   request.evaluate = spec.evaluate();
+  if (spec.eval_every() < 0 || spec.eval_every() > 1'000'000'000) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "spec.eval_every must be 0 (auto: exact evaluations within the budget) or an iteration count in "
+        "[1, 1e9]; got ", spec.eval_every()));
+  }
+  request.eval_every = spec.eval_every();
   return request;
 }
 
@@ -143,6 +149,7 @@ void JobViewToProto(const JobView& view, v1::Job* out, size_t max_spec_text) {
   spec->mutable_params()->insert(view.request.params.begin(), view.request.params.end());
   spec->set_seed(view.request.seed);
   spec->set_evaluate(view.request.evaluate);
+  spec->set_eval_every(view.request.eval_every);
   out->set_state(StateToProto(view.state));
   out->set_message(view.message);
   out->set_iterations(view.iterations);

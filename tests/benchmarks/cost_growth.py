@@ -22,6 +22,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import urllib.request
 import threading
 import time
 
@@ -104,6 +105,13 @@ class Cluster:
                         for i in range(2)]
         time.sleep(0.3)
 
+    def metric(self, name):
+        """A counter from the coordinator's --metrics-listen endpoint."""
+        log = open(f"{self.state}/coordinator.log").read()
+        url = re.search(r"metrics at (http://\S+/metrics)", log).group(1)
+        text = urllib.request.urlopen(url, timeout=10).read().decode()
+        return float(re.search(rf"^{name} (\S+)$", text, re.M).group(1))
+
     def peaks(self):
         return peak_mb(self.coordinator.pid), max(peak_mb(w.pid) for w in self.workers)
 
@@ -138,7 +146,7 @@ def crossover(build, scratch, side, iterations):
     env, base = level_files(scratch, side)
     row = {"side": side}
     for label, steps in (("leased", "0"), ("here", "1000000000")):
-        cluster = Cluster(build, scratch, ("--local-sampling-steps", steps))
+        cluster = Cluster(build, scratch, ("--local-sampling-steps", steps, "--metrics-listen", "127.0.0.1:0"))
         try:
             proc = subprocess.run([f"{build}/client/erpo", "--coordinator", cluster.address, "submit", "--env", env,
                                    "--base", base, "--set", f"max_iterations={iterations}", "--no-eval", "--wait",
@@ -146,6 +154,11 @@ def crossover(build, scratch, side, iterations):
             done = last_json(proc.stdout)
             row[label] = done["wall_seconds"] / done["iteration"]
             row["steps"] = done["env_steps"] / done["iteration"]
+            # The comparison means nothing unless each run sampled where it was meant to.
+            here = cluster.metric("erpo_iterations_sampled_here_total")
+            if here != (done["iteration"] if label == "here" else 0):
+                raise SystemExit(f"{side}x{side}: {here:.0f} of {done['iteration']} iterations sampled by the "
+                                 f"coordinator with --local-sampling-steps {steps}")
         finally:
             cluster.stop()
     return row

@@ -54,10 +54,12 @@ class SecurityTest : public ::testing::Test {
     ASSERT_EQ(std::system(script.c_str()), 0) << "openssl failed in " << d;
   }
 
-  // Starts the coordinator with `flags`; its address comes from the first line it prints.
+  // Starts the coordinator with `flags`; its address comes from the first line it prints. Every
+  // iteration is leased, so a job moves only with a worker the coordinator let in.
   void StartCoordinator(const std::vector<std::string>& flags) {
     ChildProcess::Options options;
-    options.argv = {CoordinatorBinary(), "--listen", "127.0.0.1:0", "--state-dir", Path("state")};
+    options.argv = {CoordinatorBinary(), "--listen", "127.0.0.1:0", "--state-dir", Path("state"),
+                    "--local-sampling-steps", "0"};
     options.argv.insert(options.argv.end(), flags.begin(), flags.end());
     options.log_path = Path("coordinator.log");
     options.pipe_stdout = true;

@@ -1,7 +1,11 @@
 // Idempotent submission (SubmitJobRequest.request_id): a retry returns the same job and starts
 // nothing, another spec under the same id is refused, a malformed id is refused; the CLI's
-// --request-id does the same.
+// --request-id does the same. And eval_every, the spec's choice of exactly evaluated iterations.
+#include <algorithm>
+#include <set>
 #include <string>
+
+#include "absl/strings/str_join.h"
 
 #include "gtest/gtest.h"
 #include "tests/integration/cluster.h"
@@ -70,6 +74,62 @@ TEST(IntegrationSubmit, ARequestIdMakesRetriesReturnTheSameJob) {
   ASSERT_EQ(two.exit_code, 0) << two.err;
   EXPECT_EQ(one.out, two.out);
   EXPECT_EQ(JobCount(cluster.stub()), 3);
+}
+
+// JobSpec.eval_every: which iterations the coordinator evaluates exactly (the first and the
+// last always); stored with the job; out of range refused, as the CLI's --eval-every.
+TEST(IntegrationSubmit, EvalEveryChoosesTheIterationsEvaluatedExactly) {
+  Cluster cluster;
+  IT_ASSERT_OK(cluster.StartCoordinator(0, "127.0.0.1:0", {"--local-sampling-steps", "1000000"}));
+  JobParams job;
+  job.env = "cliffwalking/level1";
+  job.base = "cliffwalking/base";
+  job.params = {{"max_iterations", "30"}};
+  job.evaluate = true;
+  v1::JobSpec spec = job.ToSpec();
+  spec.set_eval_every(10);
+  IT_ASSERT_OK_AND_ASSIGN(const std::string id, SubmitJob(cluster.stub(), spec));
+  IT_ASSERT_OK_AND_ASSIGN(const v1::Job final, WaitForFinal(cluster.stub(), id, absl::Seconds(60)));
+  ASSERT_EQ(final.state(), v1::JOB_STATE_DONE) << final.message();
+  EXPECT_EQ(final.spec().eval_every(), 10);
+  grpc::ClientContext context;
+  v1::WatchJobRequest request;
+  request.set_job_id(id);
+  auto reader = cluster.stub().WatchJob(&context, request);
+  std::set<int64_t> evaluated;
+  int64_t events = 0;
+  for (v1::JobEvent event; reader->Read(&event);) {
+    if (!event.has_iteration()) continue;
+    ++events;
+    const v1::IterationEvent& e = event.iteration();
+    if (e.has_train_optimality()) {
+      // Evaluated on a thread of its own: an event carries the newest evaluation done.
+      EXPECT_LE(e.evaluated_iteration(), e.iteration());
+      evaluated.insert(e.evaluated_iteration());
+    }
+  }
+  ASSERT_TRUE(reader->Finish().ok());
+  EXPECT_EQ(events, 30);
+  // Only those iterations, some possibly skipped while the evaluator lagged; the last waited for.
+  const std::set<int64_t> chosen = {0, 10, 20, 29};
+  EXPECT_TRUE(std::includes(chosen.begin(), chosen.end(), evaluated.begin(), evaluated.end()))
+      << absl::StrJoin(evaluated, ",");
+  EXPECT_TRUE(evaluated.contains(29));
+  EXPECT_EQ(final.last().evaluated_iteration(), 29);
+
+  spec.set_eval_every(-1);
+  auto refused = SubmitJob(cluster.stub(), spec);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("spec.eval_every must be 0 (auto"), std::string::npos) << refused.status();
+
+  const CommandResult cli = RunCli({"--coordinator", cluster.coordinator().address(), "submit", "--env",
+                                    "cliffwalking/level1", "--base", "cliffwalking/base", "--eval-every", "0"},
+                                   cluster.dir());
+  EXPECT_EQ(cli.exit_code, 2) << cli.err;
+  EXPECT_NE(cli.err.find("--eval-every must be auto or an iteration count in [1, 1e9]; got '0'"), std::string::npos)
+      << cli.err;
+  EXPECT_EQ(JobCount(cluster.stub()), 1) << "refusals start nothing";
 }
 
 }  // namespace

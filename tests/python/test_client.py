@@ -129,11 +129,25 @@ def test_wait_timeout_then_cancel(client):
     assert final.state == erpo.JobState.CANCELLED and final.ended
 
 
+def test_eval_every_chooses_the_exactly_evaluated_iterations(client):
+    job = client.submit(env="cliffwalking/level1", base="cliffwalking/base", params={"max_iterations": "25"},
+                        eval_every=8)
+    events = list(job.watch(progress=False))
+    # Evaluated on a thread of its own: an event carries the newest evaluation done, one of the
+    # chosen iterations (some may be skipped while the evaluator lags); the last is waited for.
+    evaluated = {e.evaluated_iteration for e in events if e.train_optimality is not None}
+    assert evaluated <= {0, 8, 16, 24} and 24 in evaluated
+    assert all(e.evaluated_iteration <= e.iteration for e in events if e.evaluated_iteration is not None)
+    assert job.wait().state == erpo.JobState.DONE
+
+
 def test_local_argument_errors(client):
     with pytest.raises(ValueError, match="exactly one of base"):
         client.submit(env="cliffwalking/level1")
     with pytest.raises(ValueError, match=r"base_policy must be a \[states, actions\] array"):
         client.submit(env="cliffwalking/level1", base_policy=np.ones(4))
+    with pytest.raises(ValueError, match=r"eval_every must be 0 \(auto\) or an iteration count"):
+        client.submit(env="cliffwalking/level1", base="cliffwalking/base", eval_every=-1)
     with pytest.raises(ValueError, match="which must be train, new or greedy"):
         client.job("job-0000000000000000").policy("best")
 

@@ -32,6 +32,7 @@ TEST(JobRequestCodingTest, RequestRoundTripsExactly) {
   request.params = {{"alpha", "1.5"}, {"batch_size", "60"}};
   request.seed = 12345678901234567ull;
   request.evaluate = true;
+  request.eval_every = 25;
   auto decoded = DecodeJobRequest(EncodeJobRequest(request));
   ASSERT_TRUE(decoded.ok()) << decoded.status();
   EXPECT_EQ(decoded->env.catalogue_name, "taxi/level2");
@@ -43,6 +44,14 @@ TEST(JobRequestCodingTest, RequestRoundTripsExactly) {
   EXPECT_EQ(decoded->params, request.params);
   EXPECT_EQ(decoded->seed, request.seed);
   EXPECT_TRUE(decoded->evaluate);
+  EXPECT_EQ(decoded->eval_every, 25);
+}
+
+// Specs stored before eval_every was on the wire decode as auto.
+TEST(JobRequestCodingTest, AStoredSpecWithoutEvalEveryIsAuto) {
+  auto decoded = DecodeJobRequest(R"({"env": {"catalogue_name": "taxi/level2"}, "evaluate": true})");
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_EQ(decoded->eval_every, 0);
 }
 
 }  // namespace

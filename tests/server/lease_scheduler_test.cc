@@ -63,6 +63,37 @@ TEST_F(LeaseSchedulerTest, AWorkerHoldsAtMostFourLeasesASlot) {
   EXPECT_EQ(scheduler_.outstanding_leases(), 8u);
 }
 
+TEST_F(LeaseSchedulerTest, ShardsSpreadOverFreeSlotsBeforeAnyWorkerQueuesAhead) {
+  scheduler_.AddWorker(1, 1);
+  scheduler_.AddWorker(2, 2);
+  scheduler_.AddWorker(3, 1);
+  scheduler_.AddJob("a");
+  scheduler_.BeginIteration("a", 0, Shards(10));
+  const uint64_t before = scheduler_.work_generation();
+  EXPECT_EQ(TakeAll(1).size(), 1u) << "workers 2 and 3 have free slots";
+  EXPECT_EQ(TakeAll(2).size(), 2u) << "worker 3 has a free slot";
+  EXPECT_EQ(scheduler_.work_generation(), before);
+  ASSERT_TRUE(Take(3).has_value());
+  EXPECT_NE(scheduler_.work_generation(), before) << "the last free slot taken wakes the others";
+  // Once every slot holds a lease, each queues ahead, up to four a slot.
+  EXPECT_EQ(TakeAll(3).size(), 3u);
+  EXPECT_EQ(TakeAll(1).size(), 3u);
+  EXPECT_FALSE(Take(2).has_value()) << "all ten shards are leased";
+}
+
+TEST_F(LeaseSchedulerTest, ASilentOrBackingOffWorkersFreeSlotDoesNotHoldOthersBack) {
+  scheduler_.AddWorker(1, 1);
+  scheduler_.AddWorker(2, 1);
+  scheduler_.AddWorker(3, 1);
+  scheduler_.AddJob("a");
+  scheduler_.BeginIteration("a", 0, Shards(1));
+  scheduler_.Fail(2, Take(2)->id, now_);  // worker 2 backs off from job a
+  const auto lease = *Take(3);
+  scheduler_.Expire(lease.deadline);  // worker 3 is silent now
+  scheduler_.BeginIteration("a", 1, Shards(4));
+  EXPECT_EQ(TakeAll(1).size(), 4u) << "only worker 1 can take job a's shards";
+}
+
 TEST_F(LeaseSchedulerTest, AnAcceptedResultEndsTheShardAndTheOtherCopyIsStale) {
   scheduler_.AddWorker(1, 1);
   scheduler_.AddWorker(2, 1);
@@ -187,11 +218,11 @@ TEST_F(LeaseSchedulerTest, AnotherWorkerTakesAFailedShardAtOnce) {
 
 TEST_F(LeaseSchedulerTest, ARemovedWorkersLeasesAreOfferedAgain) {
   scheduler_.AddWorker(1, 1);
-  scheduler_.AddWorker(2, 1);
   scheduler_.AddJob("a");
   scheduler_.BeginIteration("a", 0, Shards(3));
   const std::vector<LeaseScheduler::Lease> held = TakeAll(1);
   ASSERT_EQ(held.size(), 3u);
+  scheduler_.AddWorker(2, 1);
   scheduler_.RemoveWorker(1);
   EXPECT_EQ(scheduler_.counters().leases_reoffered, 3);
   std::set<int> shards;
