@@ -112,7 +112,9 @@ TEST(PolicyEvaluatorTest, BackgroundEvaluationReportsTheInlineFiguresOfEarlierIt
       EXPECT_EQ(background_run[i].mean_return, inline_run[i].mean_return) << i;
       EXPECT_EQ(background_run[i].total_env_steps, inline_run[i].total_env_steps) << i;
       EXPECT_EQ(inline_run[i].evaluated_iteration.has_value(), inline_run[i].train_return.has_value()) << i;
-      if (inline_run[i].evaluated_iteration) EXPECT_EQ(*inline_run[i].evaluated_iteration, inline_run[i].iteration);
+      if (inline_run[i].evaluated_iteration) {
+        EXPECT_EQ(*inline_run[i].evaluated_iteration, inline_run[i].iteration);
+      }
       const IterationRecord& b = background_run[i];
       if (!b.evaluated_iteration) continue;
       ++reported;
