@@ -34,7 +34,14 @@ absl::Status JobTableCache::ApplyPolicyRows(const std::string& job_id,
       tables.receiving->Resize(chunk.num_states, chunk.num_actions);
     } else if (auto base = tables.new_cdfs.find(chunk.from_version);
                base != tables.new_cdfs.end()) {
-      tables.receiving = std::make_shared<rollout::PolicyCdf>(*base->second);
+      // use_count 1: only the cache holds it, and a lease takes it only through Find, under the
+      // caller's lock. The next version's changes then go into its own table.
+      if (base->second.use_count() == 1) {
+        tables.receiving = std::move(base->second);
+        tables.new_cdfs.erase(base);
+      } else {
+        tables.receiving = std::make_shared<rollout::PolicyCdf>(*base->second);
+      }
     } else {
       // Changes to a version this worker does not have (it forgot the job, say): the result
       // is not that version, so it is not kept; the lease fails and the coordinator resends

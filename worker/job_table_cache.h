@@ -69,7 +69,9 @@ class JobTableCache {
 
   // Adds one chunk of a policy version (adding the job if new, without marking it used). The
   // first chunk of a version starts it: from a full table of `num_states` x `num_actions`
-  // rows, or from a copy of pi_new `from_version`; every chunk writes its rows; the one with
+  // rows, or from pi_new `from_version`: its own table when no lease holds it (that version is
+  // then gone; a copy of a 10^6-state table was 32 MB and 4 ms each version), a copy of it
+  // otherwise; every chunk writes its rows; the one with
   // `last` completes the version, and it becomes pi_old or pi_new `version` (the oldest pi_new
   // beyond versions_kept is dropped). Changes to a version the cache lacks (it forgot the job,
   // say) complete nothing, and pi_new `version` is dropped if held.
@@ -93,7 +95,7 @@ class JobTableCache {
     std::shared_ptr<const envs::Environment> env;
     std::shared_ptr<const rollout::CompiledMdp> compiled;
     std::shared_ptr<const rollout::PolicyCdf> old_cdf;
-    std::map<int64_t, std::shared_ptr<const rollout::PolicyCdf>> new_cdfs;  // by version
+    std::map<int64_t, std::shared_ptr<rollout::PolicyCdf>> new_cdfs;  // by version
     std::shared_ptr<rollout::PolicyCdf> receiving;  // a version arriving in several chunks
     bool receiving_lacks_base = false;  // its from_version is not here: dropped at `last`
     int64_t last_used = 0;              // `clock_` when last marked used; 0: never

@@ -4,13 +4,6 @@
 #include <cstddef>
 
 namespace erpo::server::rpc {
-namespace {
-
-// Messages stay well under gRPC's default 4 MiB.
-constexpr size_t kChunkBytes = 2u << 20;
-
-}  // namespace
-
 void SourceToProto(const core::EnvironmentSource& source, v1::EnvironmentRef* out) {
   if (!source.upload_digest.empty()) {
     out->set_upload_digest(source.upload_digest);
@@ -21,9 +14,9 @@ void SourceToProto(const core::EnvironmentSource& source, v1::EnvironmentRef* ou
   }
 }
 
-int RowsPerChunk(int actions) {
+int RowsPerChunk(int actions, size_t chunk_bytes) {
   return static_cast<int>(
-      std::max<size_t>(1, kChunkBytes / (sizeof(double) * static_cast<size_t>(actions) + 4)));
+      std::max<size_t>(1, chunk_bytes / (sizeof(double) * static_cast<size_t>(actions) + 4)));
 }
 
 }  // namespace erpo::server::rpc

@@ -30,7 +30,7 @@ bool WriteCounted(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& m
 bool WriteOffer(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& metrics, const LeaseOffer& offer) {
   bool written = true;
   for (const PolicyRowsUpdate& update : offer.policy_updates) {
-    const int per_chunk = RowsPerChunk(update.num_actions);
+    const int per_chunk = RowsPerChunk(update.num_actions, kWorkerRowsChunkBytes);
     const int total = static_cast<int>(update.rows.size());
     for (int begin = 0; written && (begin < total || (total == 0 && begin == 0));
          begin += per_chunk) {

@@ -227,17 +227,45 @@ TEST_F(JobTableCacheTest, DeltaWithoutItsBaseCompletesNothing) {
   EXPECT_NE(cache.Find("a", 3)->new_policy, nullptr);
 }
 
-TEST_F(JobTableCacheTest, KeepsTheNewestVersions) {
+// Versions a lease holds are kept, the newest versions_kept of them.
+TEST_F(JobTableCacheTest, KeepsTheNewestVersionsLeasesHold) {
   JobTableCache::Options options;
   options.versions_kept = 3;
   JobTableCache cache(options);
   const envs::PolicyTable table = Policy(states_, actions_, 0.0);
   SendFull(cache, "a", table, true, 0);
   SendFull(cache, "a", table, false, 1);
-  for (int64_t v = 2; v <= 4; ++v) SendDelta(cache, "a", table, v, v - 1, {0});
+  std::vector<LeaseTables> leases;
+  for (int64_t v = 2; v <= 4; ++v) {
+    leases.push_back(*cache.Find("a", v - 1));
+    SendDelta(cache, "a", table, v, v - 1, {0});
+  }
   EXPECT_EQ(cache.Find("a", 1)->new_policy, nullptr);
   for (int64_t v = 2; v <= 4; ++v) EXPECT_NE(cache.Find("a", v)->new_policy, nullptr) << v;
   EXPECT_NE(cache.Find("a", 4)->old_policy, nullptr) << "pi_old is not one of the versions";
+}
+
+// A delta no lease's version is written into its base's own table: no copy, and the base
+// version is gone. One a lease holds is copied, and the held table never changes.
+TEST_F(JobTableCacheTest, ADeltaGoesIntoItsBasesTableWhenNoLeaseHoldsIt) {
+  JobTableCache cache;
+  envs::PolicyTable table = Policy(states_, actions_, 0.0);
+  SendFull(cache, "a", table, false, 1);
+  const rollout::PolicyCdf* first = cache.Find("a", 1)->new_policy.get();
+  for (int a = 0; a < actions_; ++a) table(5, a) = 1.0 + a;
+  SendDelta(cache, "a", table, 2, 1, {5});
+  EXPECT_EQ(cache.Find("a", 2)->new_policy.get(), first) << "written in place";
+  EXPECT_EQ(cache.Find("a", 1)->new_policy, nullptr);
+  EXPECT_EQ(Values(*cache.Find("a", 2)->new_policy), Values(rollout::PolicyCdf(table)));
+
+  const LeaseTables held = *cache.Find("a", 2);
+  const std::vector<double> held_values = Values(*held.new_policy);
+  for (int a = 0; a < actions_; ++a) table(9, a) = 4.0 - a;
+  SendDelta(cache, "a", table, 3, 2, {9});
+  EXPECT_NE(cache.Find("a", 3)->new_policy, held.new_policy);
+  EXPECT_EQ(Values(*cache.Find("a", 3)->new_policy), Values(rollout::PolicyCdf(table)));
+  EXPECT_EQ(Values(*held.new_policy), held_values) << "a table a lease holds changed";
+  EXPECT_EQ(cache.Find("a", 2)->new_policy, held.new_policy);
 }
 
 TEST_F(JobTableCacheTest, ChunkWithAnotherActionCountIsRejectedUnwritten) {
@@ -331,7 +359,9 @@ TEST_F(JobTableCacheTest, EvictsTheLeastRecentlyUsedJobsOverTheByteBudget) {
   EXPECT_TRUE(cache.Contains("a") && cache.Contains("b") && cache.Contains("c"))
       << "at the budget, not over";
 
-  // A second pi_new version of c takes it a table over: a, the least recently used, goes.
+  // A second pi_new version of c, while a lease holds the first, takes it a table over: a, the
+  // least recently used, goes.
+  const LeaseTables lease = *cache.Find("c", 1);
   SendDelta(cache, "c", Policy(states_, actions_, 1.0), 2, 1, {0});
   cache.EvictLeastRecentlyUsed("c");
   EXPECT_FALSE(cache.Contains("a"));
