@@ -53,7 +53,7 @@ struct LeaseOffer {
   double gamma = 1.0;
   bool whole_episodes = false;
   int64_t deadline_ms = 0;
-  std::vector<PolicyRowsUpdate> policy_updates;  // to apply, in order, before sampling
+  std::vector<std::shared_ptr<const PolicyRowsUpdate>> policy_updates;  // to apply, in order, before sampling
 };
 
 

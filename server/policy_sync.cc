@@ -21,35 +21,39 @@ PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64
 
 }  // namespace
 
-std::vector<PolicyRowsUpdate> PolicySync::UpdatesFor(uint64_t worker, const std::string& job_id,
-                                                     const envs::PolicyTable& pi_old,
-                                                     const envs::PolicyTable& pi_new, int64_t version,
-                                                     absl::Span<const int32_t> changed_rows,
-                                                     bool all_changed) {
-  std::vector<PolicyRowsUpdate> updates;
+std::vector<std::shared_ptr<const PolicyRowsUpdate>> PolicySync::UpdatesFor(
+    uint64_t worker, const std::string& job_id, const envs::PolicyTable& pi_old,
+    const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> changed_rows,
+    bool all_changed) {
+  std::vector<std::shared_ptr<const PolicyRowsUpdate>> updates;
   Sent& sent = sent_[worker][job_id];
   if (!sent.has_old) {
-    updates.push_back(FullRows(pi_old, true, 0));
+    updates.push_back(std::make_shared<const PolicyRowsUpdate>(FullRows(pi_old, true, 0)));
     sent.has_old = true;
   }
   if (sent.new_version != version) {
     if (sent.new_version == version - 1 && !all_changed) {
-      PolicyRowsUpdate delta;
-      delta.version = version;
-      delta.from_version = sent.new_version;
-      delta.num_states = pi_new.num_states();
-      delta.num_actions = pi_new.num_actions();
-      delta.rows.assign(changed_rows.begin(), changed_rows.end());
-      // The replicator update's rows come in increasing order; a sort of them each lease was
-      // 4.6% of the coordinator's CPU on 10^6 states.
-      if (!std::is_sorted(delta.rows.begin(), delta.rows.end())) std::sort(delta.rows.begin(), delta.rows.end());
-      for (const int32_t s : delta.rows) {
-        const auto row = pi_new.row(s);
-        delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
+      std::shared_ptr<const PolicyRowsUpdate>& built = deltas_[job_id];
+      if (built == nullptr || built->version != version) {
+        PolicyRowsUpdate delta;
+        delta.version = version;
+        delta.from_version = version - 1;
+        delta.num_states = pi_new.num_states();
+        delta.num_actions = pi_new.num_actions();
+        delta.rows.assign(changed_rows.begin(), changed_rows.end());
+        // The replicator update's rows come in increasing order; a sort of them each lease was
+        // 4.6% of the coordinator's CPU on 10^6 states.
+        if (!std::is_sorted(delta.rows.begin(), delta.rows.end())) std::sort(delta.rows.begin(), delta.rows.end());
+        delta.probabilities.reserve(delta.rows.size() * static_cast<size_t>(delta.num_actions));
+        for (const int32_t s : delta.rows) {
+          const auto row = pi_new.row(s);
+          delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
+        }
+        built = std::make_shared<const PolicyRowsUpdate>(std::move(delta));
       }
-      updates.push_back(std::move(delta));
+      updates.push_back(built);
     } else {
-      updates.push_back(FullRows(pi_new, false, version));
+      updates.push_back(std::make_shared<const PolicyRowsUpdate>(FullRows(pi_new, false, version)));
     }
     sent.new_version = version;
   }
@@ -67,6 +71,7 @@ void PolicySync::Forget(uint64_t worker, const std::string& job_id) {
 
 void PolicySync::ForgetJob(const std::string& job_id) {
   for (auto& [worker, jobs] : sent_) jobs.erase(job_id);
+  deltas_.erase(job_id);
 }
 
 void PolicySync::ForgetWorker(uint64_t worker) { sent_.erase(worker); }

@@ -29,7 +29,8 @@ bool WriteCounted(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& m
 // Writes a lease, after the policy rows the worker lacks for it; false once the stream broke.
 bool WriteOffer(CoordinatorWorkerStream::Stream& stream, CoordinatorMetrics& metrics, const LeaseOffer& offer) {
   bool written = true;
-  for (const PolicyRowsUpdate& update : offer.policy_updates) {
+  for (const auto& shared : offer.policy_updates) {
+    const PolicyRowsUpdate& update = *shared;
     const int per_chunk = RowsPerChunk(update.num_actions, kWorkerRowsChunkBytes);
     const int total = static_cast<int>(update.rows.size());
     for (int begin = 0; written && (begin < total || (total == 0 && begin == 0));

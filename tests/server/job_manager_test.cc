@@ -100,7 +100,8 @@ class ThreadWorker {
         t.env = *core::BuildEnvironmentFrom(*offer->env);
         t.compiled = *rollout::CompiledMdp::Create(std::shared_ptr<const envs::TabularMdp>(t.env, &t.env->mdp));
       }
-      for (const PolicyRowsUpdate& u : offer->policy_updates) {
+      for (const auto& shared : offer->policy_updates) {
+        const PolicyRowsUpdate& u = *shared;
         rollout::PolicyCdf* cdf = &t.old_cdf;
         if (!u.old_policy) {
           rollout::PolicyCdf next = u.from_version < 0 ? rollout::PolicyCdf() : t.new_cdfs.at(u.from_version);

@@ -29,13 +29,13 @@ TEST(PolicySyncTest, AWorkerGetsPiOldOnceAndPiNewInFullFirst) {
   const envs::PolicyTable pi_new = Policy(0.05);
   const auto first = sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true);
   ASSERT_EQ(first.size(), 2u);
-  EXPECT_TRUE(first[0].old_policy);
-  EXPECT_THAT(first[0].rows, ElementsAre(0, 1, 2));
-  EXPECT_THAT(first[0].probabilities, ElementsAreArray(pi_old.data()));
-  EXPECT_FALSE(first[1].old_policy);
-  EXPECT_EQ(first[1].version, 0);
-  EXPECT_EQ(first[1].from_version, -1);
-  EXPECT_THAT(first[1].probabilities, ElementsAreArray(pi_new.data()));
+  EXPECT_TRUE(first[0]->old_policy);
+  EXPECT_THAT(first[0]->rows, ElementsAre(0, 1, 2));
+  EXPECT_THAT(first[0]->probabilities, ElementsAreArray(pi_old.data()));
+  EXPECT_FALSE(first[1]->old_policy);
+  EXPECT_EQ(first[1]->version, 0);
+  EXPECT_EQ(first[1]->from_version, -1);
+  EXPECT_THAT(first[1]->probabilities, ElementsAreArray(pi_new.data()));
   EXPECT_TRUE(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true).empty()) << "already sent";
   EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, {}, true).size(), 2u) << "another worker";
   EXPECT_EQ(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, {}, true).size(), 2u) << "another job";
@@ -53,10 +53,26 @@ TEST(PolicySyncTest, TheNextVersionIsADeltaOfTheChangedRowsInStateOrder) {
   const std::vector<int32_t> changed = {2, 0};
   const auto delta = sync.UpdatesFor(1, "a", pi_old, next, 1, changed, false);
   ASSERT_EQ(delta.size(), 1u);
-  EXPECT_EQ(delta[0].version, 1);
-  EXPECT_EQ(delta[0].from_version, 0);
-  EXPECT_THAT(delta[0].rows, ElementsAre(0, 2));
-  EXPECT_THAT(delta[0].probabilities, ElementsAre(0.2, 0.8, 0.9, 0.1));
+  EXPECT_EQ(delta[0]->version, 1);
+  EXPECT_EQ(delta[0]->from_version, 0);
+  EXPECT_THAT(delta[0]->rows, ElementsAre(0, 2));
+  EXPECT_THAT(delta[0]->probabilities, ElementsAre(0.2, 0.8, 0.9, 0.1));
+}
+
+TEST(PolicySyncTest, WorkersShareAVersionsDeltaBuiltOnce) {
+  PolicySync sync;
+  const envs::PolicyTable pi_old = Policy(0.0);
+  for (uint64_t w : {1u, 2u}) sync.UpdatesFor(w, "a", pi_old, Policy(0.05), 0, {}, true);
+  const std::vector<int32_t> changed = {1};
+  const auto one = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 1, changed, false);
+  const auto two = sync.UpdatesFor(2, "a", pi_old, Policy(0.1), 1, changed, false);
+  ASSERT_EQ(one.size(), 1u);
+  ASSERT_EQ(two.size(), 1u);
+  EXPECT_EQ(one[0], two[0]) << "the same rows, not a copy";
+  EXPECT_THAT(one[0]->rows, ElementsAre(1));
+  const auto next = sync.UpdatesFor(1, "a", pi_old, Policy(0.2), 2, changed, false);
+  EXPECT_NE(next[0], one[0]) << "the next version's own";
+  EXPECT_EQ(next[0]->version, 2);
 }
 
 TEST(PolicySyncTest, AWorkerThatSkippedAVersionOrAnUpdateOfEveryRowGetsFullRows) {
@@ -66,11 +82,11 @@ TEST(PolicySyncTest, AWorkerThatSkippedAVersionOrAnUpdateOfEveryRowGetsFullRows)
   const std::vector<int32_t> changed = {1};
   const auto skipped = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 2, changed, false);
   ASSERT_EQ(skipped.size(), 1u);
-  EXPECT_EQ(skipped[0].from_version, -1);
-  EXPECT_EQ(skipped[0].rows.size(), 3u);
+  EXPECT_EQ(skipped[0]->from_version, -1);
+  EXPECT_EQ(skipped[0]->rows.size(), 3u);
   const auto all = sync.UpdatesFor(1, "a", pi_old, Policy(0.15), 3, changed, true);
   ASSERT_EQ(all.size(), 1u);
-  EXPECT_EQ(all[0].from_version, -1);
+  EXPECT_EQ(all[0]->from_version, -1);
 }
 
 TEST(PolicySyncTest, ForgottenWorkersAndJobsAreSentEverythingAgain) {
