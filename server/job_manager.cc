@@ -695,7 +695,7 @@ LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, const Job& 
   // reading them here needs no policy lock.
   offer.policy_updates = policy_sync_.UpdatesFor(lease.worker, job.id, job.adaptation->pi_old(),
                                                  job.adaptation->pi_new(), job.version, job.changed_rows,
-                                                 job.all_changed);
+                                                 job.all_changed, job.delta);
   return offer;
 }
 

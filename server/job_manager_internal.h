@@ -82,6 +82,9 @@ struct JobManager::Job {
   int64_t merged_iteration ABSL_GUARDED_BY(merge_mu) = -1;
   std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
   bool all_changed = true;
+  // Those rows of pi_new as the next version's delta, built by the job thread once for its
+  // commit and every worker's lease (null: PolicySync builds one if it needs it).
+  std::shared_ptr<const PolicyRowsUpdate> delta;
 };
 
 // A connected worker (the scheduler keeps its slots and leases, PolicySync what it was sent).
@@ -97,10 +100,10 @@ struct JobManager::Commit {
   IterationReport report;
   std::optional<std::string> snapshot;
   // And w: what GetPolicy mixes once this is committed. pi_new whole, or (unset) the rows of
-  // the committed copy that this iteration's update changed, row_values row-major.
+  // the committed copy that this iteration's update changed: the delta the next iteration's
+  // leases carry.
   std::optional<envs::PolicyTable> pi_new;
-  std::vector<int32_t> rows;
-  std::vector<double> row_values;
+  std::shared_ptr<const PolicyRowsUpdate> changed;
   double w = 1.0;
 };
 

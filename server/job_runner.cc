@@ -232,10 +232,11 @@ class JobManager::Committer {
             if (commit.pi_new) {
               job_->committed_pi_new = *std::move(commit.pi_new);
             } else {
-              const int actions = job_->committed_pi_new.num_actions();
-              for (size_t i = 0; i < commit.rows.size(); ++i) {
-                std::copy_n(commit.row_values.begin() + static_cast<std::ptrdiff_t>(i * actions), actions,
-                            job_->committed_pi_new.row(commit.rows[i]).begin());
+              const PolicyRowsUpdate& changed = *commit.changed;
+              const int actions = changed.num_actions;
+              for (size_t i = 0; i < changed.rows.size(); ++i) {
+                std::copy_n(changed.probabilities.begin() + static_cast<std::ptrdiff_t>(i * actions), actions,
+                            job_->committed_pi_new.row(changed.rows[i]).begin());
               }
             }
           }
@@ -330,19 +331,16 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     // Committed (while the next iteration samples) before it is announced. GetPolicy's copy of
     // pi_new takes the rows the update changed; whole (32 MB on 10^6 states, a fifth of an
     // iteration's time copied) only on this run's first commit and a result other than pi_new.
-    Commit commit{report, std::move(snapshot), std::nullopt, {}, {}, job->adaptation->ResultWeight()};
-    const envs::PolicyTable& pi_new = job->adaptation->ResultPiNew();
-    if (!committed_here || &pi_new != &job->adaptation->pi_new()) {
-      commit.pi_new = pi_new;
-    } else {
-      const absl::Span<const int32_t> rows = job->adaptation->last_changed_states();
-      commit.rows.assign(rows.begin(), rows.end());
-      commit.row_values.reserve(rows.size() * static_cast<size_t>(pi_new.num_actions()));
-      for (const int32_t s : rows) {
-        const absl::Span<const double> row = pi_new.row(s);
-        commit.row_values.insert(commit.row_values.end(), row.begin(), row.end());
-      }
+    // The rows are copied once: for the commit, and as the delta of the next iteration's leases.
+    Commit commit{report, std::move(snapshot), std::nullopt, nullptr, job->adaptation->ResultWeight()};
+    commit.changed = std::make_shared<const PolicyRowsUpdate>(
+        DeltaRows(job->adaptation->pi_new(), record->iteration + 1, job->adaptation->last_changed_states()));
+    {
+      base::MutexLock lock(mu_);
+      job->delta = commit.changed;
     }
+    const envs::PolicyTable& pi_new = job->adaptation->ResultPiNew();
+    if (!committed_here || &pi_new != &job->adaptation->pi_new()) commit.pi_new = pi_new;
     committed_here = true;
     const absl::Status committed = committer.Submit(std::move(commit));
     if (!committed.ok()) {

@@ -21,10 +21,28 @@ PolicyRowsUpdate FullRows(const envs::PolicyTable& table, bool old_policy, int64
 
 }  // namespace
 
+PolicyRowsUpdate DeltaRows(const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> rows) {
+  PolicyRowsUpdate delta;
+  delta.version = version;
+  delta.from_version = version - 1;
+  delta.num_states = pi_new.num_states();
+  delta.num_actions = pi_new.num_actions();
+  delta.rows.assign(rows.begin(), rows.end());
+  // The replicator update's rows come in increasing order; a sort of them each lease was 4.6%
+  // of the coordinator's CPU on 10^6 states.
+  if (!std::is_sorted(delta.rows.begin(), delta.rows.end())) std::sort(delta.rows.begin(), delta.rows.end());
+  delta.probabilities.reserve(delta.rows.size() * static_cast<size_t>(delta.num_actions));
+  for (const int32_t s : delta.rows) {
+    const auto row = pi_new.row(s);
+    delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
+  }
+  return delta;
+}
+
 std::vector<std::shared_ptr<const PolicyRowsUpdate>> PolicySync::UpdatesFor(
     uint64_t worker, const std::string& job_id, const envs::PolicyTable& pi_old,
     const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> changed_rows,
-    bool all_changed) {
+    bool all_changed, std::shared_ptr<const PolicyRowsUpdate> delta) {
   std::vector<std::shared_ptr<const PolicyRowsUpdate>> updates;
   Sent& sent = sent_[worker][job_id];
   if (!sent.has_old) {
@@ -34,22 +52,10 @@ std::vector<std::shared_ptr<const PolicyRowsUpdate>> PolicySync::UpdatesFor(
   if (sent.new_version != version) {
     if (sent.new_version == version - 1 && !all_changed) {
       std::shared_ptr<const PolicyRowsUpdate>& built = deltas_[job_id];
-      if (built == nullptr || built->version != version) {
-        PolicyRowsUpdate delta;
-        delta.version = version;
-        delta.from_version = version - 1;
-        delta.num_states = pi_new.num_states();
-        delta.num_actions = pi_new.num_actions();
-        delta.rows.assign(changed_rows.begin(), changed_rows.end());
-        // The replicator update's rows come in increasing order; a sort of them each lease was
-        // 4.6% of the coordinator's CPU on 10^6 states.
-        if (!std::is_sorted(delta.rows.begin(), delta.rows.end())) std::sort(delta.rows.begin(), delta.rows.end());
-        delta.probabilities.reserve(delta.rows.size() * static_cast<size_t>(delta.num_actions));
-        for (const int32_t s : delta.rows) {
-          const auto row = pi_new.row(s);
-          delta.probabilities.insert(delta.probabilities.end(), row.begin(), row.end());
-        }
-        built = std::make_shared<const PolicyRowsUpdate>(std::move(delta));
+      if (delta != nullptr && delta->version == version && delta->from_version == version - 1) {
+        built = std::move(delta);
+      } else if (built == nullptr || built->version != version) {
+        built = std::make_shared<const PolicyRowsUpdate>(DeltaRows(pi_new, version, changed_rows));
       }
       updates.push_back(built);
     } else {

@@ -23,6 +23,10 @@ struct PolicyRowsUpdate {
   std::vector<double> probabilities;  // rows.size() * num_actions
 };
 
+// `rows` of pi_new (any order) as the delta to `version` from the version before, in state
+// order.
+PolicyRowsUpdate DeltaRows(const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> rows);
+
 // What each worker has been sent of each job's policies, and so what it lacks for a lease:
 // pi_old once per job; pi_new in full, or, when the worker holds the previous version and the
 // last update changed only some rows, just those rows (a delta: on gridworld/100x100 most
@@ -34,11 +38,12 @@ class PolicySync {
  public:
   // The updates, in the order to apply them, that bring the worker to pi_old and pi_new at
   // `version`; `changed_rows` are the rows the update to `version` changed (all when
-  // `all_changed`). Records them as sent: the next call for the same version returns none.
+  // `all_changed`), and `delta`, when not null and of `version`, those rows already copied.
+  // Records them as sent: the next call for the same version returns none.
   std::vector<std::shared_ptr<const PolicyRowsUpdate>> UpdatesFor(
       uint64_t worker, const std::string& job_id, const envs::PolicyTable& pi_old,
       const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> changed_rows,
-      bool all_changed);
+      bool all_changed, std::shared_ptr<const PolicyRowsUpdate> delta = nullptr);
   // True the first time it is asked for a worker and job (and after Forget): the lease then
   // carries the job's environment, which the worker keeps.
   bool SendEnvironment(uint64_t worker, const std::string& job_id);

@@ -75,6 +75,22 @@ TEST(PolicySyncTest, WorkersShareAVersionsDeltaBuiltOnce) {
   EXPECT_EQ(next[0]->version, 2);
 }
 
+TEST(PolicySyncTest, ADeltaTheJobBuiltIsSentWhenItIsOfTheVersion) {
+  PolicySync sync;
+  const envs::PolicyTable pi_old = Policy(0.0);
+  for (uint64_t w : {1u, 2u}) sync.UpdatesFor(w, "a", pi_old, Policy(0.05), 0, {}, true);
+  const std::vector<int32_t> changed = {2, 1};
+  const auto built = std::make_shared<const PolicyRowsUpdate>(DeltaRows(Policy(0.1), 1, changed));
+  EXPECT_THAT(built->rows, ElementsAre(1, 2)) << "in state order";
+  const auto sent = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 1, changed, false, built);
+  ASSERT_EQ(sent.size(), 1u);
+  EXPECT_EQ(sent[0], built);
+  const auto stale = std::make_shared<const PolicyRowsUpdate>(DeltaRows(Policy(0.1), 7, changed));
+  const auto other = sync.UpdatesFor(2, "a", pi_old, Policy(0.1), 1, changed, false, stale);
+  ASSERT_EQ(other.size(), 1u);
+  EXPECT_EQ(other[0], built) << "a delta of another version is not sent; the job's latest is";
+}
+
 TEST(PolicySyncTest, AWorkerThatSkippedAVersionOrAnUpdateOfEveryRowGetsFullRows) {
   PolicySync sync;
   const envs::PolicyTable pi_old = Policy(0.0);
