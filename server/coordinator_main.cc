@@ -67,8 +67,9 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"tls-key", "F", "private key of --tls-cert (PEM)"},
       {"tls-client-ca", "F", "mutual TLS: require client certificates signed by this CA"},
       {"local-sampling-steps", "N",
-       "sample an iteration here rather than lease it when its last one took at most N env steps (on tables "
-       "of up to 2^24 pairs; default 100000; 0: always lease)"},
+       "sample an iteration here rather than lease it when its last one took at most N env steps, where that "
+       "costs less than leasing it to the connected workers (on tables of up to 2^24 pairs, one job a core; "
+       "default 1000000; 0: always lease)"},
       {"metrics-listen", "HOST:PORT",
        "serve Prometheus metrics at http://HOST:PORT/metrics (default: no\n"
        "endpoint; HOST an IPv4 address or localhost; docs/METRICS.md)"},
@@ -154,7 +155,7 @@ int main(int argc, char** argv) {
     if (!max_work.ok()) return UsageError(std::string(max_work.status().message()));
     options.oracle.max_work = *max_work;
   }
-  options.local_sampling_steps = 100000;
+  options.local_sampling_steps = 1000000;
   if (auto text = line->Get("local-sampling-steps")) {
     int64_t steps = 0;
     if (!absl::SimpleAtoi(*text, &steps) || steps < 0 || steps > 1000000000) {

@@ -1,6 +1,7 @@
 #ifndef ERPO_SERVER_JOB_MANAGER_H_
 #define ERPO_SERVER_JOB_MANAGER_H_
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cstdint>
@@ -80,10 +81,11 @@ struct ManagerOptions {
   // sixteen ended 10^6-state jobs held 2.3 GB.
   int64_t ended_jobs_memory_bytes = int64_t{512} << 20;
   UploadLimits uploads;
-  // An iteration estimated at this many env steps or fewer (the last iteration's count) is
-  // sampled by the coordinator itself, on tables of up to 2^24 pairs, rather than leased: under
-  // it a lease's round trip and messages cost more than the sampling (docs/SERVICE.md, "Small
-  // iterations sampled by the coordinator"). 0: always lease.
+  // An iteration estimated at this many env steps or fewer (the last iteration's count), on a
+  // table of up to 2^24 pairs, may be sampled by the coordinator itself rather than leased:
+  // where that costs less than the lease's share of the steps, round trip and policy rows
+  // (docs/SERVICE.md, "Small iterations sampled by the coordinator"), with a core free of
+  // other jobs' sampling. 0: always lease.
   int64_t local_sampling_steps = 0;
   // Large submissions (IsLargeRequest: an environment of over 2^16 cells, a spec text over
   // 64 KiB, an uploaded table) are acknowledged once stored, as queued jobs "preparing", and prepared (tables, optima) on their job's thread, at
@@ -248,6 +250,9 @@ class JobManager {
   std::deque<std::shared_ptr<Job>> ended_in_memory_ ABSL_GUARDED_BY(mu_);  // oldest first
   int64_t ended_in_memory_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
+  // Job threads sampling an iteration here (local_sampling_steps) now, at most one a core.
+  int sampling_here_now_ ABSL_GUARDED_BY(mu_) = 0;
+  const int local_sampling_cores_ = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   // Every job the store holds by state (JobState), the ended ones dropped from memory too.
   std::array<int64_t, 5> jobs_by_state_ ABSL_GUARDED_BY(mu_){};
   bool shutdown_ ABSL_GUARDED_BY(mu_) = false;

@@ -23,6 +23,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
 
   absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
     if (rollout::BatchSource* here = HereFor(request)) {
+      const LocalSlot slot(manager_);
       ERPO_ASSIGN_OR_RETURN(rollout::BatchStatistics total, here->SampleStatistics(Resynced(request)));
       Sampled(total.steps);
       return total;
@@ -38,6 +39,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest& request) override {
     std::vector<rollout::EpisodeBatch> batches;
     if (rollout::BatchSource* here = HereFor(request)) {
+      const LocalSlot slot(manager_);
       ERPO_ASSIGN_OR_RETURN(batches, here->SampleEpisodes(Resynced(request)));
     } else {
       ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
@@ -51,28 +53,65 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   }
 
  private:
-  // The coordinator's own sampler for this request, when its estimated cost (the last
-  // iteration's env steps, or the batch's step bound before the first) is under
-  // ManagerOptions::local_sampling_steps: below that a lease round trip costs more than the
-  // sampling. The episodes are the same whoever samples them (their streams depend on the seed,
-  // iteration and episode index alone), so this changes no result.
+  // One of the coordinator's threads sampling a job's iteration here (HereFor claimed it).
+  class LocalSlot {
+   public:
+    explicit LocalSlot(JobManager* manager) : manager_(manager) {}
+    ~LocalSlot() {
+      base::MutexLock lock(manager_->mu_);
+      --manager_->sampling_here_now_;
+    }
+    LocalSlot(const LocalSlot&) = delete;
+    LocalSlot& operator=(const LocalSlot&) = delete;
+
+   private:
+    JobManager* manager_;
+  };
+
+  // The coordinator's own sampler for this request, when its estimated steps (the last
+  // iteration's, or the batch's bound before the first) are at most
+  // ManagerOptions::local_sampling_steps and sampling them here costs less than leasing them
+  // (ClaimLocalSlot). The episodes are the same whoever samples them (their streams depend on
+  // the seed, iteration and episode index alone), so this changes no result.
   rollout::BatchSource* HereFor(const rollout::SampleRequest& request) {
     const int64_t limit = manager_->options_.local_sampling_steps;
     const envs::TabularMdp& mdp = *job_->setup.mdp;
     const int64_t estimate = last_steps_ >= 0 ? last_steps_ : request.batch_size * mdp.max_steps();
-    sampling_here_ = limit > 0 && estimate <= limit && mdp.num_pairs() <= kLocalSamplingMaxPairs;
+    sampling_here_ = limit > 0 && estimate <= limit && mdp.num_pairs() <= kLocalSamplingMaxPairs &&
+                     ClaimLocalSlot(request, estimate);
     if (!sampling_here_) return nullptr;
     if (here_ == nullptr) {
       auto source = rollout::LocalBatchSource::Create(
           job_->setup.mdp, {job_->setup.params.fitness_mode, job_->setup.params.gamma}, 1);
       if (!source.ok()) {
         sampling_here_ = false;
+        base::MutexLock lock(manager_->mu_);
+        --manager_->sampling_here_now_;
         return nullptr;
       }
       here_ = *std::move(source);
       here_in_sync_ = false;
     }
     return here_.get();
+  }
+  // Whether to sample `steps` here, on one thread: when one of the coordinator's cores is not
+  // sampling another job's iteration already (so many jobs at once go to the workers), and no
+  // worker is connected or leasing costs more (LeasingCostsLess: the rows an update changed go
+  // to the workers; whole tables, once a worker or after iterations sampled here, are not
+  // charged, since a job's iterations amortise them). True claims the core: a LocalSlot gives
+  // it back.
+  bool ClaimLocalSlot(const rollout::SampleRequest& request, int64_t steps) const {
+    const envs::TabularMdp& mdp = *job_->setup.mdp;
+    const int64_t rows = request.all_states_changed ? mdp.num_states()
+                                                    : static_cast<int64_t>(request.changed_states.size());
+    base::MutexLock lock(manager_->mu_);
+    if (manager_->sampling_here_now_ >= manager_->local_sampling_cores_) return false;
+    if (LeasingCostsLess(steps, rows, mdp.num_actions(), static_cast<int>(manager_->workers_.size()),
+                         static_cast<int>(manager_->counters_.slots))) {
+      return false;
+    }
+    ++manager_->sampling_here_now_;
+    return true;
   }
   // The request for the coordinator's sampler: its tables miss the updates of iterations the
   // workers sampled, so after those it rebuilds them whole.
