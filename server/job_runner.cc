@@ -97,13 +97,13 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   // Whether to sample `steps` here, on one thread: when one of the coordinator's cores is not
   // sampling another job's iteration already (so many jobs at once go to the workers), and no
   // worker is connected or leasing costs more (LeasingCostsLess: the rows an update changed go
-  // to the workers; whole tables, once a worker or after iterations sampled here, are not
-  // charged, since a job's iterations amortise them). True claims the core: a LocalSlot gives
-  // it back.
+  // to the workers; whole tables, on a job's first iteration, once a worker, or after
+  // iterations sampled here, are not charged, since a job's iterations amortise them: charged,
+  // a 10^6-state job sampled its first iteration here, and the coordinator built 90 MB of
+  // sampling tables for it). True claims the core: a LocalSlot gives it back.
   bool ClaimLocalSlot(const rollout::SampleRequest& request, int64_t steps) const {
     const envs::TabularMdp& mdp = *job_->setup.mdp;
-    const int64_t rows = request.all_states_changed ? mdp.num_states()
-                                                    : static_cast<int64_t>(request.changed_states.size());
+    const int64_t rows = request.all_states_changed ? 0 : static_cast<int64_t>(request.changed_states.size());
     base::MutexLock lock(manager_->mu_);
     if (manager_->sampling_here_now_ >= manager_->local_sampling_cores_) return false;
     if (LeasingCostsLess(steps, rows, mdp.num_actions(), static_cast<int>(manager_->workers_.size()),

@@ -94,7 +94,7 @@ def last_json(out: str, kind=None):
 
 
 class Cluster:
-    def __init__(self, build: str, scratch: str, flags=()):
+    def __init__(self, build: str, scratch: str, flags=(), workers=2):
         self.state = tempfile.mkdtemp(prefix="state", dir=scratch)
         self.coordinator = subprocess.Popen(
             [f"{build}/server/erpo-coordinator", "--listen", "127.0.0.1:0", "--state-dir", self.state, *flags],
@@ -102,7 +102,7 @@ class Cluster:
         self.address = re.search(r"listening on (\S+)", self.coordinator.stdout.readline()).group(1)
         self.workers = [subprocess.Popen([f"{build}/worker/erpo-worker", "--coordinator", self.address,
                                           "--threads", "1"], stderr=open(f"{self.state}/worker{i}.log", "w"))
-                        for i in range(2)]
+                        for i in range(workers)]
         time.sleep(0.3)
 
     def metric(self, name):
@@ -140,13 +140,15 @@ def level_files(scratch, side):
 
 
 def crossover(build, scratch, side, iterations):
-    """Seconds per iteration through the service with every iteration leased and with every
-    iteration sampled by the coordinator (--local-sampling-steps 0 and 10^9), and the steps an
-    iteration takes: where the two cross is the threshold's right value."""
+    """Seconds per iteration through the service with every iteration leased to two workers
+    (--local-sampling-steps 0) and with every iteration sampled by the coordinator (10^9, and no
+    worker connected, so its cost model does not lease), and the steps an iteration takes: what
+    LeasingCostsLess is fitted to."""
     env, base = level_files(scratch, side)
     row = {"side": side}
     for label, steps in (("leased", "0"), ("here", "1000000000")):
-        cluster = Cluster(build, scratch, ("--local-sampling-steps", steps, "--metrics-listen", "127.0.0.1:0"))
+        cluster = Cluster(build, scratch, ("--local-sampling-steps", steps, "--metrics-listen", "127.0.0.1:0"),
+                          workers=2 if label == "leased" else 0)
         try:
             proc = subprocess.run([f"{build}/client/erpo", "--coordinator", cluster.address, "submit", "--env", env,
                                    "--base", base, "--set", f"max_iterations={iterations}", "--no-eval", "--wait",
