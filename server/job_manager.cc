@@ -796,9 +796,8 @@ absl::Status JobManager::SubmitResult(uint64_t worker_id, uint64_t lease_id, int
 void JobManager::LeaseFailed(uint64_t worker_id, uint64_t lease_id, absl::string_view /*message*/) {
   base::MutexLock lock(mu_);
   const std::optional<std::string> job_id = scheduler_.Fail(worker_id, lease_id, absl::Now());
-  if (!job_id) return;
-  // Resend its policies: the worker may have lost them.
-  policy_sync_.Forget(worker_id, *job_id);
+  // Resend its policies: the worker may have lost them (not for a stale lease: nullopt).
+  if (job_id) policy_sync_.Forget(worker_id, *job_id);
   WorkChanged();
 }
 

@@ -204,10 +204,15 @@ LeaseScheduler::Outcome LeaseScheduler::Complete(uint64_t worker, uint64_t lease
 std::optional<std::string> LeaseScheduler::Fail(uint64_t worker, uint64_t lease_id, absl::Time now) {
   auto it = leases_.find(lease_id);
   if (it == leases_.end() || it->second.worker != worker) return std::nullopt;
+  const bool stale = Current(worker, lease_id) == nullptr;
   const Lease lease = std::move(it->second);
   leases_.erase(it);
   OfferAgain(lease);
   Release(lease);
+  if (stale) {
+    WorkChanged();  // its slot is free
+    return std::nullopt;
+  }
   Worker::Refusals& refusals = workers_.at(worker).refusals[lease.job_id];
   refusals.until = now + std::min(absl::Milliseconds(10) * (int64_t{1} << std::min(refusals.failures, 9)),
                                   absl::Seconds(5));

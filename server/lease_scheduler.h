@@ -89,7 +89,9 @@ class LeaseScheduler {
                    Lease* ended = nullptr);
   // The worker could not serve the lease (it could not build the environment, say): it ends,
   // and the worker backs off from that job. The job's id, or nullopt when there was no such
-  // lease of the worker.
+  // lease of the worker or it was stale (its iteration over or its shard done: a worker writes
+  // a new policy version over an old one no lease holds, so a straggler's queued copy can find
+  // its version gone; that is no reason to back off or resend its tables).
   std::optional<std::string> Fail(uint64_t worker, uint64_t lease_id, absl::Time now);
   // Ends every lease past its deadline; their workers are silent until heard from.
   void Expire(absl::Time now);

@@ -205,6 +205,22 @@ TEST_F(LeaseSchedulerTest, AFailedLeaseBacksTheWorkerOffDoublingUntilAResultIsAc
   EXPECT_FALSE(scheduler_.Fail(1, 12345, now_).has_value()) << "no such lease";
 }
 
+// A straggler's copy that fails after its iteration is over ends quietly: no back-off (and the
+// manager resends nothing), and its slot is free.
+TEST_F(LeaseSchedulerTest, AStaleLeaseThatFailsEndsWithoutBackOff) {
+  scheduler_.AddWorker(1, 1);
+  scheduler_.AddJob("a");
+  scheduler_.BeginIteration("a", 0, Shards(2));
+  const auto first = *Take(1);
+  const auto second = *Take(1);
+  ASSERT_EQ(Accept(first), Outcome::kAccepted);
+  scheduler_.EndIteration("a");
+  scheduler_.BeginIteration("a", 1, Shards(1));
+  EXPECT_EQ(scheduler_.Fail(1, second.id, now_), std::nullopt);
+  EXPECT_EQ(scheduler_.outstanding_leases(), 0u);
+  EXPECT_TRUE(Take(1).has_value()) << "not backing off";
+}
+
 TEST_F(LeaseSchedulerTest, AnotherWorkerTakesAFailedShardAtOnce) {
   scheduler_.AddWorker(1, 1);
   scheduler_.AddWorker(2, 1);
