@@ -694,8 +694,8 @@ LeaseOffer JobManager::MakeOffer(const LeaseScheduler::Lease& lease, const Job& 
   // While a job samples, its policies do not change (the update waits for every shard), so
   // reading them here needs no policy lock.
   offer.policy_updates = policy_sync_.UpdatesFor(lease.worker, job.id, job.adaptation->pi_old(),
-                                                 job.adaptation->pi_new(), job.version, job.changed_rows,
-                                                 job.all_changed, job.delta);
+                                                 job.adaptation->pi_new(), job.version, job.delta,
+                                                 job.all_changed);
   return offer;
 }
 

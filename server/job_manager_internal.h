@@ -80,10 +80,9 @@ struct JobManager::Job {
   base::Mutex merge_mu;
   rollout::BatchStatistics merged ABSL_GUARDED_BY(merge_mu);
   int64_t merged_iteration ABSL_GUARDED_BY(merge_mu) = -1;
-  std::vector<int32_t> changed_rows;  // rows of pi_new changed by the last update
-  bool all_changed = true;
-  // Those rows of pi_new as the next version's delta, built by the job thread once for its
-  // commit and every worker's lease (null: PolicySync builds one if it needs it).
+  bool all_changed = true;  // the last update changed every row of pi_new (or there was none)
+  // The rows of pi_new the last update changed, as the delta to the version being sampled,
+  // built by the job thread once for its commit and every worker's lease.
   std::shared_ptr<const PolicyRowsUpdate> delta;
 };
 

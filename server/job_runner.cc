@@ -139,7 +139,6 @@ class JobManager::RemoteSource : public rollout::BatchSource {
       job.w = request.w;
       job.version = request.iteration;
       job.all_changed = request.all_states_changed;
-      job.changed_rows.assign(request.changed_states.begin(), request.changed_states.end());
       job.done_shards = 0;
       {
         base::MutexLock merge_lock(job.merge_mu);
@@ -345,9 +344,14 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     }
     metrics_->ObserveIteration(absl::Now() - began);  // replayed ones too: they were sampled again
     IterationReport report{*record, absl::ToDoubleSeconds(absl::Now() - job->started)};
+    // The changed rows, copied once: the next iteration's leases carry them (replayed ones
+    // too), and the commit applies them to GetPolicy's copy.
+    auto changed = std::make_shared<const PolicyRowsUpdate>(
+        DeltaRows(job->adaptation->pi_new(), record->iteration + 1, job->adaptation->last_changed_states()));
     std::optional<IterationReport> replayed;
     {
       base::MutexLock lock(mu_);
+      job->delta = changed;
       if (record->iteration < static_cast<int64_t>(job->reports.size())) {
         replayed = job->reports[static_cast<size_t>(record->iteration)];
       }
@@ -370,14 +374,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
     // Committed (while the next iteration samples) before it is announced. GetPolicy's copy of
     // pi_new takes the rows the update changed; whole (32 MB on 10^6 states, a fifth of an
     // iteration's time copied) only on this run's first commit and a result other than pi_new.
-    // The rows are copied once: for the commit, and as the delta of the next iteration's leases.
-    Commit commit{report, std::move(snapshot), std::nullopt, nullptr, job->adaptation->ResultWeight()};
-    commit.changed = std::make_shared<const PolicyRowsUpdate>(
-        DeltaRows(job->adaptation->pi_new(), record->iteration + 1, job->adaptation->last_changed_states()));
-    {
-      base::MutexLock lock(mu_);
-      job->delta = commit.changed;
-    }
+    Commit commit{report, std::move(snapshot), std::nullopt, std::move(changed), job->adaptation->ResultWeight()};
     const envs::PolicyTable& pi_new = job->adaptation->ResultPiNew();
     if (!committed_here || &pi_new != &job->adaptation->pi_new()) commit.pi_new = pi_new;
     committed_here = true;

@@ -41,8 +41,8 @@ PolicyRowsUpdate DeltaRows(const envs::PolicyTable& pi_new, int64_t version, abs
 
 std::vector<std::shared_ptr<const PolicyRowsUpdate>> PolicySync::UpdatesFor(
     uint64_t worker, const std::string& job_id, const envs::PolicyTable& pi_old,
-    const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> changed_rows,
-    bool all_changed, std::shared_ptr<const PolicyRowsUpdate> delta) {
+    const envs::PolicyTable& pi_new, int64_t version,
+    const std::shared_ptr<const PolicyRowsUpdate>& delta, bool all_changed) {
   std::vector<std::shared_ptr<const PolicyRowsUpdate>> updates;
   Sent& sent = sent_[worker][job_id];
   if (!sent.has_old) {
@@ -50,17 +50,10 @@ std::vector<std::shared_ptr<const PolicyRowsUpdate>> PolicySync::UpdatesFor(
     sent.has_old = true;
   }
   if (sent.new_version != version) {
-    if (sent.new_version == version - 1 && !all_changed) {
-      std::shared_ptr<const PolicyRowsUpdate>& built = deltas_[job_id];
-      if (delta != nullptr && delta->version == version && delta->from_version == version - 1) {
-        built = std::move(delta);
-      } else if (built == nullptr || built->version != version) {
-        built = std::make_shared<const PolicyRowsUpdate>(DeltaRows(pi_new, version, changed_rows));
-      }
-      updates.push_back(built);
-    } else {
-      updates.push_back(std::make_shared<const PolicyRowsUpdate>(FullRows(pi_new, false, version)));
-    }
+    const bool delta_fits = sent.new_version == version - 1 && !all_changed && delta != nullptr &&
+                            delta->version == version && delta->from_version == version - 1;
+    updates.push_back(delta_fits ? delta
+                                 : std::make_shared<const PolicyRowsUpdate>(FullRows(pi_new, false, version)));
     sent.new_version = version;
   }
   return updates;
@@ -77,7 +70,6 @@ void PolicySync::Forget(uint64_t worker, const std::string& job_id) {
 
 void PolicySync::ForgetJob(const std::string& job_id) {
   for (auto& [worker, jobs] : sent_) jobs.erase(job_id);
-  deltas_.erase(job_id);
 }
 
 void PolicySync::ForgetWorker(uint64_t worker) { sent_.erase(worker); }

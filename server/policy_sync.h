@@ -29,21 +29,19 @@ PolicyRowsUpdate DeltaRows(const envs::PolicyTable& pi_new, int64_t version, abs
 
 // What each worker has been sent of each job's policies, and so what it lacks for a lease:
 // pi_old once per job; pi_new in full, or, when the worker holds the previous version and the
-// last update changed only some rows, just those rows (a delta: on gridworld/100x100 most
-// updates change a few hundred of 10^4 rows). A job's latest delta is built once and shared
-// by the workers' leases (on 10^6 states the second worker's lease waited 2.5 ms for its own
-// copy); whole tables, sent once a worker, are built for each. Thread-compatible: JobManager calls it under
-// its mu_.
+// last update changed only some rows, the job's delta of just those rows (on gridworld/100x100
+// most updates change a few hundred of 10^4 rows), built once by the job thread and shared by
+// every worker's lease. Thread-compatible: JobManager calls it under its mu_.
 class PolicySync {
  public:
   // The updates, in the order to apply them, that bring the worker to pi_old and pi_new at
-  // `version`; `changed_rows` are the rows the update to `version` changed (all when
-  // `all_changed`), and `delta`, when not null and of `version`, those rows already copied.
-  // Records them as sent: the next call for the same version returns none.
+  // `version`: `delta` (DeltaRows) when it is the change to `version` and not every row
+  // changed (`all_changed`), pi_new whole otherwise. Records them as sent: the next call for
+  // the same version returns none.
   std::vector<std::shared_ptr<const PolicyRowsUpdate>> UpdatesFor(
       uint64_t worker, const std::string& job_id, const envs::PolicyTable& pi_old,
-      const envs::PolicyTable& pi_new, int64_t version, absl::Span<const int32_t> changed_rows,
-      bool all_changed, std::shared_ptr<const PolicyRowsUpdate> delta = nullptr);
+      const envs::PolicyTable& pi_new, int64_t version,
+      const std::shared_ptr<const PolicyRowsUpdate>& delta, bool all_changed);
   // True the first time it is asked for a worker and job (and after Forget): the lease then
   // carries the job's environment, which the worker keeps.
   bool SendEnvironment(uint64_t worker, const std::string& job_id);
@@ -59,7 +57,6 @@ class PolicySync {
     int64_t new_version = -1;
   };
   std::map<uint64_t, std::map<std::string, Sent>> sent_;  // per worker, per job
-  std::map<std::string, std::shared_ptr<const PolicyRowsUpdate>> deltas_;  // per job, its latest
 };
 
 }  // namespace erpo::server

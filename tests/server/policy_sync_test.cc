@@ -1,6 +1,7 @@
 #include "server/policy_sync.h"
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "gmock/gmock.h"
@@ -23,11 +24,17 @@ envs::PolicyTable Policy(double shift) {
   return p;
 }
 
+// The job's delta of `rows` of `pi_new` to `version`.
+std::shared_ptr<const PolicyRowsUpdate> Delta(const envs::PolicyTable& pi_new, int64_t version,
+                                              const std::vector<int32_t>& rows) {
+  return std::make_shared<const PolicyRowsUpdate>(DeltaRows(pi_new, version, rows));
+}
+
 TEST(PolicySyncTest, AWorkerGetsPiOldOnceAndPiNewInFullFirst) {
   PolicySync sync;
   const envs::PolicyTable pi_old = Policy(0.0);
   const envs::PolicyTable pi_new = Policy(0.05);
-  const auto first = sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true);
+  const auto first = sync.UpdatesFor(1, "a", pi_old, pi_new, 0, nullptr, true);
   ASSERT_EQ(first.size(), 2u);
   EXPECT_TRUE(first[0]->old_policy);
   EXPECT_THAT(first[0]->rows, ElementsAre(0, 1, 2));
@@ -36,22 +43,22 @@ TEST(PolicySyncTest, AWorkerGetsPiOldOnceAndPiNewInFullFirst) {
   EXPECT_EQ(first[1]->version, 0);
   EXPECT_EQ(first[1]->from_version, -1);
   EXPECT_THAT(first[1]->probabilities, ElementsAreArray(pi_new.data()));
-  EXPECT_TRUE(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true).empty()) << "already sent";
-  EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, {}, true).size(), 2u) << "another worker";
-  EXPECT_EQ(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, {}, true).size(), 2u) << "another job";
+  EXPECT_TRUE(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, nullptr, true).empty()) << "already sent";
+  EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, nullptr, true).size(), 2u) << "another worker";
+  EXPECT_EQ(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, nullptr, true).size(), 2u) << "another job";
 }
 
 TEST(PolicySyncTest, TheNextVersionIsADeltaOfTheChangedRowsInStateOrder) {
   PolicySync sync;
   const envs::PolicyTable pi_old = Policy(0.0);
-  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, {}, true);
+  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, nullptr, true);
   envs::PolicyTable next = Policy(0.05);
   next.row(2)[0] = 0.9;
   next.row(2)[1] = 0.1;
   next.row(0)[0] = 0.2;
   next.row(0)[1] = 0.8;
   const std::vector<int32_t> changed = {2, 0};
-  const auto delta = sync.UpdatesFor(1, "a", pi_old, next, 1, changed, false);
+  const auto delta = sync.UpdatesFor(1, "a", pi_old, next, 1, Delta(next, 1, changed), false);
   ASSERT_EQ(delta.size(), 1u);
   EXPECT_EQ(delta[0]->version, 1);
   EXPECT_EQ(delta[0]->from_version, 0);
@@ -59,48 +66,41 @@ TEST(PolicySyncTest, TheNextVersionIsADeltaOfTheChangedRowsInStateOrder) {
   EXPECT_THAT(delta[0]->probabilities, ElementsAre(0.2, 0.8, 0.9, 0.1));
 }
 
-TEST(PolicySyncTest, WorkersShareAVersionsDeltaBuiltOnce) {
+TEST(PolicySyncTest, WorkersShareTheJobsDelta) {
   PolicySync sync;
   const envs::PolicyTable pi_old = Policy(0.0);
-  for (uint64_t w : {1u, 2u}) sync.UpdatesFor(w, "a", pi_old, Policy(0.05), 0, {}, true);
-  const std::vector<int32_t> changed = {1};
-  const auto one = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 1, changed, false);
-  const auto two = sync.UpdatesFor(2, "a", pi_old, Policy(0.1), 1, changed, false);
+  for (uint64_t w : {1u, 2u}) sync.UpdatesFor(w, "a", pi_old, Policy(0.05), 0, nullptr, true);
+  const std::vector<int32_t> changed = {2, 1};
+  const auto built = Delta(Policy(0.1), 1, changed);
+  EXPECT_THAT(built->rows, ElementsAre(1, 2)) << "in state order";
+  const auto one = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 1, built, false);
+  const auto two = sync.UpdatesFor(2, "a", pi_old, Policy(0.1), 1, built, false);
   ASSERT_EQ(one.size(), 1u);
   ASSERT_EQ(two.size(), 1u);
-  EXPECT_EQ(one[0], two[0]) << "the same rows, not a copy";
-  EXPECT_THAT(one[0]->rows, ElementsAre(1));
-  const auto next = sync.UpdatesFor(1, "a", pi_old, Policy(0.2), 2, changed, false);
-  EXPECT_NE(next[0], one[0]) << "the next version's own";
-  EXPECT_EQ(next[0]->version, 2);
+  EXPECT_EQ(one[0], built) << "the same rows, not a copy";
+  EXPECT_EQ(two[0], built);
 }
 
-TEST(PolicySyncTest, ADeltaTheJobBuiltIsSentWhenItIsOfTheVersion) {
+TEST(PolicySyncTest, ADeltaOfAnotherVersionIsNotSent) {
   PolicySync sync;
   const envs::PolicyTable pi_old = Policy(0.0);
-  for (uint64_t w : {1u, 2u}) sync.UpdatesFor(w, "a", pi_old, Policy(0.05), 0, {}, true);
-  const std::vector<int32_t> changed = {2, 1};
-  const auto built = std::make_shared<const PolicyRowsUpdate>(DeltaRows(Policy(0.1), 1, changed));
-  EXPECT_THAT(built->rows, ElementsAre(1, 2)) << "in state order";
-  const auto sent = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 1, changed, false, built);
+  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, nullptr, true);
+  const auto sent = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 1, Delta(Policy(0.1), 7, {1}), false);
   ASSERT_EQ(sent.size(), 1u);
-  EXPECT_EQ(sent[0], built);
-  const auto stale = std::make_shared<const PolicyRowsUpdate>(DeltaRows(Policy(0.1), 7, changed));
-  const auto other = sync.UpdatesFor(2, "a", pi_old, Policy(0.1), 1, changed, false, stale);
-  ASSERT_EQ(other.size(), 1u);
-  EXPECT_EQ(other[0], built) << "a delta of another version is not sent; the job's latest is";
+  EXPECT_EQ(sent[0]->from_version, -1) << "pi_new whole";
+  EXPECT_EQ(sent[0]->version, 1);
 }
 
 TEST(PolicySyncTest, AWorkerThatSkippedAVersionOrAnUpdateOfEveryRowGetsFullRows) {
   PolicySync sync;
   const envs::PolicyTable pi_old = Policy(0.0);
-  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, {}, true);
+  sync.UpdatesFor(1, "a", pi_old, Policy(0.05), 0, nullptr, true);
   const std::vector<int32_t> changed = {1};
-  const auto skipped = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 2, changed, false);
+  const auto skipped = sync.UpdatesFor(1, "a", pi_old, Policy(0.1), 2, Delta(Policy(0.1), 2, changed), false);
   ASSERT_EQ(skipped.size(), 1u);
   EXPECT_EQ(skipped[0]->from_version, -1);
   EXPECT_EQ(skipped[0]->rows.size(), 3u);
-  const auto all = sync.UpdatesFor(1, "a", pi_old, Policy(0.15), 3, changed, true);
+  const auto all = sync.UpdatesFor(1, "a", pi_old, Policy(0.15), 3, Delta(Policy(0.15), 3, changed), true);
   ASSERT_EQ(all.size(), 1u);
   EXPECT_EQ(all[0]->from_version, -1);
 }
@@ -110,15 +110,15 @@ TEST(PolicySyncTest, ForgottenWorkersAndJobsAreSentEverythingAgain) {
   const envs::PolicyTable pi_old = Policy(0.0);
   const envs::PolicyTable pi_new = Policy(0.05);
   for (uint64_t w : {1u, 2u}) {
-    for (const char* job : {"a", "b"}) sync.UpdatesFor(w, job, pi_old, pi_new, 0, {}, true);
+    for (const char* job : {"a", "b"}) sync.UpdatesFor(w, job, pi_old, pi_new, 0, nullptr, true);
   }
   sync.Forget(1, "a");
-  EXPECT_EQ(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, {}, true).size(), 2u);
-  EXPECT_TRUE(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, {}, true).empty());
+  EXPECT_EQ(sync.UpdatesFor(1, "a", pi_old, pi_new, 0, nullptr, true).size(), 2u);
+  EXPECT_TRUE(sync.UpdatesFor(1, "b", pi_old, pi_new, 0, nullptr, true).empty());
   sync.ForgetJob("b");
-  EXPECT_EQ(sync.UpdatesFor(2, "b", pi_old, pi_new, 0, {}, true).size(), 2u);
+  EXPECT_EQ(sync.UpdatesFor(2, "b", pi_old, pi_new, 0, nullptr, true).size(), 2u);
   sync.ForgetWorker(2);
-  EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, {}, true).size(), 2u);
+  EXPECT_EQ(sync.UpdatesFor(2, "a", pi_old, pi_new, 0, nullptr, true).size(), 2u);
 }
 
 }  // namespace
