@@ -186,7 +186,9 @@ absl::StatusOr<NpyArray> ParseNpy(absl::string_view bytes) {
   return array;
 }
 
-std::string FormatNpy(const NpyArray& array) {
+std::string FormatNpy(const NpyArray& array) { return FormatNpyHeader(array) + array.data; }
+
+std::string FormatNpyHeader(const NpyArray& array) {
   std::string shape = "(";
   for (size_t i = 0; i < array.shape.size(); ++i) absl::StrAppend(&shape, i ? ", " : "", array.shape[i]);
   if (array.shape.size() == 1) shape += ",";
@@ -203,7 +205,6 @@ std::string FormatNpy(const NpyArray& array) {
   const auto length = static_cast<uint16_t>(header.size());
   out.append(reinterpret_cast<const char*>(&length), 2);
   out += header;
-  out += array.data;
   return out;
 }
 

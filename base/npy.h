@@ -27,6 +27,9 @@ struct NpyArray {
 // Errors say what is wrong with the header or the data size.
 absl::StatusOr<NpyArray> ParseNpy(absl::string_view bytes);
 std::string FormatNpy(const NpyArray& array);
+// FormatNpy's header alone (of the array's type and shape; its data is ignored), for a writer
+// that streams the data after it.
+std::string FormatNpyHeader(const NpyArray& array);
 
 // Conversions. ToDoubles takes any number or boolean type; ToInts integers and booleans only;
 // ToStrings unicode only (UTF-32 to UTF-8, trailing NULs dropped). Errors name the dtype found.

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <memory>
 #include <optional>
 #include <random>
@@ -13,14 +14,15 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
-#include <map>
 #include "base/command_line.h"
+#include "base/file_write.h"
+#include "base/npy.h"
 #include "base/sha256.h"
-#include "envs/table_environment.h"
 #include "client/exit_codes.h"
 #include "client/job_labels.h"
 #include "client/policy_files.h"
 #include "envs/environment_loader.h"
+#include "envs/table_environment.h"
 #include "erpo/v1/jobs.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "nlohmann/json.hpp"
@@ -611,46 +613,85 @@ int RunServiceCommand(const std::string& command, const wire::ChannelOptions& co
     }
   }
   if (format != "json" && format != "csv" && format != "npy") return Usage(err, command, "--format must be json, csv or npy");
+  // Where the bytes go: a file written whole or not at all, or stdout once all arrived.
+  std::unique_ptr<base::FileWriter> writer;
+  if (file) {
+    auto opened = base::FileWriter::Open(*file);
+    if (!opened.ok()) {
+      err << "erpo policy: " << opened.status().message() << "\n";
+      return kExitFailure;
+    }
+    writer = *std::move(opened);
+  }
+  std::string buffered;
+  const auto emit = [&](absl::string_view bytes) {
+    if (writer == nullptr) {
+      buffered.append(bytes.data(), bytes.size());
+      return absl::OkStatus();
+    }
+    return writer->Append(bytes);
+  };
+  // .npy is written as the rows arrive (a 10^7-state table is 320 MB); json and csv are text
+  // formats of the whole table, built once it is in.
+  const bool stream_rows = format == "npy";
   grpc::ClientContext context;
   c.Prepare(context, std::nullopt);  // a large policy takes a while
   auto reader = c.stub->GetPolicy(&context, request);
   v1::PolicyChunk chunk;
+  int states = 0, actions = 0, next_row = 0;
   std::optional<envs::PolicyTable> table;
-  int next_row = 0;
-  while (reader->Read(&chunk)) {
-    if (!table) table.emplace(chunk.states(), chunk.actions());
-    if (chunk.first_row() != next_row || chunk.states() != table->num_states() ||
-        chunk.probabilities_size() != static_cast<int64_t>(chunk.rows()) * table->num_actions() ||
-        next_row + chunk.rows() > table->num_states()) {
+  absl::Status written;
+  while (written.ok() && reader->Read(&chunk)) {
+    if (next_row == 0) {
+      states = chunk.states();
+      actions = chunk.actions();
+    }
+    if (states < 1 || actions < 1 || chunk.first_row() != next_row || chunk.states() != states ||
+        chunk.actions() != actions || chunk.probabilities_size() != static_cast<int64_t>(chunk.rows()) * actions ||
+        chunk.rows() > states - next_row) {
       err << "erpo policy: the coordinator sent a malformed policy stream\n";
       return kExitFailure;
     }
-    for (int r = 0; r < chunk.rows(); ++r) {
-      std::copy_n(chunk.probabilities().begin() + static_cast<ptrdiff_t>(r) * table->num_actions(),
-                  table->num_actions(), table->row(next_row + r).begin());
+    if (stream_rows) {
+      if (next_row == 0) {
+        base::NpyArray shape;
+        shape.shape = {states, actions};
+        written = emit(base::FormatNpyHeader(shape));
+      }
+      if (written.ok()) {
+        written = emit(absl::string_view(reinterpret_cast<const char*>(chunk.probabilities().data()),
+                                         static_cast<size_t>(chunk.probabilities_size()) * sizeof(double)));
+      }
+    } else {
+      if (!table) table.emplace(states, actions);
+      std::copy(chunk.probabilities().begin(), chunk.probabilities().end(), table->row(next_row).begin());
     }
     next_row += chunk.rows();
   }
+  if (!written.ok()) {
+    context.TryCancel();
+    err << "erpo policy: " << written.message() << "\n";
+    return kExitFailure;
+  }
   if (grpc::Status st = reader->Finish(); !st.ok()) return Fail(err, command, st, c.address);
-  if (!table || next_row != table->num_states()) {
+  if (states == 0 || next_row != states) {
     err << "erpo policy: the policy stream ended early\n";
     return kExitFailure;
   }
-  auto bytes = EncodePolicy(*table, format);
-  if (!bytes.ok()) {
-    err << "erpo policy: " << bytes.status().message() << "\n";
-    return kExitFailure;
-  }
-  if (file) {
-    std::ofstream f(*file, std::ios::binary);
-    f << *bytes;
-    if (!f) {
-      err << "erpo policy: cannot write '" << *file << "'\n";
+  if (!stream_rows) {
+    auto bytes = EncodePolicy(*table, format);
+    if (!bytes.ok()) {
+      err << "erpo policy: " << bytes.status().message() << "\n";
       return kExitFailure;
     }
-  } else {
-    out << *bytes;
+    written = emit(*bytes);
   }
+  if (written.ok() && writer != nullptr) written = writer->Commit();
+  if (!written.ok()) {
+    err << "erpo policy: " << written.message() << "\n";
+    return kExitFailure;
+  }
+  if (writer == nullptr) out << buffered;
   return kExitOk;
 }
 

@@ -5,7 +5,7 @@
 # records and policy snapshots in SQLite. No gRPC, no protobuf.
 add_library(erpo_store job_store.cc)
 add_library(erpo::store ALIAS erpo_store)
-target_link_libraries(erpo_store PUBLIC erpo::envs absl::status absl::statusor absl::strings
+target_link_libraries(erpo_store PUBLIC erpo::envs absl::status absl::statusor absl::strings absl::function_ref
                       absl::synchronization absl::core_headers
                       PRIVATE SQLite::SQLite3 absl::time)
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <deque>
 #include <random>
 #include <utility>
@@ -412,23 +413,48 @@ void JobManager::StartJob(const std::shared_ptr<Job>& job) {
 }
 
 void JobManager::FinishJob(const std::shared_ptr<Job>& job, JobState state, const std::string& message) {
-  // Ended between snapshots: save the last committed state, so the store can answer for it.
-  bool save_snapshot = false;
-  {
-    base::MutexLock lock(mu_);
-    save_snapshot = job->adaptation && !job->snapshot_current &&
-                    job->adaptation->iteration() == static_cast<int64_t>(job->reports.size());
+  // A job with a policy stores it as its result with its final state, so the store alone
+  // answers for it once it leaves memory (ReadResult); a placeholder that never prepared has none.
+  absl::Status stored = absl::UnknownError("no result");
+  if (job->adaptation != nullptr) {  // set before the job thread runs, and this is that thread
+    base::ReaderMutexLock policy_lock(job->policy_mu);
+    const auto bytes = [](const envs::PolicyTable& table) {
+      const absl::Span<const double> data = table.data();
+      return absl::string_view(reinterpret_cast<const char*>(data.data()), data.size() * sizeof(double));
+    };
+    StoredResult result;
+    result.iterations = job->committed_iterations;
+    result.states = job->committed_pi_new.num_states();
+    result.actions = job->committed_pi_new.num_actions();
+    result.w = job->committed_w;
+    result.pi_old = bytes(job->adaptation->pi_old());
+    result.pi_new = bytes(job->committed_pi_new);
+    stored = store_->EndJob(job->id, state, message, result);
   }
-  const bool saved = save_snapshot && store_->SaveSnapshot(job->id, job->adaptation->iteration(),
-                                                           job->adaptation->Snapshot()).ok();
-  const absl::Status stored = store_->SetState(job->id, state, message);
+  const bool result_stored = stored.ok();
+  if (!result_stored) {
+    // No policy, or its result could not be written (a table over SQLite's blob limit, say):
+    // the state alone, with the last committed state saved as a snapshot, as Reload reads it.
+    bool save_snapshot = false;
+    {
+      base::MutexLock lock(mu_);
+      save_snapshot = job->adaptation && !job->snapshot_current &&
+                      job->adaptation->iteration() == static_cast<int64_t>(job->reports.size());
+    }
+    const bool saved = save_snapshot && store_->SaveSnapshot(job->id, job->adaptation->iteration(),
+                                                             job->adaptation->Snapshot()).ok();
+    stored = store_->SetState(job->id, state, message);
+    if (saved) {
+      base::MutexLock lock(mu_);
+      job->snapshot_current = true;
+    }
+  }
   base::MutexLock lock(mu_);
-  if (saved) job->snapshot_current = true;
   SetJobState(*job, stored.ok() ? state : JobState::kFailed);
   job->message = stored.ok() ? message : absl::StrCat("store: ", stored.message(), " (recording: ", message, ")");
   job->updated_unix_ms = NowUnixMs();
   // Where the store does not say what memory does (its write failed), the job stays here.
-  if (stored.ok() && job->snapshot_current) KeepEnded(job);
+  if (stored.ok() && (result_stored || job->snapshot_current)) KeepEnded(job);
   job_progress_.NotifyAll();
 }
 
@@ -600,24 +626,42 @@ absl::StatusOr<std::pair<envs::PolicyTable, int64_t>> JobManager::GetPolicy(absl
     base::MutexLock lock(mu_);
     if (auto it = jobs_.find(std::string(job_id)); it != jobs_.end()) job = it->second;
   }
-  if (job == nullptr) {  // ended: from the store
-    ERPO_ASSIGN_OR_RETURN(job, Reload(job_id));
-  }
-  if (job->adaptation == nullptr) {
-    return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
-  }
-  envs::PolicyTable pi_new;
+  envs::PolicyTable pi_old, pi_new;
   int64_t iterations = 0;
   double w = 1.0;
-  {
+  if (job == nullptr) {  // ended: its result from the store
+    const bool with_pi_old = which != PolicyWhich::kNew;
+    ERPO_ASSIGN_OR_RETURN(
+        const bool found, store_->ReadResult(job_id, with_pi_old, [&](const StoredResult& result) {
+          const auto table = [&result](absl::string_view bytes) {
+            envs::PolicyTable t(result.states, result.actions);
+            if (!bytes.empty()) std::memcpy(&t(0, 0), bytes.data(), bytes.size());
+            return t;
+          };
+          pi_new = table(result.pi_new);
+          if (with_pi_old) pi_old = table(result.pi_old);
+          iterations = result.iterations;
+          w = result.w;
+        }));
+    if (!found) {  // ended under a coordinator older than results: rebuilt from its spec
+      ERPO_ASSIGN_OR_RETURN(job, Reload(job_id));
+      base::MutexLock lock(mu_);
+      ++counters_.ended_jobs_rebuilt;
+    }
+  }
+  if (job != nullptr) {
+    if (job->adaptation == nullptr) {
+      return absl::FailedPreconditionError(absl::StrCat("job '", job_id, "' has no policy: ", job->message));
+    }
     base::ReaderMutexLock lock(job->policy_mu);
     pi_new = job->committed_pi_new;
     iterations = job->committed_iterations;
     w = job->committed_w;
   }
   if (which == PolicyWhich::kNew) return std::make_pair(std::move(pi_new), iterations);
-  const core::AdaptationJob& a = *job->adaptation;  // pi_old and the parameters do not change
-  envs::PolicyTable train = core::AdaptationJob::MixPolicies(a.pi_old(), std::move(pi_new), w);
+  // pi_old does not change.
+  envs::PolicyTable train =
+      core::AdaptationJob::MixPolicies(job != nullptr ? job->adaptation->pi_old() : pi_old, std::move(pi_new), w);
   if (which == PolicyWhich::kGreedy) {
     train = envs::PolicyTable::Deterministic(train.num_actions(), train.GreedyActions());
   }
@@ -846,6 +890,7 @@ CoordinatorState JobManager::MetricsState() {
   state.results_stale = counters_.results_stale;
   state.results_rejected = counters_.results_rejected;
   state.jobs_evicted = counters_.jobs_evicted;
+  state.ended_jobs_rebuilt = counters_.ended_jobs_rebuilt;
   state.iterations_sampled_here = counters_.iterations_sampled_here;
   return state;
 }

@@ -109,6 +109,8 @@ struct ManagerCounters {
   int64_t results_stale = 0;      // for a shard already done or an iteration already over
   int64_t results_rejected = 0;   // malformed (wrong size, keys out of range)
   int64_t jobs_evicted = 0;       // ended jobs dropped from memory (the store answers for them)
+  // Ended jobs GetPolicy rebuilt from their spec: those ended before the store kept results.
+  int64_t ended_jobs_rebuilt = 0;
   int64_t iterations_sampled_here = 0;  // by the coordinator (local_sampling_steps), not leased
   int workers = 0;
   int slots = 0;  // of the connected workers, in all

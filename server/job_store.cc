@@ -20,7 +20,7 @@ namespace {
 // The schema this binary writes, in PRAGMA user_version. A database at an older version is
 // migrated on Open by running kMigrations[v] for each v from its version up; one at a newer
 // version (written by a newer coordinator) is refused rather than misread.
-constexpr int kSchemaVersion = 4;
+constexpr int kSchemaVersion = 5;
 
 // kMigrations[v] takes the schema from version v to v + 1.
 //
@@ -38,6 +38,11 @@ constexpr int kSchemaVersion = 4;
 // Version 4. Specs in a table of their own: every commit updates the job's row, and SQLite
 // rewrites a row whole, so a spec carrying a 16 MB base policy was read and written again with
 // every iteration (30% of the coordinator's time an iteration on 10^6 states).
+//
+// Version 5. An ended job's result: pi_old, pi_new and the weight as last committed, so that a
+// job no longer in memory is answered for by reading two tables rather than by rebuilding it
+// from its spec (its environments and optima: 35 s at 10^7 states). The job's snapshot is
+// deleted when its result is written, since an ended job never resumes.
 constexpr std::array<const char*, kSchemaVersion> kMigrations = {
     R"sql(
 CREATE TABLE jobs (
@@ -88,6 +93,17 @@ CREATE TABLE job_specs (
 ) STRICT;
 INSERT INTO job_specs (job_id, spec) SELECT job_id, spec FROM jobs;
 ALTER TABLE jobs DROP COLUMN spec;
+)sql",
+    R"sql(
+CREATE TABLE results (
+  job_id TEXT PRIMARY KEY NOT NULL REFERENCES jobs (job_id),
+  iterations INTEGER NOT NULL CHECK (iterations >= 0),
+  states INTEGER NOT NULL CHECK (states > 0),
+  actions INTEGER NOT NULL CHECK (actions > 0),
+  w REAL NOT NULL,
+  pi_old BLOB NOT NULL,
+  pi_new BLOB NOT NULL
+) STRICT;
 )sql",
 };
 
@@ -183,6 +199,7 @@ class Statement {
     Check(sqlite3_bind_blob64(stmt_, index, data, value.size(), kBufferOutlivesStatement));
   }
   void BindInt64(int index, int64_t value) { Check(sqlite3_bind_int64(stmt_, index, value)); }
+  void BindDouble(int index, double value) { Check(sqlite3_bind_double(stmt_, index, value)); }
 
   // True when a row is ready, false when the statement is done.
   absl::StatusOr<bool> Step() {
@@ -202,15 +219,20 @@ class Statement {
   }
 
   int64_t ColumnInt64(int column) { return sqlite3_column_int64(stmt_, column); }
+  double ColumnDouble(int column) { return sqlite3_column_double(stmt_, column); }
   bool ColumnIsNull(int column) { return sqlite3_column_type(stmt_, column) == SQLITE_NULL; }
   // Text or blob, byte for byte (column_text/column_blob before column_bytes, as SQLite asks).
   std::string ColumnText(int column) {
     const unsigned char* data = sqlite3_column_text(stmt_, column);
     return Bytes(data, sqlite3_column_bytes(stmt_, column));
   }
-  std::string ColumnBlob(int column) {
+  std::string ColumnBlob(int column) { return std::string(ColumnBlobView(column)); }
+  // The blob in SQLite's buffer, valid until the statement steps again or is finalised.
+  absl::string_view ColumnBlobView(int column) {
     const void* data = sqlite3_column_blob(stmt_, column);
-    return Bytes(data, sqlite3_column_bytes(stmt_, column));
+    const int size = sqlite3_column_bytes(stmt_, column);
+    if (data == nullptr || size <= 0) return {};
+    return {static_cast<const char*>(data), static_cast<size_t>(size)};
   }
 
  private:
@@ -525,6 +547,95 @@ absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
   ERPO_RETURN_IF_ERROR(stmt.Run());
   if (sqlite3_changes(db_) == 0) return NotFound(job_id);
   return absl::OkStatus();
+}
+
+absl::Status JobStore::EndJob(absl::string_view job_id, JobState state, absl::string_view message,
+                              const StoredResult& result) {
+  const int64_t table_bytes = int64_t{result.states} * result.actions * static_cast<int64_t>(sizeof(double));
+  if (result.states <= 0 || result.actions <= 0 || static_cast<int64_t>(result.pi_old.size()) != table_bytes ||
+      static_cast<int64_t>(result.pi_new.size()) != table_bytes) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "EndJob: a result of ", result.states, " x ", result.actions, " needs two tables of ", table_bytes,
+        " bytes; got ", result.pi_old.size(), " and ", result.pi_new.size()));
+  }
+  base::MutexLock lock(mu_);
+  const int64_t now = now_unix_ms_();
+  Transaction txn(db_);
+  ERPO_RETURN_IF_ERROR(txn.Begin(/*write=*/true, "EndJob: begin"));
+  ERPO_ASSIGN_OR_RETURN(const int64_t committed, CommittedIterations(db_, job_id, "EndJob: read job"));
+  if (committed != result.iterations) {
+    return absl::FailedPreconditionError(absl::StrCat("EndJob: job '", job_id, "' has ", committed,
+                                                      " iterations committed; the result is of ", result.iterations));
+  }
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db_,
+                                             "UPDATE jobs SET state = ?2, message = ?3, updated_unix_ms = ?4 "
+                                             "WHERE job_id = ?1",
+                                             "EndJob: set state"));
+    stmt.BindText(1, job_id);
+    stmt.BindText(2, JobStateName(state));
+    stmt.BindText(3, message);
+    stmt.BindInt64(4, now);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  {
+    ERPO_ASSIGN_OR_RETURN(
+        Statement stmt,
+        Statement::Prepare(db_,
+                           "INSERT OR REPLACE INTO results (job_id, iterations, states, actions, w, pi_old, pi_new) "
+                           "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                           "EndJob: write result"));
+    stmt.BindText(1, job_id);
+    stmt.BindInt64(2, result.iterations);
+    stmt.BindInt64(3, result.states);
+    stmt.BindInt64(4, result.actions);
+    stmt.BindDouble(5, result.w);
+    stmt.BindBlob(6, result.pi_old);
+    stmt.BindBlob(7, result.pi_new);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt, Statement::Prepare(db_, "DELETE FROM snapshots WHERE job_id = ?1",
+                                                             "EndJob: delete snapshot"));
+    stmt.BindText(1, job_id);
+    ERPO_RETURN_IF_ERROR(stmt.Run());
+  }
+  return txn.Commit("EndJob: commit");
+}
+
+absl::StatusOr<bool> JobStore::ReadResult(absl::string_view job_id, bool with_pi_old,
+                                          absl::FunctionRef<void(const StoredResult&)> read) {
+  base::MutexLock lock(mu_);
+  // The LEFT JOIN tells an unknown job (no row) from a job without a result (NULL columns).
+  ERPO_ASSIGN_OR_RETURN(
+      Statement stmt,
+      Statement::Prepare(db_,
+                         absl::StrCat("SELECT r.iterations, r.states, r.actions, r.w, r.pi_new, ",
+                                      with_pi_old ? "r.pi_old" : "NULL",
+                                      " FROM jobs AS j LEFT JOIN results AS r ON r.job_id = j.job_id "
+                                      "WHERE j.job_id = ?1"),
+                         "ReadResult"));
+  stmt.BindText(1, job_id);
+  ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+  if (!found) return NotFound(job_id);
+  if (stmt.ColumnIsNull(0)) return false;
+  StoredResult result;
+  result.iterations = stmt.ColumnInt64(0);
+  result.states = static_cast<int32_t>(stmt.ColumnInt64(1));
+  result.actions = static_cast<int32_t>(stmt.ColumnInt64(2));
+  result.w = stmt.ColumnDouble(3);
+  result.pi_new = stmt.ColumnBlobView(4);
+  if (with_pi_old) result.pi_old = stmt.ColumnBlobView(5);
+  const int64_t table_bytes = int64_t{result.states} * result.actions * static_cast<int64_t>(sizeof(double));
+  if (static_cast<int64_t>(result.pi_new.size()) != table_bytes ||
+      (with_pi_old && static_cast<int64_t>(result.pi_old.size()) != table_bytes)) {
+    return absl::DataLossError(absl::StrCat("JobStore ReadResult: job '", job_id, "': the stored result's tables are ",
+                                            result.pi_old.size(), " and ", result.pi_new.size(), " bytes, not ",
+                                            table_bytes, " (", result.states, " x ", result.actions, ")"));
+  }
+  read(result);
+  return true;
 }
 
 absl::Status JobStore::CommitIteration(absl::string_view job_id, int64_t iteration,

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
@@ -39,6 +40,17 @@ struct StoredJob {
   int64_t updated_unix_ms = 0;  // set by the store's clock on every change
   std::string summary;          // what a listing shows (opaque text); empty for old jobs
   std::string last_record;      // read only: the last committed iteration's record, if any
+};
+
+// An ended job's policy as last committed: what GetPolicy answers with once the job has left
+// memory. The tables are states x actions doubles each, as bytes in the machine's order.
+struct StoredResult {
+  int64_t iterations = 0;  // committed when it was taken
+  int32_t states = 0;
+  int32_t actions = 0;
+  double w = 1.0;  // what pi_train mixes: w * pi_old + (1 - w) * pi_new
+  absl::string_view pi_old;
+  absl::string_view pi_new;
 };
 
 // One committed iteration: the per-iteration record (opaque text, JSON in practice).
@@ -96,6 +108,18 @@ class JobStore {
   // Sets the state and message and stamps the updated time. Any state may follow any other.
   // NOT_FOUND for an unknown job.
   absl::Status SetState(absl::string_view job_id, JobState state, absl::string_view message);
+
+  // In one transaction: sets the state and message (as SetState), stores `result` as the job's
+  // (replacing one stored before) and deletes its snapshot, which an ended job no longer needs.
+  // `result.iterations` must be the job's committed iterations (FAILED_PRECONDITION), its
+  // tables of its shape (INVALID_ARGUMENT); NOT_FOUND for an unknown job. Nothing changes on error.
+  absl::Status EndJob(absl::string_view job_id, JobState state, absl::string_view message, const StoredResult& result);
+  // Calls `read` with the job's stored result, whose views are valid during the call, and
+  // returns true; false if the job has none (it has not ended, ended with no policy, or ended
+  // under a coordinator older than results). Without `with_pi_old`, pi_old is left empty.
+  // NOT_FOUND for an unknown job, DATA_LOSS if the stored tables are not of the stored shape.
+  absl::StatusOr<bool> ReadResult(absl::string_view job_id, bool with_pi_old,
+                                  absl::FunctionRef<void(const StoredResult&)> read);
 
   // In one transaction: appends iteration `iteration` with its `record`, replaces the job's
   // snapshot with `snapshot` when given (opaque bytes, may be tens of MB; without one the

@@ -85,6 +85,9 @@ CoordinatorMetrics::CoordinatorMetrics() : registry_(std::make_shared<prometheus
   results_rejected_ = &results.Add({{"outcome", "rejected"}});
   jobs_evicted_ = &NewCounter(r, "erpo_jobs_evicted_total",
                               "Ended jobs dropped from memory (the store answers for them).");
+  ended_jobs_rebuilt_ = &NewCounter(r, "erpo_ended_jobs_rebuilt_total",
+                                    "Ended jobs rebuilt from their spec to answer GetPolicy (those ended before the "
+                                    "store kept results).");
   auto& wire = prometheus::BuildCounter()
                    .Name("erpo_wire_bytes_total")
                    .Help("Bytes of worker-stream messages (serialised size), by direction from the coordinator.")
@@ -159,6 +162,7 @@ void CoordinatorMetrics::Publish(const CoordinatorState& state) const {
   AdvanceTo(*results_stale_, state.results_stale);
   AdvanceTo(*results_rejected_, state.results_rejected);
   AdvanceTo(*jobs_evicted_, state.jobs_evicted);
+  AdvanceTo(*ended_jobs_rebuilt_, state.ended_jobs_rebuilt);
   AdvanceTo(*iterations_sampled_here_, state.iterations_sampled_here);
 }
 

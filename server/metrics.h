@@ -43,6 +43,7 @@ struct CoordinatorState {
   int64_t results_stale = 0;
   int64_t results_rejected = 0;
   int64_t jobs_evicted = 0;
+  int64_t ended_jobs_rebuilt = 0;
   int64_t iterations_sampled_here = 0;
 };
 
@@ -111,6 +112,7 @@ class CoordinatorMetrics final : public prometheus::Collectable {
   prometheus::Counter* results_stale_;
   prometheus::Counter* results_rejected_;
   prometheus::Counter* jobs_evicted_;
+  prometheus::Counter* ended_jobs_rebuilt_;
   prometheus::Counter* wire_received_;
   prometheus::Counter* wire_sent_;
   std::array<prometheus::Gauge*, 5> jobs_by_state_;

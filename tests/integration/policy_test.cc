@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <iterator>
@@ -257,6 +258,29 @@ TEST(IntegrationLargePolicy, MillionStatePolicyStreamsInChunks) {
     if (!(std::abs(sum - 1.0) <= 1e-9)) ++bad_rows;
   }
   EXPECT_EQ(bad_rows, 0) << "rows that do not sum to 1";
+
+  // The CLI writes an .npy as the chunks arrive: the same doubles, after the header; a fetch
+  // that fails leaves neither the file nor a temporary one behind.
+  const std::string npy_path = cluster.dir() + "/large.npy";
+  CommandResult r = RunCli({"--coordinator", cluster.coordinator().address(), "policy", "get", id, "-o", npy_path},
+                           cluster.dir());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  {
+    const std::string bytes = ReadFile(npy_path);
+    const size_t data = bytes.size() - sizeof(double) * policy.probabilities.size();
+    ASSERT_GE(bytes.size(), sizeof(double) * policy.probabilities.size() + 64);
+    EXPECT_NE(bytes.substr(0, data).find("'shape': (1000000, 4)"), std::string::npos);
+    EXPECT_EQ(std::memcmp(bytes.data() + data, policy.probabilities.data(), bytes.size() - data), 0);
+  }
+  const std::string missing_path = cluster.dir() + "/missing.npy";
+  r = RunCli({"--coordinator", cluster.coordinator().address(), "policy", "get", "job-00000000000000ff", "-o",
+              missing_path},
+             cluster.dir());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("job-00000000000000ff"), std::string::npos) << r.err;
+  for (const auto& entry : std::filesystem::directory_iterator(cluster.dir())) {
+    EXPECT_EQ(entry.path().filename().string().rfind("missing.npy", 0), std::string::npos) << entry.path();
+  }
 
   const int64_t coordinator_kb = PeakRssKb(cluster.coordinator().process().pid());
   const int64_t worker_kb = PeakRssKb(cluster.worker(0).pid());

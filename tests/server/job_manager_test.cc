@@ -28,6 +28,8 @@
 #include "gtest/gtest.h"
 #include "rollout/local_batch_source.h"
 #include "rollout/rollout_engine.h"
+#include "server/job_codec.h"
+#include "server/job_store.h"
 #include "server/metrics.h"
 
 namespace erpo::server {
@@ -150,7 +152,8 @@ JobView WaitFinal(JobManager& manager, const std::string& id) {
 }
 
 // The same job run in-process, as erpo run does.
-envs::PolicyTable InProcessPolicy(const JobRequest& request) {
+// erpo run's result for the request; with `iterations` >= 0, its policy after that many.
+envs::PolicyTable InProcessPolicy(const JobRequest& request, int iterations = -1) {
   core::AdaptationRequest a;
   a.env_name = request.env.catalogue_name;
   a.env = *core::BuildEnvironmentFrom(request.env);
@@ -166,7 +169,7 @@ envs::PolicyTable InProcessPolicy(const JobRequest& request) {
   options.base_mdp = setup.base_mdp;  // the model fitness mode's prior, as erpo run passes it
   auto job = *core::AdaptationJob::Create(std::move(options));
   auto source = *rollout::LocalBatchSource::Create(setup.mdp, {setup.params.fitness_mode, setup.params.gamma}, 2);
-  while (!job->done()) EXPECT_TRUE(job->RunIteration(*source).ok());
+  while (!job->done() && iterations-- != 0) EXPECT_TRUE(job->RunIteration(*source).ok());
   return job->ResultPolicy();
 }
 
@@ -447,6 +450,30 @@ TEST(JobManagerTest, EndedJobsAreEvictedByTheirBytesToo) {
     ASSERT_TRUE(again.ok()) << again.status();
     EXPECT_TRUE(again->first.data() == train.data());
   }
+  EXPECT_EQ(manager->counters().ended_jobs_rebuilt, 0);  // read from their stored results
+}
+
+// A job that ended under a coordinator older than stored results has none: GetPolicy rebuilds
+// it from its spec (and snapshot, here none: it ended before its first iteration) and counts it.
+TEST(JobManagerTest, AJobEndedBeforeResultsWereStoredIsRebuiltToAnswer) {
+  const std::string dir = FreshDir("legacy_result");
+  const JobRequest request = FrozenLakeRequest(5);
+  const std::string id = "job-0123456789abcdef";
+  {
+    auto store = *JobStore::Open(dir);
+    StoredJob old;
+    old.job_id = id;
+    old.spec = EncodeJobRequest(request);
+    old.state = JobState::kCancelled;
+    old.message = "cancelled by a client";
+    ASSERT_TRUE(store->CreateJob(old).ok());
+  }
+  auto manager = *JobManager::Open(dir, {});
+  auto policy = manager->GetPolicy(id, PolicyWhich::kTrain);
+  ASSERT_TRUE(policy.ok()) << policy.status();
+  EXPECT_EQ(policy->second, 0);
+  ExpectBitIdentical(policy->first, InProcessPolicy(request, /*iterations=*/0));
+  EXPECT_EQ(manager->counters().ended_jobs_rebuilt, 1);
 }
 
 // Ended jobs beyond ManagerOptions::ended_jobs_in_memory leave memory; what the manager then
@@ -518,6 +545,7 @@ TEST(JobManagerTest, EvictedEndedJobsAnswerFromTheStoreAsBefore) {
       ExpectBitIdentical(m.GetPolicy(a.id, PolicyWhich::kGreedy)->first, a.greedy);
       EXPECT_EQ(m.Cancel(a.id)->state, JobState::kDone);
     }
+    EXPECT_EQ(m.counters().ended_jobs_rebuilt, 0);  // read from their stored results
     EXPECT_EQ(m.GetJob("job-unknown").status().code(), absl::StatusCode::kNotFound);
     EXPECT_EQ(m.GetPolicy("job-unknown", PolicyWhich::kNew).status().code(), absl::StatusCode::kNotFound);
     EXPECT_EQ(m.Watch("job-unknown", 0, absl::ZeroDuration()).status().code(), absl::StatusCode::kNotFound);

@@ -353,6 +353,89 @@ TEST_F(JobStoreTest, SaveSnapshotReplacesItOnlyAtTheCommittedCount) {
   EXPECT_EQ(store->SaveSnapshot("nope", 0, "x").code(), absl::StatusCode::kNotFound);
 }
 
+// The tables of a 3 x 2 result whose doubles depend on `seed`, as bytes.
+std::string ResultTable(double seed) {
+  std::vector<double> values(6);
+  for (size_t i = 0; i < values.size(); ++i) values[i] = seed + 0.125 * static_cast<double>(i);
+  return std::string(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(double));
+}
+
+TEST_F(JobStoreTest, EndJobStoresTheResultWithTheStateAndDropsTheSnapshot) {
+  auto store = OpenStore();
+  ASSERT_TRUE(store->CreateJob(Job("j")).ok());
+  ASSERT_TRUE(store->CreateJob(Job("other")).ok());
+  ASSERT_TRUE(store->CommitIteration("j", 0, Record(0), "snap").ok());
+  ASSERT_TRUE(store->CommitIteration("other", 0, Record(0), "other's snap").ok());
+  const auto no_read = [](const StoredResult&) { ADD_FAILURE() << "read a result that is not there"; };
+  EXPECT_FALSE(*store->ReadResult("j", true, no_read));  // still running: none
+
+  const std::string pi_old = ResultTable(1.0), pi_new = ResultTable(2.0);
+  StoredResult result{/*iterations=*/1, /*states=*/3, /*actions=*/2, /*w=*/0.375, pi_old, pi_new};
+  ASSERT_TRUE(store->EndJob("j", JobState::kDone, "converged", result).ok());
+  const StoredJob ended = *store->GetJob("j");
+  EXPECT_EQ(ended.state, JobState::kDone);
+  EXPECT_EQ(ended.message, "converged");
+  EXPECT_FALSE(store->LatestSnapshot("j")->has_value());
+  EXPECT_EQ(store->LatestSnapshot("other")->value(), "other's snap");  // another job's is kept
+
+  int reads = 0;
+  ASSERT_TRUE(*store->ReadResult("j", /*with_pi_old=*/true, [&](const StoredResult& r) {
+    ++reads;
+    EXPECT_EQ(r.iterations, 1);
+    EXPECT_EQ(r.states, 3);
+    EXPECT_EQ(r.actions, 2);
+    EXPECT_EQ(r.w, 0.375);
+    EXPECT_EQ(r.pi_old, pi_old);
+    EXPECT_EQ(r.pi_new, pi_new);
+  }));
+  ASSERT_TRUE(*store->ReadResult("j", /*with_pi_old=*/false, [&](const StoredResult& r) {
+    ++reads;
+    EXPECT_TRUE(r.pi_old.empty());
+    EXPECT_EQ(r.pi_new, pi_new);
+  }));
+  EXPECT_EQ(reads, 2);
+  EXPECT_FALSE(*store->ReadResult("other", true, no_read));
+  EXPECT_EQ(store->ReadResult("nope", true, no_read).status().code(), absl::StatusCode::kNotFound);
+
+  // Ending again (a cancel racing the end, say) replaces the result.
+  const std::string later = ResultTable(3.0);
+  result.pi_new = later;
+  ASSERT_TRUE(store->EndJob("j", JobState::kCancelled, "cancelled", result).ok());
+  ASSERT_TRUE(*store->ReadResult("j", false, [&](const StoredResult& r) { EXPECT_EQ(r.pi_new, later); }));
+  EXPECT_EQ(store->GetJob("j")->state, JobState::kCancelled);
+}
+
+TEST_F(JobStoreTest, EndJobRefusesAResultOfAnotherIterationOrShapeAndChangesNothing) {
+  auto store = OpenStore();
+  ASSERT_TRUE(store->CreateJob(Job("j")).ok());
+  ASSERT_TRUE(store->CommitIteration("j", 0, Record(0), "snap").ok());
+  const std::string table = ResultTable(1.0);
+  StoredResult behind{/*iterations=*/0, 3, 2, 0.5, table, table};
+  const absl::Status stale = store->EndJob("j", JobState::kDone, "x", behind);
+  EXPECT_EQ(stale.code(), absl::StatusCode::kFailedPrecondition) << stale;
+  EXPECT_THAT(stale.message(), HasSubstr("1 iterations committed; the result is of 0"));
+  StoredResult misshapen{/*iterations=*/1, 2, 2, 0.5, table, table};
+  const absl::Status shape = store->EndJob("j", JobState::kDone, "x", misshapen);
+  EXPECT_EQ(shape.code(), absl::StatusCode::kInvalidArgument) << shape;
+  EXPECT_THAT(shape.message(), HasSubstr("2 x 2 needs two tables of 32 bytes; got 48 and 48"));
+  StoredResult unknown{/*iterations=*/0, 3, 2, 0.5, table, table};
+  EXPECT_EQ(store->EndJob("nope", JobState::kDone, "x", unknown).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->GetJob("j")->state, JobState::kQueued);
+  EXPECT_EQ(store->LatestSnapshot("j")->value(), "snap");
+  EXPECT_FALSE(*store->ReadResult("j", true, [](const StoredResult&) {}));
+}
+
+TEST_F(JobStoreTest, AResultWhoseTablesAreNotOfItsShapeIsDataLoss) {
+  auto store = OpenStore();
+  ASSERT_TRUE(store->CreateJob(Job("j")).ok());
+  const std::string table = ResultTable(1.0);
+  ASSERT_TRUE(store->EndJob("j", JobState::kDone, "x", StoredResult{0, 3, 2, 0.5, table, table}).ok());
+  RawDatabase(DbPath()).Exec("UPDATE results SET pi_new = X'0011' WHERE job_id = 'j'");
+  const auto read = store->ReadResult("j", true, [](const StoredResult&) { ADD_FAILURE() << "read a torn result"; });
+  EXPECT_EQ(read.status().code(), absl::StatusCode::kDataLoss) << read.status();
+  EXPECT_THAT(read.status().message(), HasSubstr("48 and 2 bytes, not 48 (3 x 2)"));
+}
+
 TEST_F(JobStoreTest, ThirtyTwoMegabyteSnapshotRoundTripsByteForByte) {
   constexpr size_t kSize = size_t{32} << 20;
   std::string big(kSize, '\0');
@@ -418,7 +501,7 @@ TEST_F(JobStoreTest, OpensInWalModeAtTheCurrentSchemaVersion) {
   ASSERT_NE(OpenStore(), nullptr);
   RawDatabase raw(DbPath());
   EXPECT_EQ(raw.Query("PRAGMA journal_mode"), "wal");  // persistent in the file
-  EXPECT_EQ(raw.Query("PRAGMA user_version"), "4");
+  EXPECT_EQ(raw.Query("PRAGMA user_version"), "5");
 }
 
 // A database written by a version-1 coordinator (no summaries) opens, keeps its jobs and
@@ -449,10 +532,12 @@ TEST_F(JobStoreTest, VersionOneDatabaseIsMigratedAndKeepsItsJobs) {
   auto store = OpenStore();
   ASSERT_NE(store, nullptr);
   RawDatabase migrated(DbPath());
-  EXPECT_EQ(migrated.Query("PRAGMA user_version"), "4");
+  EXPECT_EQ(migrated.Query("PRAGMA user_version"), "5");
   // Version 4: the spec moved out of the row every commit rewrites.
   EXPECT_EQ(migrated.Query("SELECT COUNT(*) FROM pragma_table_info('jobs') WHERE name = 'spec'"), "0");
   EXPECT_EQ(migrated.Query("SELECT spec FROM job_specs WHERE job_id = 'old'"), "{\"v\":1}");
+  // Version 5: results, none for the jobs ended before it (GetPolicy rebuilds those).
+  EXPECT_EQ(migrated.Query("SELECT COUNT(*) FROM results"), "0");
   auto old = store->GetJob("old");
   ASSERT_TRUE(old.ok()) << old.status();
   EXPECT_EQ(old->spec, "{\"v\":1}");
@@ -491,11 +576,11 @@ TEST_F(JobStoreTest, SummaryAndLastRecordComeWithTheJobAndTheSpecOnlyWhenAsked) 
 
 TEST_F(JobStoreTest, NewerSchemaVersionIsRefused) {
   ASSERT_NE(OpenStore(), nullptr);
-  RawDatabase(DbPath()).Exec("PRAGMA user_version = 5");
+  RawDatabase(DbPath()).Exec("PRAGMA user_version = 6");
   auto store = JobStore::Open(dir_);
   ASSERT_FALSE(store.ok());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_THAT(store.status().message(), HasSubstr("schema version 5, newer"));
+  EXPECT_THAT(store.status().message(), HasSubstr("schema version 6, newer"));
 }
 
 TEST_F(JobStoreTest, StateDirUnderARegularFileIsAClearError) {

@@ -22,6 +22,7 @@ TEST(CoordinatorMetricsTest, EveryFamilyIsThereAtZeroFromTheStart) {
   for (const char* name : {"erpo_iterations_total", "erpo_episodes_total", "erpo_env_steps_total",
                            "erpo_iterations_sampled_here_total", "erpo_leases_offered_total",
                            "erpo_leases_reoffered_total", "erpo_leases_duplicated_total", "erpo_jobs_evicted_total",
+                           "erpo_ended_jobs_rebuilt_total",
                            "erpo_workers_connected", "erpo_slots_connected", "erpo_shards_pending",
                            "erpo_leases_outstanding", "erpo_iteration_duration_seconds_count",
                            "erpo_store_commit_duration_seconds_count"}) {
@@ -95,6 +96,7 @@ TEST(CoordinatorMetricsTest, TheStateIsReadAtEachScrapeAndItsCountersNeverGoBack
   state.results_stale = 3;
   state.results_rejected = 1;
   state.jobs_evicted = 6;
+  state.ended_jobs_rebuilt = 2;
   state.iterations_sampled_here = 8;
   auto f = metrics.Collect();
   EXPECT_EQ(reads, 1);
@@ -112,6 +114,7 @@ TEST(CoordinatorMetricsTest, TheStateIsReadAtEachScrapeAndItsCountersNeverGoBack
   EXPECT_EQ(SampleValue(f, "erpo_results_total", {{"outcome", "stale"}}), 3);
   EXPECT_EQ(SampleValue(f, "erpo_results_total", {{"outcome", "rejected"}}), 1);
   EXPECT_EQ(SampleValue(f, "erpo_jobs_evicted_total"), 6);
+  EXPECT_EQ(SampleValue(f, "erpo_ended_jobs_rebuilt_total"), 2);
   EXPECT_EQ(SampleValue(f, "erpo_iterations_sampled_here_total"), 8);
 
   // Gauges follow the state down; a counter only up (a source that went back is not believed).
@@ -158,7 +161,7 @@ TEST(CoordinatorMetricsTest, NamesFollowPrometheusConventions) {
       EXPECT_TRUE(absl::EndsWith(f.name, "_bytes_total")) << f.name;
     }
   }
-  EXPECT_EQ(names.size(), 18u);
+  EXPECT_EQ(names.size(), 19u);
   const std::string text = prometheus::TextSerializer().Serialize(families);
   EXPECT_TRUE(absl::StrContains(text, "# TYPE erpo_iterations_total counter\nerpo_iterations_total 0\n")) << text;
   EXPECT_TRUE(absl::StrContains(text, "erpo_rpc_duration_seconds_bucket{method=\"GetJob\",le=\"0.0001\"} 0\n"))
