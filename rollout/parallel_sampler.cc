@@ -9,8 +9,14 @@ namespace erpo::rollout {
 
 std::vector<Shard> CutShards(int64_t batch_size, int64_t shard_size) {
   std::vector<Shard> shards;
-  for (int64_t first = 0; first < batch_size; first += shard_size) {
-    shards.push_back(Shard{first, std::min(shard_size, batch_size - first)});
+  if (batch_size < 1 || shard_size < 1) return shards;
+  const int64_t count = (batch_size + shard_size - 1) / shard_size;
+  const int64_t size = batch_size / count, larger = batch_size % count;
+  int64_t first = 0;
+  for (int64_t i = 0; i < count; ++i) {
+    const int64_t n = size + (i < larger ? 1 : 0);
+    shards.push_back(Shard{first, n});
+    first += n;
   }
   return shards;
 }

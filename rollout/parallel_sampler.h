@@ -21,7 +21,9 @@ struct Shard {
   int64_t count = 0;
 };
 
-// The shards of a batch of `batch_size` episodes cut every `shard_size` episodes. Boundaries
+// The shards of a batch of `batch_size` episodes: as few as hold at most `shard_size` each,
+// their sizes as even as the count allows (the larger first), so that no worker's share of an
+// iteration is a shard short of the others' (50 in shards of 7 was seven 7s and a 1). Boundaries
 // depend only on these two numbers (the job spec), never on how many workers there are.
 std::vector<Shard> CutShards(int64_t batch_size, int64_t shard_size);
 

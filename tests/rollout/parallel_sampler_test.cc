@@ -51,15 +51,17 @@ struct Fixture {
   }
 };
 
-TEST(CutShardsTest, CutsEveryShardSizeEpisodes) {
-  EXPECT_EQ(Pairs(CutShards(30, 8)), (Cut{{0, 8}, {8, 8}, {16, 8}, {24, 6}}));
+TEST(CutShardsTest, CutsTheFewestShardsOfAtMostShardSizeAsEvenlyAsTheyGo) {
+  EXPECT_EQ(Pairs(CutShards(30, 8)), (Cut{{0, 8}, {8, 8}, {16, 7}, {23, 7}}));
+  EXPECT_EQ(Pairs(CutShards(50, 7)), (Cut{{0, 7}, {7, 7}, {14, 6}, {20, 6}, {26, 6}, {32, 6}, {38, 6}, {44, 6}}));
+  EXPECT_EQ(Pairs(CutShards(5, 1)), (Cut{{0, 1}, {1, 1}, {2, 1}, {3, 1}, {4, 1}}));
   EXPECT_EQ(Pairs(CutShards(8, 8)), (Cut{{0, 8}}));
   EXPECT_EQ(Pairs(CutShards(1, 100)), (Cut{{0, 1}}));
   EXPECT_EQ(Pairs(CutShards(3, 1)), (Cut{{0, 1}, {1, 1}, {2, 1}}));
 }
 
-// For any sizes, shards are contiguous, in order, cover [0, batch) exactly, and all but the
-// last hold exactly shard_size episodes.
+// For any sizes, shards are contiguous, in order, cover [0, batch) exactly, hold at most
+// shard_size episodes each and differ by at most one, the larger first.
 TEST(CutShardsTest, ShardsTileTheBatch) {
   for (int64_t batch = 1; batch <= 40; ++batch) {
     for (int64_t shard = 1; shard <= 45; ++shard) {
@@ -69,8 +71,9 @@ TEST(CutShardsTest, ShardsTileTheBatch) {
       int64_t next = 0;
       for (size_t i = 0; i < shards.size(); ++i) {
         EXPECT_EQ(shards[i].first, next);
-        if (i + 1 < shards.size()) {
-          EXPECT_EQ(shards[i].count, shard);
+        if (i > 0) {
+          EXPECT_LE(shards[i].count, shards[i - 1].count);
+          EXPECT_GE(shards[i].count, shards[0].count - 1);
         }
         EXPECT_GE(shards[i].count, 1);
         EXPECT_LE(shards[i].count, shard);
