@@ -19,6 +19,9 @@ class LocalBatchSource final : public BatchSource {
       std::shared_ptr<const envs::TabularMdp> mdp, const RolloutOptions& options,
       int num_threads);
 
+  // How many of its threads the next batches use (ParallelSampler::set_threads_in_use).
+  void set_threads_in_use(int threads) { sampler_->set_threads_in_use(threads); }
+
   absl::StatusOr<BatchStatistics> SampleStatistics(const SampleRequest& request) override;
   absl::StatusOr<std::vector<EpisodeBatch>> SampleEpisodes(
       const SampleRequest& request) override;

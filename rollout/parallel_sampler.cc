@@ -57,6 +57,7 @@ void ParallelSampler::ThreadLoop(int thread_index) {
     });
     if (stopping_) return;
     seen = generation_;
+    if (threads_in_use_ > 0 && thread_index >= threads_in_use_) continue;
     ++running_;
     while (next_shard_ < num_shards_) {
       const int shard = next_shard_++;
@@ -68,6 +69,11 @@ void ParallelSampler::ThreadLoop(int thread_index) {
     }
     if (--running_ == 0) work_done_.NotifyAll();
   }
+}
+
+void ParallelSampler::set_threads_in_use(int threads) {
+  base::MutexLock lock(mu_);
+  threads_in_use_ = std::clamp(threads, 1, num_threads());
 }
 
 absl::Status ParallelSampler::RunShards(int num_shards,

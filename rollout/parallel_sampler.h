@@ -45,6 +45,9 @@ class ParallelSampler {
                                                                  int64_t batch_size,
                                                                  int64_t shard_size);
   int num_threads() const { return static_cast<int>(engines_.size()); }
+  // How many of the threads the next batches use, clamped to [1, num_threads()] (all by
+  // default): a caller that shares its cores lends fewer. Results do not depend on it.
+  void set_threads_in_use(int threads);
 
  private:
   ParallelSampler() = default;
@@ -62,6 +65,7 @@ class ParallelSampler {
   uint64_t generation_ ABSL_GUARDED_BY(mu_) = 0;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   int running_ ABSL_GUARDED_BY(mu_) = 0;
+  int threads_in_use_ ABSL_GUARDED_BY(mu_) = 0;  // 0: all
   int next_shard_ ABSL_GUARDED_BY(mu_) = 0;
   int num_shards_ ABSL_GUARDED_BY(mu_) = 0;
   const std::function<absl::Status(RolloutEngine&, int)>* task_ ABSL_GUARDED_BY(mu_) = nullptr;

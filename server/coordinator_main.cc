@@ -69,7 +69,8 @@ const std::vector<erpo::base::FlagSpec>& CoordinatorFlags() {
       {"local-sampling-steps", "N",
        "sample an iteration here rather than lease it when its last one took at most N env\n"
        "steps and that costs less than leasing it to the connected workers (on tables of up\n"
-       "to 2^24 pairs, one job a core; default 1000000; 0: always lease; docs/SERVICE.md)"},
+       "to 2^24 pairs, on the cores other jobs' iterations leave free; default 1000000;\n"
+       "0: always lease; docs/SERVICE.md)"},
       {"metrics-listen", "HOST:PORT",
        "serve Prometheus metrics at http://HOST:PORT/metrics (default: no\n"
        "endpoint; HOST an IPv4 address or localhost; docs/METRICS.md)"},

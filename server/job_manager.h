@@ -252,7 +252,9 @@ class JobManager {
   std::deque<std::shared_ptr<Job>> ended_in_memory_ ABSL_GUARDED_BY(mu_);  // oldest first
   int64_t ended_in_memory_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   ManagerCounters counters_ ABSL_GUARDED_BY(mu_);
-  // Job threads sampling an iteration here (local_sampling_steps) now, at most one a core.
+  // The coordinator's cores claimed now by iterations sampled here (local_sampling_steps): a
+  // job claims the free ones, up to one a shard; past local_sampling_cores_ only while no
+  // worker is connected.
   int sampling_here_now_ ABSL_GUARDED_BY(mu_) = 0;
   const int local_sampling_cores_ = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   // Every job the store holds by state (JobState), the ended ones dropped from memory too.

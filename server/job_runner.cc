@@ -23,7 +23,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
 
   absl::StatusOr<rollout::BatchStatistics> SampleStatistics(const rollout::SampleRequest& request) override {
     if (rollout::BatchSource* here = HereFor(request)) {
-      const LocalSlot slot(manager_);
+      const LocalSlot slot(manager_, cores_here_);
       ERPO_ASSIGN_OR_RETURN(rollout::BatchStatistics total, here->SampleStatistics(Resynced(request)));
       Sampled(total.steps);
       return total;
@@ -39,7 +39,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   absl::StatusOr<std::vector<rollout::EpisodeBatch>> SampleEpisodes(const rollout::SampleRequest& request) override {
     std::vector<rollout::EpisodeBatch> batches;
     if (rollout::BatchSource* here = HereFor(request)) {
-      const LocalSlot slot(manager_);
+      const LocalSlot slot(manager_, cores_here_);
       ERPO_ASSIGN_OR_RETURN(batches, here->SampleEpisodes(Resynced(request)));
     } else {
       ERPO_ASSIGN_OR_RETURN(std::vector<ShardBatch> results, Sample(request, true));
@@ -53,19 +53,20 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   }
 
  private:
-  // One of the coordinator's threads sampling a job's iteration here (HereFor claimed it).
+  // The coordinator's cores sampling a job's iteration here (HereFor claimed them).
   class LocalSlot {
    public:
-    explicit LocalSlot(JobManager* manager) : manager_(manager) {}
+    LocalSlot(JobManager* manager, int cores) : manager_(manager), cores_(cores) {}
     ~LocalSlot() {
       base::MutexLock lock(manager_->mu_);
-      --manager_->sampling_here_now_;
+      manager_->sampling_here_now_ -= cores_;
     }
     LocalSlot(const LocalSlot&) = delete;
     LocalSlot& operator=(const LocalSlot&) = delete;
 
    private:
     JobManager* manager_;
+    int cores_;
   };
 
   // The coordinator's own sampler for this request, when its estimated steps (the last
@@ -77,41 +78,53 @@ class JobManager::RemoteSource : public rollout::BatchSource {
     const int64_t limit = manager_->options_.local_sampling_steps;
     const envs::TabularMdp& mdp = *job_->setup.mdp;
     const int64_t estimate = last_steps_ >= 0 ? last_steps_ : request.batch_size * mdp.max_steps();
-    sampling_here_ = limit > 0 && estimate <= limit && mdp.num_pairs() <= kLocalSamplingMaxPairs &&
-                     ClaimLocalSlot(request, estimate);
+    cores_here_ = limit > 0 && estimate <= limit && mdp.num_pairs() <= kLocalSamplingMaxPairs
+                      ? ClaimLocalCores(request, estimate)
+                      : 0;
+    sampling_here_ = cores_here_ > 0;
     if (!sampling_here_) return nullptr;
     if (here_ == nullptr) {
+      // A thread per core; each iteration uses as many as it claimed.
       auto source = rollout::LocalBatchSource::Create(
-          job_->setup.mdp, {job_->setup.params.fitness_mode, job_->setup.params.gamma}, 1);
+          job_->setup.mdp, {job_->setup.params.fitness_mode, job_->setup.params.gamma},
+          manager_->local_sampling_cores_);
       if (!source.ok()) {
         sampling_here_ = false;
         base::MutexLock lock(manager_->mu_);
-        --manager_->sampling_here_now_;
+        manager_->sampling_here_now_ -= std::exchange(cores_here_, 0);
         return nullptr;
       }
       here_ = *std::move(source);
       here_in_sync_ = false;
     }
+    here_->set_threads_in_use(cores_here_);
     return here_.get();
   }
-  // Whether to sample `steps` here, on one thread: when one of the coordinator's cores is not
-  // sampling another job's iteration already (so many jobs at once go to the workers), and no
-  // worker is connected or leasing costs more (LeasingCostsLess: the rows an update changed go
-  // to the workers; whole tables, on a job's first iteration, once a worker, or after
-  // iterations sampled here, are not charged, since a job's iterations amortise them: charged,
-  // a 10^6-state job sampled its first iteration here, and the coordinator built 90 MB of
-  // sampling tables for it). True claims the core: a LocalSlot gives it back.
-  bool ClaimLocalSlot(const rollout::SampleRequest& request, int64_t steps) const {
+  // How many of the coordinator's cores to sample `steps` here on, 0 for none: those not
+  // sampling another job's iteration already (so many jobs at once go to the workers; with no
+  // worker connected, one even so, since nothing else would sample it), at most one a shard,
+  // when no worker is connected or leasing costs more (LeasingCostsLess: the rows
+  // an update changed go to the workers; whole tables, on a job's first iteration, once a
+  // worker, or after iterations sampled here, are not charged, since a job's iterations
+  // amortise them: charged, a 10^6-state job sampled its first iteration here, and the
+  // coordinator built 90 MB of sampling tables for it). The cores claimed are the caller's
+  // until a LocalSlot gives them back.
+  int ClaimLocalCores(const rollout::SampleRequest& request, int64_t steps) const {
     const envs::TabularMdp& mdp = *job_->setup.mdp;
     const int64_t rows = request.all_states_changed ? 0 : static_cast<int64_t>(request.changed_states.size());
+    const int64_t shards = (request.batch_size + request.shard_size - 1) / std::max<int64_t>(1, request.shard_size);
     base::MutexLock lock(manager_->mu_);
-    if (manager_->sampling_here_now_ >= manager_->local_sampling_cores_) return false;
+    const bool no_worker = manager_->workers_.empty();
+    const int cores = std::max<int>(
+        no_worker ? 1 : 0,
+        static_cast<int>(std::min<int64_t>(manager_->local_sampling_cores_ - manager_->sampling_here_now_, shards)));
+    if (cores < 1) return 0;
     if (LeasingCostsLess(steps, rows, mdp.num_actions(), static_cast<int>(manager_->workers_.size()),
-                         static_cast<int>(manager_->counters_.slots))) {
-      return false;
+                         static_cast<int>(manager_->counters_.slots), cores)) {
+      return 0;
     }
-    ++manager_->sampling_here_now_;
-    return true;
+    manager_->sampling_here_now_ += cores;
+    return cores;
   }
   // The request for the coordinator's sampler: its tables miss the updates of iterations the
   // workers sampled, so after those it rebuilds them whole.
@@ -182,6 +195,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   std::unique_ptr<rollout::LocalBatchSource> here_;  // created on first use
   bool here_in_sync_ = false;  // here_'s tables are of the last iteration's policies
   bool sampling_here_ = false;
+  int cores_here_ = 0;  // claimed for the iteration sampled here
   int64_t last_steps_ = -1;
 };
 

@@ -259,13 +259,13 @@ void LeaseScheduler::Release(const Lease& lease) {
   if (auto w = workers_.find(lease.worker); w != workers_.end()) --w->second.outstanding;
 }
 
-bool LeasingCostsLess(int64_t steps, int64_t changed_rows, int actions, int workers, int slots) {
+bool LeasingCostsLess(int64_t steps, int64_t changed_rows, int actions, int workers, int slots, int here_threads) {
   if (workers < 1 || slots < 1) return false;
   constexpr double kStepNs = 60.0, kByteNs = 3.5, kRoundTripNs = 2.5e6;
-  const double here_ns = static_cast<double>(steps) * kStepNs;
+  const double steps_ns = static_cast<double>(steps) * kStepNs;
   const double row_bytes = 8.0 * actions + 4.0;
-  const double leased_ns = here_ns / slots + kRoundTripNs + static_cast<double>(changed_rows) * row_bytes * kByteNs;
-  return leased_ns < here_ns;
+  const double leased_ns = steps_ns / slots + kRoundTripNs + static_cast<double>(changed_rows) * row_bytes * kByteNs;
+  return leased_ns < steps_ns / std::max(1, here_threads);
 }
 
 }  // namespace erpo::server

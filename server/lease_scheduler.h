@@ -157,14 +157,14 @@ class LeaseScheduler {
 };
 
 // Whether leasing an iteration of `steps` env steps to `workers` workers with `slots` slots in
-// all costs less than sampling it on one of the coordinator's threads: the slots share the
-// steps, but the workers are sent the `changed_rows` rows of `actions` probabilities the last
-// update changed (each on its own stream, at once), and the iteration waits a round trip. The
-// figures are fitted on this project's 2-core machine with two workers (docs/SERVICE.md,
-// "Small iterations sampled by the coordinator"): 60 ns an env step, 3.5 ns a byte of policy
-// rows (with the statistics back and the copies of both), 2.5 ms a round trip (an iteration of
-// eight shards). No worker: false.
-bool LeasingCostsLess(int64_t steps, int64_t changed_rows, int actions, int workers, int slots);
+// all costs less than sampling it on `here_threads` of the coordinator's threads: either way
+// the threads or slots share the steps, but the workers are sent the `changed_rows` rows of
+// `actions` probabilities the last update changed (each on its own stream, at once), and the
+// iteration waits a round trip. The figures are fitted on this project's 2-core machine with
+// two workers (docs/SERVICE.md, "Small iterations sampled by the coordinator"): 60 ns an env
+// step, 3.5 ns a byte of policy rows (with the statistics back and the copies of both), 2.5 ms
+// a round trip (an iteration of eight shards). No worker: false.
+bool LeasingCostsLess(int64_t steps, int64_t changed_rows, int actions, int workers, int slots, int here_threads);
 
 }  // namespace erpo::server
 

@@ -8,9 +8,10 @@ coordinator, two one-thread workers: the same two cores), docs/BENCHMARKS.md "Co
 
 For each size: setup (process start to the first iteration, in process; submit to the first
 iteration, through the service), seconds per iteration and per million env steps (the
-iterations' own wall time), the share of the in-process wall time the exact evaluation adds
-(the same run with --no-eval beside it), the peak memory (VmHWM) of each process, and the time
-`erpo policy get` takes. Medians of --repeats runs. Prints a Markdown table; --quick (two small
+iterations' own wall time), how many iterations the coordinator sampled itself (its cost
+model) and the service's time with every iteration leased (--local-sampling-steps 0), the
+share of the in-process wall time the exact evaluation adds (the same run with --no-eval beside
+it), the peak memory (VmHWM) of each process, and the time `erpo policy get` takes. Medians of --repeats runs. Prints a Markdown table; --quick (two small
 sizes, few iterations) is the short form tests/run runs.
 """
 import argparse
@@ -187,7 +188,7 @@ def measure(build, scratch, side, iterations):
     plain = last_json(out, "summary")
     row["eval_share"] = max(0.0, 1.0 - plain["wall_seconds"] / summary["wall_seconds"])
 
-    cluster = Cluster(build, scratch)
+    cluster = Cluster(build, scratch, ("--metrics-listen", "127.0.0.1:0"))
     try:
         start = time.monotonic()
         proc = subprocess.run([erpo, "--coordinator", cluster.address, "submit", *job, "--wait", "--output", "json"],
@@ -206,6 +207,20 @@ def measure(build, scratch, side, iterations):
         if got.returncode != 0:
             raise SystemExit(f"erpo policy get failed: {got.stderr.strip()}")
         row["coord_peak"], row["worker_peak"] = cluster.peaks()
+        row["here"] = f"{cluster.metric('erpo_iterations_sampled_here_total'):.0f}"
+    finally:
+        cluster.stop()
+    # The same job with every iteration leased (--local-sampling-steps 0): what distributing
+    # the policy to the workers costs, wherever the cost model samples the default run.
+    cluster = Cluster(build, scratch, ("--local-sampling-steps", "0"))
+    try:
+        proc = subprocess.run([erpo, "--coordinator", cluster.address, "submit", *job, "--wait", "--output", "json"],
+                              capture_output=True, text=True)
+        done = last_json(proc.stdout)
+        if done is None or proc.returncode not in (0, 5) or done.get("iteration") != row["iterations"]:
+            raise SystemExit(f"leased erpo submit on {side}x{side} failed ({proc.returncode}): "
+                             f"{proc.stderr.strip()[-500:]}")
+        row["leased_iter"] = done["wall_seconds"] / done["iteration"]
     finally:
         cluster.stop()
     return row
@@ -243,17 +258,18 @@ def main():
             row = {k: (statistics.median(r[k] for r in runs) if isinstance(runs[0][k], float) else runs[0][k])
                    for k in runs[0]}
             row["ratio"] = statistics.median(r["svc_iter"] / r["run_iter"] for r in runs)
+            row["leased_ratio"] = statistics.median(r["leased_iter"] / r["run_iter"] for r in runs)
             rows.append(row)
             print(f"cost_growth: {side}x{side} done", file=sys.stderr)
     print("| states | iterations | env steps | setup, run / service (s) | s / iteration, run / service | "
-          "service / run | s / 10^6 steps, run / service | evaluation share (run) | peak MB: run / coordinator / "
-          "worker | policy get (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "service / run | sampled by the coordinator | all leased / run | s / 10^6 steps, run / service | "
+          "evaluation share (run) | peak MB: run / coordinator / worker | policy get (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['states']:.0e} | {r['iterations']} | {r['steps']} | {r['run_setup']:.2f} / {r['svc_setup']:.2f} | "
-              f"{r['run_iter']:.2e} / {r['svc_iter']:.2e} | {r['ratio']:.2f} | {r['run_per_m']:.3f} / "
-              f"{r['svc_per_m']:.3f} | {100 * r['eval_share']:.0f}% | {r['run_peak']:.0f} / {r['coord_peak']:.0f} / "
-              f"{r['worker_peak']:.0f} | {r['fetch']:.2f} |")
+              f"{r['run_iter']:.2e} / {r['svc_iter']:.2e} | {r['ratio']:.2f} | {r['here']} | {r['leased_ratio']:.2f} | "
+              f"{r['run_per_m']:.3f} / {r['svc_per_m']:.3f} | {100 * r['eval_share']:.0f}% | "
+              f"{r['run_peak']:.0f} / {r['coord_peak']:.0f} / {r['worker_peak']:.0f} | {r['fetch']:.2f} |")
 
 
 if __name__ == "__main__":

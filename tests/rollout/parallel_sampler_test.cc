@@ -127,6 +127,13 @@ TEST(ParallelSamplerTest, StatisticsDoNotDependOnThreadsOrShardSize) {
         ASSERT_TRUE(stats.ok()) << stats.status();
         EXPECT_TRUE(*stats == reference) << "threads " << threads << " shard " << shard;
       }
+      // Fewer of its threads in use (the coordinator lends the cores it has free), and all again.
+      for (const int in_use : {1, threads, 0, threads + 5}) {
+        sampler->set_threads_in_use(in_use);
+        auto stats = sampler->SampleStatistics(f.mixture, 77, 4, 30, 3);
+        ASSERT_TRUE(stats.ok()) << stats.status();
+        EXPECT_TRUE(*stats == reference) << "threads " << threads << " in use " << in_use;
+      }
     }
   }
 }

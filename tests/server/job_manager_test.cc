@@ -382,6 +382,20 @@ TEST(JobManagerTest, MetricsCountIterationsSampledHere) {
   EXPECT_EQ(SampleValue(f, "erpo_leases_offered_total"), 0);
 }
 
+// With no worker connected, more jobs than the coordinator has cores all run to the end, each
+// sampled here (a job claims every free core, so the later ones find none free).
+TEST(JobManagerTest, JobsBeyondTheCoresAreSampledHereWhenNoWorkerIsConnected) {
+  ManagerOptions options;
+  options.local_sampling_steps = 1000000;  // as erpo-coordinator's default
+  auto manager = *JobManager::Open(FreshDir("beyond_cores"), options);
+  const int jobs = 2 * static_cast<int>(std::max(1u, std::thread::hardware_concurrency())) + 1;
+  std::vector<std::string> ids;
+  for (int j = 0; j < jobs; ++j) ids.push_back(*manager->Submit(FrozenLakeRequest(30, 10 + static_cast<uint64_t>(j))));
+  for (const std::string& id : ids) EXPECT_EQ(WaitFinal(*manager, id).state, JobState::kDone) << id;
+  EXPECT_EQ(manager->counters().iterations_sampled_here, 30 * jobs);
+  EXPECT_EQ(manager->counters().leases_offered, 0);
+}
+
 // The scheduler's own rules (round-robin, slots, back-off, expiry, copies) are unit-tested on a
 // fake clock in lease_scheduler_test.cc; the tests here run them through real job threads.
 

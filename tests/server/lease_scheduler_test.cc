@@ -302,15 +302,20 @@ TEST_F(LeaseSchedulerTest, TheWorkGenerationMovesWhenWorkMayHaveAppeared) {
 // Where an iteration is sampled: here when small, or when its changed rows would cost the
 // workers more to receive than they save; leased when large, the more readily the more slots.
 TEST(LeasingCostsLessTest, SmallIterationsAndLargeDeltasStayLargeIterationsGoToManyWorkers) {
-  EXPECT_FALSE(LeasingCostsLess(1'000'000, 10, 4, /*workers=*/0, /*slots=*/0)) << "no worker";
-  EXPECT_FALSE(LeasingCostsLess(20, 20, 4, 2, 2)) << "a 10x10 map's iteration";
-  EXPECT_FALSE(LeasingCostsLess(45'000, 10'000, 4, 2, 2)) << "a 316x316 map's, two workers";
-  EXPECT_TRUE(LeasingCostsLess(675'000, 67'000, 4, 2, 2)) << "a 1000x1000 map's, two workers";
-  EXPECT_TRUE(LeasingCostsLess(675'000, 67'000, 4, 8, 32)) << "and eight workers of four slots";
-  EXPECT_FALSE(LeasingCostsLess(675'000, 1'000'000, 4, 2, 2)) << "every row changed";
-  // More slots make leasing cheaper.
-  EXPECT_FALSE(LeasingCostsLess(100'000, 1'000, 4, 1, 1));
-  EXPECT_TRUE(LeasingCostsLess(100'000, 1'000, 4, 1, 4));
+  EXPECT_FALSE(LeasingCostsLess(1'000'000, 10, 4, /*workers=*/0, /*slots=*/0, /*here_threads=*/1)) << "no worker";
+  EXPECT_FALSE(LeasingCostsLess(20, 20, 4, 2, 2, 1)) << "a 10x10 map's iteration";
+  EXPECT_FALSE(LeasingCostsLess(45'000, 10'000, 4, 2, 2, 1)) << "a 316x316 map's, two workers";
+  EXPECT_TRUE(LeasingCostsLess(675'000, 67'000, 4, 2, 2, 1)) << "a 1000x1000 map's, two workers";
+  EXPECT_TRUE(LeasingCostsLess(675'000, 67'000, 4, 8, 32, 1)) << "and eight workers of four slots";
+  EXPECT_FALSE(LeasingCostsLess(675'000, 1'000'000, 4, 2, 2, 1)) << "every row changed";
+  // More slots make leasing cheaper; more threads here, sampling here.
+  EXPECT_FALSE(LeasingCostsLess(100'000, 1'000, 4, 1, 1, 1));
+  EXPECT_TRUE(LeasingCostsLess(100'000, 1'000, 4, 1, 4, 1));
+  EXPECT_FALSE(LeasingCostsLess(675'000, 67'000, 4, 2, 2, /*here_threads=*/2))
+      << "a 1000x1000 map's, two one-slot workers against two cores here";
+  EXPECT_TRUE(LeasingCostsLess(675'000, 67'000, 4, 8, 32, 2)) << "against eight workers of four slots";
+  EXPECT_EQ(LeasingCostsLess(100'000, 1'000, 4, 1, 4, 0), LeasingCostsLess(100'000, 1'000, 4, 1, 4, 1))
+      << "no thread counts as one";
 }
 
 }  // namespace
