@@ -186,7 +186,7 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
   core::AdaptationJob::Options options;
   options.params = setup.params;
   options.mdp = setup.mdp;
-  options.pi_old = setup.pi_old;
+  options.pi_old = std::move(setup.pi_old);  // the adaptation job keeps the only copy
   options.base_mdp = setup.base_mdp;
   if (job->request.evaluate) options.optimal_return = setup.optimal_return;
   // 0: within 10% of the sampling (AdaptationJob::Options::eval_every).
@@ -199,8 +199,9 @@ absl::StatusOr<std::shared_ptr<JobManager::Job>> JobManager::CreateJob(std::stri
     job->committed_pi_new = job->adaptation->pi_new();
     job->committed_w = job->adaptation->CurrentWeight();
   }
-  setup.pi_old = envs::PolicyTable();  // the adaptation job holds pi_old
-  setup.base_q_values.clear();
+  setup.pi_old = envs::PolicyTable();
+  // Only compare's warm starts use them; clear() would keep their 8 bytes a pair allocated.
+  setup.base_q_values = std::vector<double>();
   job->setup = std::move(setup);
   return job;
 }
