@@ -261,6 +261,7 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
                         {"iterations", done.iteration()},
                         {"env_steps", done.total_env_steps()},
                         {"wall_seconds", wall},
+                        {"evaluation_cpu_seconds", done.evaluation_cpu_seconds()},
                         {"steps_per_second", steps_per_second},
                         {"optimal_return", OptionalJson(setup->optimal_return)},
                         {"return", OptionalJson(last ? last->train_return : std::nullopt)},
@@ -279,6 +280,10 @@ int RunRunCommand(const std::vector<std::string>& args, std::ostream& out, std::
     out << absl::StrFormat("done: %s after %d iterations, %d env steps in %.3f s (%.0f steps/s)\n",
                            done.stop_reason(), done.iteration(), done.total_env_steps(), wall,
                            steps_per_second);
+    if (const double eval_cpu = done.evaluation_cpu_seconds(); eval_cpu > 0 && wall > 0) {
+      out << absl::StrFormat("exact evaluation: %.3f s of CPU, %.1f%% of the wall time\n", eval_cpu,
+                             100 * eval_cpu / wall);
+    }
     if (!done.warning().empty()) out << "warning: " << done.warning() << "\n";
     if (last && last->train_optimality) {
       out << absl::StrFormat("pi_train: return %.2f of optimal %.2f, optimality %.4f; greedy: %.4f\n",

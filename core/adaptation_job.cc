@@ -7,6 +7,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "base/cpu_time.h"
 #include "base/status_macros.h"
 #include "core/replicator.h"
 
@@ -109,12 +110,12 @@ void AdaptationJob::ChooseResult(const ReturnEstimate& last) {
   if (!options_.params.guard || !start_) return;
   if (SignificantlyBelow(last, *start_, scale)) result_source_ = ResultSource::kBest;
   if (!start_exact_return_ && GuardEvaluatesExactly()) {
-    auto r = envs::ExpectedReturn(*options_.mdp, options_.pi_old, options_.oracle);
+    auto r = ExactReturn(options_.pi_old);
     if (r.ok()) start_exact_return_ = *r;
   }
   if (start_exact_return_ && GuardEvaluatesExactly()) {
     auto exact = [&]() -> std::optional<double> {
-      auto r = envs::ExpectedReturn(*options_.mdp, ResultPolicy(), options_.oracle);
+      auto r = ExactReturn(ResultPolicy());
       return r.ok() ? std::optional<double>(*r) : std::nullopt;
     };
     const double tolerance = 1e-9 * scale;
@@ -182,12 +183,16 @@ absl::StatusOr<std::unique_ptr<AdaptationJob>> AdaptationJob::Create(Options opt
   const double oracle_work = static_cast<double>(envs::OracleWork(*options.mdp));
   // The guard's reference, and what erpo run prints first; a dear one only at the end, within
   // the budget (kCheapEvalWork).
+  int64_t start_eval_ns = 0;
   if (options.optimal_return && (options.eval_every > 0 || oracle_work <= kCheapEvalWork)) {
+    const int64_t began = base::ThreadCpuNanos();
     auto r = envs::ExpectedReturn(*options.mdp, options.pi_old, options.oracle);
     if (r.ok()) start_exact = *r;
+    start_eval_ns = base::ThreadCpuNanos() - began;
   }
   auto job = std::unique_ptr<AdaptationJob>(new AdaptationJob(std::move(options)));
   job->start_exact_return_ = start_exact;
+  job->inline_eval_ns_ = start_eval_ns;
   job->oracle_work_ = oracle_work;
   const Options& o = job->options_;
   if (o.optimal_return) {
@@ -206,6 +211,17 @@ envs::PolicyTable AdaptationJob::MixPolicies(const envs::PolicyTable& pi_old, en
     for (int a = 0; a < pi_new.num_actions(); ++a) row[a] = w * old_row[a] + (1.0 - w) * row[a];
   }
   return pi_new;
+}
+
+absl::StatusOr<double> AdaptationJob::ExactReturn(const envs::PolicyTable& policy) {
+  const int64_t began = base::ThreadCpuNanos();
+  absl::StatusOr<double> r = envs::ExpectedReturn(*options_.mdp, policy, options_.oracle);
+  inline_eval_ns_ += base::ThreadCpuNanos() - began;
+  return r;
+}
+
+double AdaptationJob::evaluation_cpu_seconds() const {
+  return static_cast<double>(inline_eval_ns_) * 1e-9 + (evaluator_ != nullptr ? evaluator_->cpu_seconds() : 0.0);
 }
 
 envs::PolicyTable AdaptationJob::TrainingPolicy() const {

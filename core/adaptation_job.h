@@ -135,6 +135,10 @@ class AdaptationJob {
   int64_t best_iteration() const { return best_ ? best_->iteration : -1; }
   int64_t iteration() const { return iteration_; }
   int64_t total_env_steps() const { return total_env_steps_; }
+  // The CPU time the exact evaluations have taken so far, on whichever thread ran them (the
+  // background evaluator's, the job's for the guard's checks), in seconds: the budget's
+  // actual cost. Not part of a snapshot.
+  double evaluation_cpu_seconds() const;
   const ErpoParams& params() const { return options_.params; }
 
   const envs::PolicyTable& pi_old() const { return options_.pi_old; }
@@ -171,6 +175,8 @@ class AdaptationJob {
   bool EvaluatesIteration(const IterationRecord& record, double work, double share) const;
   // The budget's outcome evaluations after `steps` env steps (eval_every = 0).
   static double EvalBudget(int64_t steps, double share) { return share * kOutcomesPerStep * static_cast<double>(steps); }
+  // pi_train's exact return, its CPU time counted in inline_eval_ns_.
+  absl::StatusOr<double> ExactReturn(const envs::PolicyTable& policy);
   // Whether the guard's exact check (pi_old's and the result's exact returns) is made.
   bool GuardEvaluatesExactly() const;
   explicit AdaptationJob(Options options);
@@ -211,6 +217,7 @@ class AdaptationJob {
   std::unique_ptr<PolicyEvaluator> evaluator_;  // with optimal_return
   bool evaluate_inline_ = true;
   double oracle_work_ = 0.0;  // envs::OracleWork of the MDP: a pass over it, so once
+  int64_t inline_eval_ns_ = 0;  // CPU of the exact evaluations made on the job's thread outside evaluator_
 };
 
 // "final", "best" or "start".

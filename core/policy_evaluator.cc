@@ -2,6 +2,8 @@
 
 #include <utility>
 
+#include "base/cpu_time.h"
+
 namespace erpo::core {
 
 PolicyEvaluator::PolicyEvaluator(std::shared_ptr<const envs::TabularMdp> mdp, double optimal_return,
@@ -20,6 +22,7 @@ PolicyEvaluator::~PolicyEvaluator() {
 
 PolicyEvaluation PolicyEvaluator::Evaluate(int64_t iteration, const envs::PolicyTable& policy,
                                            bool train) const {
+  const int64_t began = base::ThreadCpuNanos();
   PolicyEvaluation out;
   out.iteration = iteration;
   if (train) {
@@ -32,6 +35,7 @@ PolicyEvaluation PolicyEvaluator::Evaluate(int64_t iteration, const envs::Policy
     out.greedy_return = *r;
     out.greedy_optimality = envs::Optimality(*r, optimal_return_);
   }
+  cpu_ns_ += base::ThreadCpuNanos() - began;
   return out;
 }
 

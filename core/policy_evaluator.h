@@ -1,6 +1,7 @@
 #ifndef ERPO_CORE_POLICY_EVALUATOR_H_
 #define ERPO_CORE_POLICY_EVALUATOR_H_
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -42,6 +43,8 @@ class PolicyEvaluator {
   std::optional<PolicyEvaluation> Take();
   // Waits until nothing is under way or waiting, then Take().
   std::optional<PolicyEvaluation> Finish();
+  // The CPU time its evaluations have taken, inline and in the background, in seconds.
+  double cpu_seconds() const { return static_cast<double>(cpu_ns_.load()) * 1e-9; }
 
  private:
   struct Request {
@@ -61,6 +64,7 @@ class PolicyEvaluator {
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::optional<PolicyEvaluation> finished_ ABSL_GUARDED_BY(mu_);
   std::thread thread_;  // started by the first Offer (one caller thread offers)
+  mutable std::atomic<int64_t> cpu_ns_{0};
 };
 
 }  // namespace erpo::core

@@ -11,7 +11,7 @@ iteration, through the service), seconds per iteration and per million env steps
 iterations' own wall time), how many iterations the coordinator sampled itself (its cost
 model) and the service's time with every iteration leased (--local-sampling-steps 0), the
 share of the in-process wall time the exact evaluation adds (the same run with --no-eval beside
-it), the peak memory (VmHWM) of each process, and the time `erpo policy get` takes. Medians of --repeats runs. Prints a Markdown table; --quick (two small
+it) and its own CPU time against that wall time (erpo run's evaluation_cpu_seconds), the peak memory (VmHWM) of each process, and the time `erpo policy get` takes. Medians of --repeats runs. Prints a Markdown table; --quick (two small
 sizes, few iterations) is the short form tests/run runs.
 """
 import argparse
@@ -187,6 +187,9 @@ def measure(build, scratch, side, iterations):
     _, _, out, _, code = timed_with_peak([erpo, "run", *job, "--threads", "2", "--output", "json", "--no-eval"])
     plain = last_json(out, "summary")
     row["eval_share"] = max(0.0, 1.0 - plain["wall_seconds"] / summary["wall_seconds"])
+    # The evaluations' own CPU time against the run's wall time: what they could add at most,
+    # measured in one run rather than as the difference of two.
+    row["eval_cpu"] = summary["evaluation_cpu_seconds"] / summary["wall_seconds"]
 
     cluster = Cluster(build, scratch, ("--metrics-listen", "127.0.0.1:0"))
     try:
@@ -263,12 +266,14 @@ def main():
             print(f"cost_growth: {side}x{side} done", file=sys.stderr)
     print("| states | iterations | env steps | setup, run / service (s) | s / iteration, run / service | "
           "service / run | sampled by the coordinator | all leased / run | s / 10^6 steps, run / service | "
-          "evaluation share (run) | peak MB: run / coordinator / worker | policy get (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "evaluation adds (run) | evaluation CPU / wall (run) | peak MB: run / coordinator / worker | "
+          "policy get (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['states']:.0e} | {r['iterations']} | {r['steps']} | {r['run_setup']:.2f} / {r['svc_setup']:.2f} | "
               f"{r['run_iter']:.2e} / {r['svc_iter']:.2e} | {r['ratio']:.2f} | {r['here']} | {r['leased_ratio']:.2f} | "
               f"{r['run_per_m']:.3f} / {r['svc_per_m']:.3f} | {100 * r['eval_share']:.0f}% | "
+              f"{100 * r['eval_cpu']:.1f}% | "
               f"{r['run_peak']:.0f} / {r['coord_peak']:.0f} / {r['worker_peak']:.0f} | {r['fetch']:.2f} |")
 
 

@@ -33,7 +33,10 @@ TEST(PolicyEvaluatorTest, InlineEvaluationIsTheOracles) {
   const Level level = LevelOf("frozenlake/level1", "frozenlake/base");
   ASSERT_NE(level.mdp, nullptr);
   PolicyEvaluator evaluator(level.mdp, level.optimal_return, {});
+  EXPECT_EQ(evaluator.cpu_seconds(), 0.0);
   const PolicyEvaluation e = evaluator.Evaluate(7, level.pi_old, /*train=*/true);
+  const double after_one = evaluator.cpu_seconds();
+  EXPECT_GT(after_one, 0.0) << "its CPU time is counted";
   EXPECT_EQ(e.iteration, 7);
   auto train = envs::ExpectedReturn(*level.mdp, level.pi_old, {});
   auto greedy = envs::ExpectedReturn(*level.mdp, level.pi_old.GreedyActions(), {});
@@ -42,6 +45,7 @@ TEST(PolicyEvaluatorTest, InlineEvaluationIsTheOracles) {
   EXPECT_EQ(e.greedy_return, *greedy);
   EXPECT_EQ(e.train_optimality, envs::Optimality(*train, level.optimal_return));
   EXPECT_FALSE(evaluator.Evaluate(8, level.pi_old, /*train=*/false).train_return.has_value());
+  EXPECT_GT(evaluator.cpu_seconds(), after_one);
 }
 
 // Offers faster than it evaluates: the newest offered is always evaluated, and Finish reports it.
@@ -102,6 +106,13 @@ TEST(PolicyEvaluatorTest, BackgroundEvaluationReportsTheInlineFiguresOfEarlierIt
       std::vector<IterationRecord> records;
       while (!(*job)->done()) records.push_back(*(*job)->RunIteration(**source));
       runs.push_back(std::move(records));
+      // Counted on whichever thread evaluated; a job without the oracle counts none.
+      EXPECT_GT((*job)->evaluation_cpu_seconds(), 0.0) << "background " << background;
+      options.optimal_return.reset();
+      auto plain = AdaptationJob::Create(options);
+      ASSERT_TRUE(plain.ok());
+      ASSERT_TRUE((*plain)->RunIteration(**source).ok());
+      EXPECT_EQ((*plain)->evaluation_cpu_seconds(), 0.0);
     }
     const auto& inline_run = runs[0];
     const auto& background_run = runs[1];
