@@ -280,10 +280,16 @@ bool GetTable(absl::string_view& in, int states, int actions, envs::PolicyTable*
 
 }  // namespace
 
+constexpr size_t kSnapshotFixedBytes = 256;
+
 std::string AdaptationJob::Snapshot() const {
   std::string out;
   const auto probabilities = pi_new_.data();
-  out.reserve(64 + stop_reason_.size() + probabilities.size() * sizeof(double));
+  // Reserved whole (the fixed fields take under 256 bytes): growing a 64 MB string by doubling
+  // would hold both buffers at once.
+  out.reserve(kSnapshotFixedBytes + stop_reason_.size() + warning_.size() + probabilities.size() * sizeof(double) +
+              (best_ ? best_->pi_new.data().size() * sizeof(double) : 0) +
+              (model_ != nullptr ? model_->AppendedBytes() : 0));
   Put(out, kSnapshotMagic);
   Put(out, kSnapshotVersion);
   Put(out, static_cast<int32_t>(pi_new_.num_states()));

@@ -271,11 +271,10 @@ absl::Status EmpiricalModel::Restore(absl::string_view* in) {
     return absl::InvalidArgumentError(absl::StrCat("not a model of this job: ", what));
   };
   uint64_t n = 0;
-  constexpr size_t kEntry = 4 + 4 + 4 + 8;
   if (in->size() < sizeof(n)) return bad("truncated");
   std::memcpy(&n, in->data(), sizeof(n));
   in->remove_prefix(sizeof(n));
-  if (n > in->size() / kEntry) return bad("truncated counts");
+  if (n > in->size() / kCountBytes) return bad("truncated counts");
   std::vector<rollout::TransitionCount> counts(static_cast<size_t>(n));
   const size_t terms = mdp_->reward_terms().size();
   for (rollout::TransitionCount& t : counts) {
@@ -284,7 +283,7 @@ absl::Status EmpiricalModel::Restore(absl::string_view* in) {
     std::memcpy(&t.next_state, in->data() + 4, 4);
     std::memcpy(&outcome, in->data() + 8, 4);
     std::memcpy(&t.count, in->data() + 12, 8);
-    in->remove_prefix(kEntry);
+    in->remove_prefix(kCountBytes);
     t.reward_id = static_cast<uint16_t>(outcome >> 1);
     t.terminal = (outcome & 1u) != 0;
     if (t.pair < 0 || t.pair >= mdp_->num_pairs() || t.next_state < 0 || t.next_state >= mdp_->num_states() ||

@@ -61,6 +61,7 @@ class EmpiricalModel {
   // The counts as bytes (for the job's snapshot), and back: Restore fails with
   // INVALID_ARGUMENT on bytes that are not a count list of this MDP's shape.
   void AppendTo(std::string* out) const;
+  size_t AppendedBytes() const { return sizeof(uint64_t) + counts_.size() * kCountBytes; }
   absl::Status Restore(absl::string_view* in);
 
  private:
@@ -68,6 +69,9 @@ class EmpiricalModel {
   double gamma_;
   std::shared_ptr<const envs::TabularMdp> prior_mdp_;
   double prior_weight_;
+  // A count as AppendTo writes it: pair, next state, outcome (reward id and terminal), count.
+  static constexpr size_t kCountBytes = 4 + 4 + 4 + 8;
+
   std::vector<rollout::TransitionCount> counts_;  // sorted by TransitionCount::KeyLess
 };
 

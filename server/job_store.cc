@@ -387,19 +387,52 @@ absl::StatusOr<int64_t> CommittedIterations(sqlite3* db, absl::string_view job_i
   return stmt.ColumnInt64(0);
 }
 
+// Fills the blob `column` of row `rowid` of `table`, made `data.size()` bytes long by the
+// statement that wrote the row (zeroblob(n)). Writing through SQLite's incremental blob I/O
+// keeps the bytes out of a record: a bound blob is first copied whole into one (64 MB more
+// at the peak for a 10^6-state snapshot, the coordinator's largest allocation).
+absl::Status FillBlob(sqlite3* db, const char* table, const char* column, int64_t rowid, absl::string_view data,
+                      absl::string_view op) {
+  if (data.empty()) return absl::OkStatus();
+  sqlite3_blob* blob = nullptr;
+  int rc = sqlite3_blob_open(db, "main", table, column, rowid, /*flags=*/1, &blob);
+  if (rc == SQLITE_OK && sqlite3_blob_bytes(blob) != static_cast<int64_t>(data.size())) {
+    const int size = sqlite3_blob_bytes(blob);
+    sqlite3_blob_close(blob);
+    return absl::InternalError(absl::StrCat("JobStore ", op, ": the ", table, ".", column, " blob is ", size,
+                                            " bytes, not ", data.size()));
+  }
+  // The row's zeroblob(n) held n bytes, so n is within SQLite's limit (10^9), and an int.
+  if (rc == SQLITE_OK) rc = sqlite3_blob_write(blob, data.data(), static_cast<int>(data.size()), 0);
+  if (blob == nullptr) return SqliteError(db, rc, op);
+  const int closed = sqlite3_blob_close(blob);
+  if (rc == SQLITE_OK) rc = closed;
+  if (rc != SQLITE_OK) return SqliteError(db, rc, op);
+  return absl::OkStatus();
+}
+
 // Replaces the job's snapshot with `data`, taken after `iteration`.
 absl::Status WriteSnapshot(sqlite3* db, absl::string_view job_id, int64_t iteration, absl::string_view data,
                            absl::string_view op) {
-  ERPO_ASSIGN_OR_RETURN(Statement stmt,
-                        Statement::Prepare(db,
-                                           "INSERT INTO snapshots (job_id, iteration, data) VALUES (?1, ?2, ?3) "
-                                           "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
-                                           "data = excluded.data",
-                                           op));
-  stmt.BindText(1, job_id);
-  stmt.BindInt64(2, iteration);
-  stmt.BindBlob(3, data);
-  return stmt.Run();
+  int64_t rowid = 0;
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db,
+                                             "INSERT INTO snapshots (job_id, iteration, data) "
+                                             "VALUES (?1, ?2, zeroblob(?3)) "
+                                             "ON CONFLICT (job_id) DO UPDATE SET iteration = excluded.iteration, "
+                                             "data = excluded.data RETURNING rowid",
+                                             op));
+    stmt.BindText(1, job_id);
+    stmt.BindInt64(2, iteration);
+    stmt.BindInt64(3, static_cast<int64_t>(data.size()));
+    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    if (!row) return absl::InternalError(absl::StrCat("JobStore ", op, ": no row written"));
+    rowid = stmt.ColumnInt64(0);
+    ERPO_ASSIGN_OR_RETURN(const bool more, stmt.Step());
+    if (more) return absl::InternalError(absl::StrCat("JobStore ", op, ": more than one row written"));
+  }
+  return FillBlob(db, "snapshots", "data", rowid, data, op);
 }
 
 // True if the job exists; for calls that must tell an unknown job from an empty result.
@@ -584,16 +617,22 @@ absl::Status JobStore::EndJob(absl::string_view job_id, JobState state, absl::st
         Statement stmt,
         Statement::Prepare(db_,
                            "INSERT OR REPLACE INTO results (job_id, iterations, states, actions, w, pi_old, pi_new) "
-                           "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                           "VALUES (?1, ?2, ?3, ?4, ?5, zeroblob(?6), zeroblob(?7)) RETURNING rowid",
                            "EndJob: write result"));
     stmt.BindText(1, job_id);
     stmt.BindInt64(2, result.iterations);
     stmt.BindInt64(3, result.states);
     stmt.BindInt64(4, result.actions);
     stmt.BindDouble(5, result.w);
-    stmt.BindBlob(6, result.pi_old);
-    stmt.BindBlob(7, result.pi_new);
-    ERPO_RETURN_IF_ERROR(stmt.Run());
+    stmt.BindInt64(6, static_cast<int64_t>(result.pi_old.size()));
+    stmt.BindInt64(7, static_cast<int64_t>(result.pi_new.size()));
+    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
+    if (!row) return absl::InternalError("JobStore EndJob: write result: no row written");
+    const int64_t rowid = stmt.ColumnInt64(0);
+    ERPO_ASSIGN_OR_RETURN(const bool more, stmt.Step());
+    if (more) return absl::InternalError("JobStore EndJob: write result: more than one row written");
+    ERPO_RETURN_IF_ERROR(FillBlob(db_, "results", "pi_old", rowid, result.pi_old, "EndJob: write pi_old"));
+    ERPO_RETURN_IF_ERROR(FillBlob(db_, "results", "pi_new", rowid, result.pi_new, "EndJob: write pi_new"));
   }
   {
     ERPO_ASSIGN_OR_RETURN(Statement stmt, Statement::Prepare(db_, "DELETE FROM snapshots WHERE job_id = ?1",
@@ -806,16 +845,32 @@ absl::StatusOr<std::vector<StoredIteration>> JobStore::ListIterations(absl::stri
 absl::StatusOr<std::optional<std::string>> JobStore::LatestSnapshot(absl::string_view job_id) {
   base::MutexLock lock(mu_);
   // The LEFT JOIN tells an unknown job (no row) from a job without a snapshot (NULL data).
-  ERPO_ASSIGN_OR_RETURN(Statement stmt,
-                        Statement::Prepare(db_,
-                                           "SELECT s.data FROM jobs AS j LEFT JOIN snapshots AS s "
-                                           "ON s.job_id = j.job_id WHERE j.job_id = ?1",
-                                           "LatestSnapshot"));
-  stmt.BindText(1, job_id);
-  ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
-  if (!found) return NotFound(job_id);
-  if (stmt.ColumnIsNull(0)) return std::optional<std::string>();
-  return std::optional<std::string>(stmt.ColumnBlob(0));
+  int64_t rowid = 0;
+  {
+    ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                          Statement::Prepare(db_,
+                                             "SELECT s.rowid FROM jobs AS j LEFT JOIN snapshots AS s "
+                                             "ON s.job_id = j.job_id WHERE j.job_id = ?1",
+                                             "LatestSnapshot"));
+    stmt.BindText(1, job_id);
+    ERPO_ASSIGN_OR_RETURN(const bool found, stmt.Step());
+    if (!found) return NotFound(job_id);
+    if (stmt.ColumnIsNull(0)) return std::optional<std::string>();
+    rowid = stmt.ColumnInt64(0);
+  }
+  // Read straight into the string: a selected blob is first copied whole into SQLite's buffer.
+  sqlite3_blob* blob = nullptr;
+  int rc = sqlite3_blob_open(db_, "main", "snapshots", "data", rowid, /*flags=*/0, &blob);
+  if (rc != SQLITE_OK) {
+    sqlite3_blob_close(blob);
+    return SqliteError(db_, rc, "LatestSnapshot: open");
+  }
+  std::string data(static_cast<size_t>(sqlite3_blob_bytes(blob)), '\0');
+  if (!data.empty()) rc = sqlite3_blob_read(blob, data.data(), static_cast<int>(data.size()), 0);
+  const int closed = sqlite3_blob_close(blob);
+  if (rc == SQLITE_OK) rc = closed;
+  if (rc != SQLITE_OK) return SqliteError(db_, rc, "LatestSnapshot: read");
+  return std::optional<std::string>(std::move(data));
 }
 
 absl::Status JobStore::AppendUpload(absl::string_view digest, int64_t total_bytes, int64_t offset,

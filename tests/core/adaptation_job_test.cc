@@ -671,9 +671,12 @@ TEST(AdaptationJobTest, GuardReturnsTheBestPolicyWhenTheFinalOneIsSignificantlyW
     EXPECT_TRUE(job->nothing_learnt());
     EXPECT_THAT(job->warning(), HasSubstr("below the start"));
     EXPECT_TRUE(BitIdentical(job->ResultPolicy(), job->pi_old())) << "the reference batch sampled pi_old alone";
-    // A snapshot keeps the choice.
+    // A snapshot keeps the choice, and is allocated once (a string grown by doubling would
+    // hold twice a large job's bytes at the coordinator's peak).
+    const std::string snapshot = job->Snapshot();
+    EXPECT_LT(snapshot.capacity() - snapshot.size(), 256u) << snapshot.size() << " bytes";
     auto copy = MakeJob(TinyOptions(p));
-    ASSERT_TRUE(copy->Restore(job->Snapshot()).ok());
+    ASSERT_TRUE(copy->Restore(snapshot).ok());
     EXPECT_EQ(copy->result_source(), AdaptationJob::ResultSource::kBest);
     EXPECT_TRUE(BitIdentical(copy->ResultPolicy(), job->ResultPolicy()));
   }
