@@ -1,11 +1,14 @@
 #include "client/envs_command.h"
 
+#include <unistd.h>
+
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
 #include "envs/environment_loader.h"
@@ -41,8 +44,11 @@ CommandResult Envs(const std::vector<std::string>& args) {
 
 // Writes `text` to a fresh file in the test's temporary directory and returns its path.
 std::string WriteTempFile(const std::string& name, const std::string& text) {
+  // One directory a test: ctest runs the tests of this binary as parallel processes, and
+  // two writing the same file raced (one read another's half-written policy).
   const std::filesystem::path dir =
-      std::filesystem::path(::testing::TempDir()) / "envs_command_test";
+      std::filesystem::path(::testing::TempDir()) /
+      absl::StrCat("envs_command_test_", getpid(), "_", ::testing::UnitTest::GetInstance()->current_test_info()->name());
   std::filesystem::create_directories(dir);
   const std::filesystem::path path = dir / name;
   std::ofstream(path, std::ios::binary) << text;

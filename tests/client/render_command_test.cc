@@ -2,6 +2,8 @@
 #include "client/envs_command.h"
 #include "client/exit_codes.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
 #include <filesystem>
@@ -14,6 +16,7 @@
 #include <variant>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "client/exit_codes.h"
 #include "client/policy_files.h"
@@ -56,8 +59,11 @@ CommandResult Render(const std::vector<std::string>& args, bool terminal = false
 }
 
 std::string WriteTempFile(const std::string& name, const std::string& text) {
+  // One directory a test: ctest runs the tests of this binary as parallel processes, and
+  // two writing the same file raced (one read another's half-written policy).
   const std::filesystem::path dir =
-      std::filesystem::path(::testing::TempDir()) / "render_command_test";
+      std::filesystem::path(::testing::TempDir()) /
+      absl::StrCat("render_command_test_", getpid(), "_", ::testing::UnitTest::GetInstance()->current_test_info()->name());
   std::filesystem::create_directories(dir);
   const std::filesystem::path path = dir / name;
   std::ofstream(path, std::ios::binary) << text;
