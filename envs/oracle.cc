@@ -47,6 +47,26 @@ std::vector<double> BackwardInduction(const TabularMdp& mdp, StateValue state_va
   std::vector<double> current(mdp.num_states(), 0.0);
   std::vector<double> rewards(mdp.reward_terms().size());
   const Transition* transitions = mdp.transitions().data();
+  if (mdp.deterministic() && mdp.certain()) {
+    // Pair p's one outcome is transitions[p], of probability 1: the same sums as below (1 x v
+    // is v, and 0 + v the first term), without the offsets and probabilities looked up: 1.5x
+    // faster for a policy's return, 2.7x for the optimum (gridworld/100x100).
+    for (int t = mdp.max_steps() - 1; t >= 0; --t) {
+      for (size_t i = 0; i < rewards.size(); ++i) rewards[i] = mdp.reward_terms()[i].At(t + 1);
+      const double* after = next.data();
+      const double* reward = rewards.data();
+      for (const int s : live) {
+        const Transition* row = transitions + static_cast<size_t>(s) * A;
+        auto q = [&](int a) {
+          const Transition& o = row[a];
+          return 0.0 + (reward[o.reward_id] + (o.terminal ? 0.0 : after[o.next_state]));
+        };
+        current[s] = state_value(s, t, q);
+      }
+      std::swap(next, current);
+    }
+    return next;
+  }
   for (int t = mdp.max_steps() - 1; t >= 0; --t) {
     // The step taken at time t is the episode's (t + 1)-th.
     for (size_t i = 0; i < rewards.size(); ++i) rewards[i] = mdp.reward_terms()[i].At(t + 1);

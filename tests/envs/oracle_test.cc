@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -74,6 +75,59 @@ TEST(OracleTest, ShortestPathOptimumIsTheInductionsOnEveryCatalogueLevel) {
     deterministic += mdp.deterministic() && mdp.certain();
   }
   EXPECT_GE(deterministic, 8);  // GridWorld and Minigrid levels: the fast path is exercised
+}
+
+// The induction written out plainly, outcome by outcome, as the oracle did before its loop for
+// deterministic MDPs: V_T = 0, V_t(s) = sum_a pi(a|s) sum_o p_o (r_o(t + 1) + V_{t+1}(s'_o)).
+double ReferenceExpectedReturn(const TabularMdp& mdp, const PolicyTable& policy) {
+  std::vector<double> next(mdp.num_states(), 0.0), current(mdp.num_states(), 0.0);
+  for (int t = mdp.max_steps() - 1; t >= 0; --t) {
+    for (int s = 0; s < mdp.num_states(); ++s) {
+      if (!mdp.is_live(s)) continue;
+      double v = 0.0;
+      for (int a = 0; a < mdp.num_actions(); ++a) {
+        if (policy.row(s)[a] == 0.0) continue;
+        double q = 0.0;
+        for (const Outcome& o : mdp.outcomes(s, a)) {
+          q += o.probability * (mdp.reward_terms()[o.reward_id].At(t + 1) + (o.terminal ? 0.0 : next[o.next_state]));
+        }
+        v += policy.row(s)[a] * q;
+      }
+      current[s] = v;
+    }
+    std::swap(next, current);
+  }
+  double eta = 0.0;
+  for (size_t i = 0; i < mdp.start_states().size(); ++i) {
+    eta += mdp.start_probabilities()[i] * next[mdp.start_states()[i]];
+  }
+  return eta;
+}
+
+// The oracle's loop for deterministic MDPs (no offsets or probabilities looked up) gives the
+// plain induction's doubles, bit for bit, on every catalogue level, for a policy with zeros.
+TEST(OracleTest, ExpectedReturnIsThePlainInductionsOnEveryCatalogueLevel) {
+  std::mt19937_64 rng(7);
+  int deterministic = 0;
+  for (const CatalogueEntry& entry : BuiltinCatalogue()) {
+    if (entry.name.find("1000x1000") != std::string::npos) continue;  // beyond the induction's limit
+    SCOPED_TRACE(entry.name);
+    auto env = BuildEnvironment(entry.spec);
+    ASSERT_TRUE(env.ok()) << env.status();
+    const TabularMdp& mdp = env->mdp;
+    PolicyTable policy(mdp.num_states(), mdp.num_actions());
+    for (int s = 0; s < mdp.num_states(); ++s) {
+      double sum = 0.0;
+      for (double& p : policy.row(s)) sum += p = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 1000);
+      if (sum == 0.0) policy.row(s)[0] = sum = 1.0;
+      for (double& p : policy.row(s)) p /= sum;
+    }
+    auto exact = ExpectedReturn(mdp, policy);
+    ASSERT_TRUE(exact.ok()) << exact.status();
+    EXPECT_EQ(*exact, ReferenceExpectedReturn(mdp, policy));
+    deterministic += mdp.deterministic() && mdp.certain();
+  }
+  EXPECT_GE(deterministic, 8);
 }
 
 // The 10^6-state GridWorld, 8e10 outcome evaluations for the induction, solves with the default
