@@ -232,10 +232,13 @@ class JobManager::Committer {
 
   absl::Status Drain() {
     base::MutexLock lock(mu_);
+    ++draining_;
+    changed_.NotifyAll();
     changed_.Wait(lock, [this] {
       mu_.AssertHeld();
       return Idle();
     });
+    --draining_;
     return error_;
   }
 
@@ -244,6 +247,10 @@ class JobManager::Committer {
   // small map an iteration takes less than an fsync, which bounded the job's pace. A job runs at
   // most this many iterations ahead of its durable ones (their records and pi_new rows held).
   static constexpr size_t kMaxQueued = 64;
+  // And a transaction begins at most this often unless kMaxQueued / 2 are waiting (or a Drain
+  // is): a 100-state job's iterations of 0.2 ms otherwise committed 1.75 at a time, the
+  // committer's SQLite work taking the core beside the job thread's.
+  static constexpr absl::Duration kMinCommitInterval = absl::Milliseconds(2);
 
   bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return queue_.empty() && !busy_; }
   bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !queue_.empty() || stop_; }
@@ -258,6 +265,11 @@ class JobManager::Committer {
           return HasWork();
         });
         if (queue_.empty()) return;
+        const absl::Time due = last_began_ + kMinCommitInterval;
+        while (!stop_ && draining_ == 0 && queue_.size() < kMaxQueued / 2 && absl::Now() < due) {
+          changed_.WaitFor(lock, absl::ToChronoNanoseconds(due - absl::Now()));
+        }
+        last_began_ = absl::Now();
         commits.assign(std::make_move_iterator(queue_.begin()), std::make_move_iterator(queue_.end()));
         queue_.clear();
         busy_ = true;
@@ -315,6 +327,8 @@ class JobManager::Committer {
   std::vector<Commit> queue_ ABSL_GUARDED_BY(mu_);
   bool busy_ ABSL_GUARDED_BY(mu_) = false;
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  int draining_ ABSL_GUARDED_BY(mu_) = 0;  // callers waiting in Drain: commit at once
+  absl::Time last_began_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Status error_ ABSL_GUARDED_BY(mu_);
   std::thread thread_;
 };
