@@ -248,9 +248,10 @@ class JobManager::Committer {
   // most this many iterations ahead of its durable ones (their records and pi_new rows held).
   static constexpr size_t kMaxQueued = 64;
   // And a transaction begins at most this often unless kMaxQueued / 2 are waiting (or a Drain
-  // is): a 100-state job's iterations of 0.2 ms otherwise committed 1.75 at a time, the
-  // committer's SQLite work taking the core beside the job thread's.
-  static constexpr absl::Duration kMinCommitInterval = absl::Milliseconds(2);
+  // is): a 100-state job's iterations of 0.2 ms were otherwise committed 1.75 at a time, and
+  // the committer's SQLite work on the core beside the job thread's slowed it by a fifth.
+  // Iterations are announced up to this much later; none is acknowledged before it is durable.
+  static constexpr absl::Duration kMinCommitInterval = absl::Milliseconds(10);
 
   bool Idle() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return queue_.empty() && !busy_; }
   bool HasWork() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !queue_.empty() || stop_; }
