@@ -101,12 +101,12 @@ class AdaptationJob {
   static constexpr double kOutcomesPerStep = 100.0;
   // The greedy policy's return alone, where it is cheap (a deterministic MDP), within this share.
   static constexpr double kGreedyEvalShare = 0.02;
-  // Evaluations up to this many outcome evaluations (about 0.4 ms) run inline even with
+  // Evaluations up to this many outcome evaluations (0.2-0.4 ms) run inline even with
   // background_evaluation: the hand-over would cost more than they do.
   static constexpr double kInlineEvalWork = 2e5;
-  // With eval_every = 0, an evaluation of up to this much work (about 0.2 s) is always made
-  // where it is wanted: pi_old's at creation, the first and the last iteration's, the guard's
-  // exact check. A dearer one only within the budget: pi_old's and the guard's at the end if
+  // With eval_every = 0, an evaluation of up to this much work (0.1-0.2 s at the induction's
+  // 0.5-1 G outcomes a second) is always made where it is wanted: pi_old's at creation, the
+  // first and the last iteration's, the guard's exact check. A dearer one only within the budget: pi_old's and the guard's at the end if
   // the budget affords three evaluations, the last iteration's if it affords one; otherwise
   // the records carry the batch estimate alone (return_ci95).
   static constexpr double kCheapEvalWork = 1e8;
