@@ -96,9 +96,11 @@ class AdaptationJob {
   static bool SignificantlyBelow(const ReturnEstimate& a, const ReturnEstimate& b, double scale);
   // eval_every = 0: at most this share of the sampling's cost on exact evaluation...
   static constexpr double kEvalShare = 0.1;
-  // ...with an env step costing about this many outcome evaluations (rollouts at 5e6 steps/s
-  // against the induction's 5e8 outcomes/s on this machine, docs/BENCHMARKS.md).
-  static constexpr double kOutcomesPerStep = 100.0;
+  // ...with an env step costing about this many outcome evaluations: rollouts at 12-15e6
+  // steps/s a thread on 10^5-10^6-state GridWorlds against the induction's 0.5-1e9 outcomes/s
+  // on this machine (docs/BENCHMARKS.md "Cost growth"). At 100 the evaluations took 11.7% of a
+  // 10^5-state run's wall time in CPU.
+  static constexpr double kOutcomesPerStep = 50.0;
   // The greedy policy's return alone, where it is cheap (a deterministic MDP), within this share.
   static constexpr double kGreedyEvalShare = 0.02;
   // Evaluations up to this many outcome evaluations (0.2-0.4 ms) run inline even with

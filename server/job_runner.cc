@@ -346,8 +346,11 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
   }
   job->started = absl::Now();
   // Small policies are snapshotted with every iteration; large ones (a 10^6-state table is 32
-  // MB) at most every few seconds and at the end. A restart resumes from the last snapshot
-  // and replays the iterations after it: deterministic, so they come out as committed.
+  // MB) at most every few seconds, and not at the end: the job's result replaces its snapshot
+  // as it ends (FinishJob, which saves one itself if the result cannot be stored), and a final
+  // 64 MB snapshot written only to be dropped raised the coordinator's peak by its size. A
+  // restart resumes from the last snapshot and replays the iterations after it:
+  // deterministic, so they come out as committed.
   const size_t snapshot_bytes = job->adaptation->pi_new().data().size() * sizeof(double);
   const bool snapshot_always = snapshot_bytes <= options_.snapshot_every_iteration_bytes;
   // And no more often than keeps their writing (about 100 MB/s with the fsync) near a tenth of
@@ -396,7 +399,7 @@ void JobManager::RunJob(std::shared_ptr<Job> job) {
       continue;
     }
     std::optional<std::string> snapshot;
-    if (snapshot_always || job->adaptation->done() || absl::Now() - last_snapshot >= snapshot_interval) {
+    if (snapshot_always || (!job->adaptation->done() && absl::Now() - last_snapshot >= snapshot_interval)) {
       snapshot = job->adaptation->Snapshot();
       last_snapshot = absl::Now();
     }
