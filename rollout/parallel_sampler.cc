@@ -7,10 +7,15 @@
 
 namespace erpo::rollout {
 
+int64_t ShardCount(int64_t batch_size, int64_t shard_size) {
+  if (batch_size < 1 || shard_size < 1) return 0;
+  return (batch_size + shard_size - 1) / shard_size;
+}
+
 std::vector<Shard> CutShards(int64_t batch_size, int64_t shard_size) {
   std::vector<Shard> shards;
-  if (batch_size < 1 || shard_size < 1) return shards;
-  const int64_t count = (batch_size + shard_size - 1) / shard_size;
+  const int64_t count = ShardCount(batch_size, shard_size);
+  if (count == 0) return shards;
   const int64_t size = batch_size / count, larger = batch_size % count;
   int64_t first = 0;
   for (int64_t i = 0; i < count; ++i) {

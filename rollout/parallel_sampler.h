@@ -26,6 +26,8 @@ struct Shard {
 // iteration is a shard short of the others' (50 in shards of 7 was seven 7s and a 1). Boundaries
 // depend only on these two numbers (the job spec), never on how many workers there are.
 std::vector<Shard> CutShards(int64_t batch_size, int64_t shard_size);
+// How many shards CutShards cuts (0 for a batch or shard size below 1).
+int64_t ShardCount(int64_t batch_size, int64_t shard_size);
 
 // Samples whole batches on a fixed set of threads, one RolloutEngine each. Shards are handed
 // to whichever thread is free; their results are combined in shard order, and the statistics

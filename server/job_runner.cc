@@ -81,15 +81,13 @@ class JobManager::RemoteSource : public rollout::BatchSource {
     cores_here_ = limit > 0 && estimate <= limit && mdp.num_pairs() <= kLocalSamplingMaxPairs
                       ? ClaimLocalCores(request, estimate)
                       : 0;
-    sampling_here_ = cores_here_ > 0;
-    if (!sampling_here_) return nullptr;
+    if (cores_here_ == 0) return nullptr;
     if (here_ == nullptr) {
       // A thread per core; each iteration uses as many as it claimed.
       auto source = rollout::LocalBatchSource::Create(
           job_->setup.mdp, {job_->setup.params.fitness_mode, job_->setup.params.gamma},
           manager_->local_sampling_cores_);
       if (!source.ok()) {
-        sampling_here_ = false;
         base::MutexLock lock(manager_->mu_);
         manager_->sampling_here_now_ -= std::exchange(cores_here_, 0);
         return nullptr;
@@ -112,7 +110,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   int ClaimLocalCores(const rollout::SampleRequest& request, int64_t steps) const {
     const envs::TabularMdp& mdp = *job_->setup.mdp;
     const int64_t rows = request.all_states_changed ? 0 : static_cast<int64_t>(request.changed_states.size());
-    const int64_t shards = (request.batch_size + request.shard_size - 1) / std::max<int64_t>(1, request.shard_size);
+    const int64_t shards = rollout::ShardCount(request.batch_size, request.shard_size);
     base::MutexLock lock(manager_->mu_);
     const bool no_worker = manager_->workers_.empty();
     const int cores = std::max<int>(
@@ -134,8 +132,8 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   }
   void Sampled(int64_t steps) {
     last_steps_ = steps;
-    here_in_sync_ = sampling_here_;
-    if (sampling_here_) {
+    here_in_sync_ = cores_here_ > 0;  // this iteration was sampled here
+    if (here_in_sync_) {
       base::MutexLock lock(manager_->mu_);
       ++manager_->counters_.iterations_sampled_here;
     }
@@ -194,8 +192,7 @@ class JobManager::RemoteSource : public rollout::BatchSource {
   std::shared_ptr<Job> job_;
   std::unique_ptr<rollout::LocalBatchSource> here_;  // created on first use
   bool here_in_sync_ = false;  // here_'s tables are of the last iteration's policies
-  bool sampling_here_ = false;
-  int cores_here_ = 0;  // claimed for the iteration sampled here
+  int cores_here_ = 0;  // claimed for the iteration sampled here; 0: leased
   int64_t last_steps_ = -1;
 };
 

@@ -217,6 +217,14 @@ class Statement {
     if (row) return absl::InternalError(absl::StrCat("JobStore ", op_, ": unexpected row"));
     return absl::OkStatus();
   }
+  // Steps a statement that writes one row and returns its rowid (`... RETURNING rowid`).
+  absl::StatusOr<int64_t> RunReturningRowid() {
+    ERPO_ASSIGN_OR_RETURN(const bool row, Step());
+    if (!row) return absl::InternalError(absl::StrCat("JobStore ", op_, ": no row written"));
+    const int64_t rowid = ColumnInt64(0);
+    ERPO_RETURN_IF_ERROR(Run());
+    return rowid;
+  }
 
   int64_t ColumnInt64(int column) { return sqlite3_column_int64(stmt_, column); }
   double ColumnDouble(int column) { return sqlite3_column_double(stmt_, column); }
@@ -387,6 +395,21 @@ absl::StatusOr<int64_t> CommittedIterations(sqlite3* db, absl::string_view job_i
   return stmt.ColumnInt64(0);
 }
 
+// Sets the job's state and message (no row changes for an unknown job: callers check).
+absl::Status WriteState(sqlite3* db, absl::string_view job_id, JobState state, absl::string_view message,
+                        int64_t now_unix_ms, absl::string_view op) {
+  ERPO_ASSIGN_OR_RETURN(Statement stmt,
+                        Statement::Prepare(db,
+                                           "UPDATE jobs SET state = ?2, message = ?3, updated_unix_ms = ?4 "
+                                           "WHERE job_id = ?1",
+                                           op));
+  stmt.BindText(1, job_id);
+  stmt.BindText(2, JobStateName(state));
+  stmt.BindText(3, message);
+  stmt.BindInt64(4, now_unix_ms);
+  return stmt.Run();
+}
+
 // Fills the blob `column` of row `rowid` of `table`, made `data.size()` bytes long by the
 // statement that wrote the row (zeroblob(n)). Writing through SQLite's incremental blob I/O
 // keeps the bytes out of a record: a bound blob is first copied whole into one (64 MB more
@@ -426,11 +449,7 @@ absl::Status WriteSnapshot(sqlite3* db, absl::string_view job_id, int64_t iterat
     stmt.BindText(1, job_id);
     stmt.BindInt64(2, iteration);
     stmt.BindInt64(3, static_cast<int64_t>(data.size()));
-    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
-    if (!row) return absl::InternalError(absl::StrCat("JobStore ", op, ": no row written"));
-    rowid = stmt.ColumnInt64(0);
-    ERPO_ASSIGN_OR_RETURN(const bool more, stmt.Step());
-    if (more) return absl::InternalError(absl::StrCat("JobStore ", op, ": more than one row written"));
+    ERPO_ASSIGN_OR_RETURN(rowid, stmt.RunReturningRowid());
   }
   return FillBlob(db, "snapshots", "data", rowid, data, op);
 }
@@ -566,18 +585,7 @@ absl::Status JobStore::CreateJob(const StoredJob& job) {
 absl::Status JobStore::SetState(absl::string_view job_id, JobState state,
                                 absl::string_view message) {
   base::MutexLock lock(mu_);
-  const int64_t now = now_unix_ms_();
-  ERPO_ASSIGN_OR_RETURN(
-      Statement stmt,
-      Statement::Prepare(db_,
-                         "UPDATE jobs SET state = ?2, message = ?3, updated_unix_ms = ?4 "
-                         "WHERE job_id = ?1",
-                         "SetState"));
-  stmt.BindText(1, job_id);
-  stmt.BindText(2, JobStateName(state));
-  stmt.BindText(3, message);
-  stmt.BindInt64(4, now);
-  ERPO_RETURN_IF_ERROR(stmt.Run());
+  ERPO_RETURN_IF_ERROR(WriteState(db_, job_id, state, message, now_unix_ms_(), "SetState"));
   if (sqlite3_changes(db_) == 0) return NotFound(job_id);
   return absl::OkStatus();
 }
@@ -600,18 +608,7 @@ absl::Status JobStore::EndJob(absl::string_view job_id, JobState state, absl::st
     return absl::FailedPreconditionError(absl::StrCat("EndJob: job '", job_id, "' has ", committed,
                                                       " iterations committed; the result is of ", result.iterations));
   }
-  {
-    ERPO_ASSIGN_OR_RETURN(Statement stmt,
-                          Statement::Prepare(db_,
-                                             "UPDATE jobs SET state = ?2, message = ?3, updated_unix_ms = ?4 "
-                                             "WHERE job_id = ?1",
-                                             "EndJob: set state"));
-    stmt.BindText(1, job_id);
-    stmt.BindText(2, JobStateName(state));
-    stmt.BindText(3, message);
-    stmt.BindInt64(4, now);
-    ERPO_RETURN_IF_ERROR(stmt.Run());
-  }
+  ERPO_RETURN_IF_ERROR(WriteState(db_, job_id, state, message, now, "EndJob: set state"));
   {
     ERPO_ASSIGN_OR_RETURN(
         Statement stmt,
@@ -626,11 +623,7 @@ absl::Status JobStore::EndJob(absl::string_view job_id, JobState state, absl::st
     stmt.BindDouble(5, result.w);
     stmt.BindInt64(6, static_cast<int64_t>(result.pi_old.size()));
     stmt.BindInt64(7, static_cast<int64_t>(result.pi_new.size()));
-    ERPO_ASSIGN_OR_RETURN(const bool row, stmt.Step());
-    if (!row) return absl::InternalError("JobStore EndJob: write result: no row written");
-    const int64_t rowid = stmt.ColumnInt64(0);
-    ERPO_ASSIGN_OR_RETURN(const bool more, stmt.Step());
-    if (more) return absl::InternalError("JobStore EndJob: write result: more than one row written");
+    ERPO_ASSIGN_OR_RETURN(const int64_t rowid, stmt.RunReturningRowid());
     ERPO_RETURN_IF_ERROR(FillBlob(db_, "results", "pi_old", rowid, result.pi_old, "EndJob: write pi_old"));
     ERPO_RETURN_IF_ERROR(FillBlob(db_, "results", "pi_new", rowid, result.pi_new, "EndJob: write pi_new"));
   }

@@ -50,16 +50,24 @@ TabularMdp SlipChain(int max_steps = 3) {
 //   t = 0 (step 1): Q(go) = 0.5 * (10 - 1) + 0.5 * 6.5   = 7.75; Q(wait) = 3 + 6.5 = 9.5  -> 9.5
 // So V*_0(0) = 9.5 with the time-dependent plan wait, wait, go; the greedy action at t = 0 is
 // wait.
+// The catalogue's levels within the induction's default limit (not the 1000 x 1000 ones).
+std::vector<std::string> SolvableLevels() {
+  std::vector<std::string> names;
+  for (const CatalogueEntry& entry : BuiltinCatalogue()) {
+    if (entry.name.find("1000x1000") == std::string::npos) names.push_back(entry.name);
+  }
+  return names;
+}
+
 // On every catalogue level the optimum SolveOptimal returns (the shortest-path solution where
 // the MDP allows it) is the induction's, double for double, and so is a deterministic policy's
 // return by following paths.
 TEST(OracleTest, ShortestPathOptimumIsTheInductionsOnEveryCatalogueLevel) {
   int deterministic = 0;
-  for (const CatalogueEntry& entry : BuiltinCatalogue()) {
-    if (entry.name.find("1000x1000") != std::string::npos) continue;  // beyond the induction's limit
-    SCOPED_TRACE(entry.name);
-    auto env = BuildEnvironment(entry.spec);
-    ASSERT_TRUE(env.ok()) << env.status();
+  for (const std::string& name : SolvableLevels()) {
+    SCOPED_TRACE(name);
+    const Environment* env = CatalogueEnvironment(name);
+    ASSERT_NE(env, nullptr);
     const TabularMdp& mdp = env->mdp;
     auto fast = SolveOptimal(mdp);
     auto slow = SolveOptimalByInduction(mdp);
@@ -109,16 +117,18 @@ double ReferenceExpectedReturn(const TabularMdp& mdp, const PolicyTable& policy)
 TEST(OracleTest, ExpectedReturnIsThePlainInductionsOnEveryCatalogueLevel) {
   std::mt19937_64 rng(7);
   int deterministic = 0;
-  for (const CatalogueEntry& entry : BuiltinCatalogue()) {
-    if (entry.name.find("1000x1000") != std::string::npos) continue;  // beyond the induction's limit
-    SCOPED_TRACE(entry.name);
-    auto env = BuildEnvironment(entry.spec);
-    ASSERT_TRUE(env.ok()) << env.status();
+  for (const std::string& name : SolvableLevels()) {
+    SCOPED_TRACE(name);
+    const Environment* env = CatalogueEnvironment(name);
+    ASSERT_NE(env, nullptr);
     const TabularMdp& mdp = env->mdp;
     PolicyTable policy(mdp.num_states(), mdp.num_actions());
-    for (int s = 0; s < mdp.num_states(); ++s) {
+    for (int s = 0; s < mdp.num_states(); ++s) {  // random rows, a quarter of their entries 0
       double sum = 0.0;
-      for (double& p : policy.row(s)) sum += p = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 1000);
+      for (double& p : policy.row(s)) {
+        p = rng() % 4 == 0 ? 0.0 : 1.0 + static_cast<double>(rng() % 1000);
+        sum += p;
+      }
       if (sum == 0.0) policy.row(s)[0] = sum = 1.0;
       for (double& p : policy.row(s)) p /= sum;
     }
@@ -411,14 +421,6 @@ TEST(OracleTest, ReferenceMomentsOfTheSlipChain) {
 }
 
 // Level names except the 1000 x 1000 pair.
-std::vector<std::string> SolvableLevels() {
-  std::vector<std::string> names;
-  for (const CatalogueEntry& entry : BuiltinCatalogue()) {
-    if (entry.name.find("1000x1000") == std::string::npos) names.push_back(entry.name);
-  }
-  return names;
-}
-
 std::string TestName(const ::testing::TestParamInfo<std::string>& param) {
   return absl::StrReplaceAll(param.param, {{"/", "_"}, {"-", "_"}});
 }
